@@ -1,0 +1,39 @@
+# The simulated world (herdctl.config.EnvConfig). Units in brackets; sources in parentheses.
+backend: kinematic  # drone physics: kinematic (fast point mass)
+control_hz: 60.0    # [Hz] control rate (authors' code: 60 Hz control, 240 Hz physics)
+
+cattle:  # Olfati-Saber alpha-lattice flocking, paper eq. (1); FACTS.md section 1
+  count: 16                 # [cows] herd size (paper: 16); works up to 200+
+  max_speed: 0.2            # [m/s] cattle top speed (authors' code)
+  lattice_distance: 1.0     # [m] d, desired cow spacing (Olfati-Saber: r = 1.2 d)
+  interaction_range: 1.2    # [m] r, alpha neighbourhood radius (authors' code: 1.2 m)
+  sigma_epsilon: 0.1        # [-] eps of the sigma-norm (Olfati-Saber 2006)
+  phi_a: 5.0                # [-] a of the action function phi (Olfati-Saber: a = b = 5)
+  phi_b: 5.0                # [-] b of phi
+  bump_h: 0.2               # [-] h of the bump function rho_h for alpha agents (Olfati-Saber)
+  gradient_gain: 3.0        # [1/s^2] c1a, gradient term weight (authors' code)
+  consensus_gain: 3.4641016 # [1/s] c2a = 2 sqrt(c1a), velocity consensus weight (authors' code)
+  drone_repulsion_radius: 1.1    # [m] cows react to drones closer than this (authors' code: ~1.1 m)
+  drone_repulsion_gain: 2.0      # [m^2/s^2] inverse-distance push; saturates cows at top speed (herdctl)
+  drone_repulsion_softening: 0.1 # [m] added to the distance so the push is finite at 0 (herdctl)
+  dense_max_cows: 64        # [cows] up to this herd size pairs are found by one vectorised test, beyond by KD-tree
+  group_objective:          # optional gamma agent (Olfati-Saber): a point the herd is drawn to
+    enabled: false
+    target: [0.0, 0.0]      # [m] world frame
+    position_gain: 5.0      # [1/s^2] c1g (authors' code)
+    velocity_gain: 0.4472136 # [1/s] c2g = 0.2 sqrt(c1g) (authors' code)
+
+drone:  # flight limits and the kinematic backend's response
+  max_speed: 2.5            # [m/s] top speed, 0.3 x 30 km/h (authors' code; Crazyflie 2.x top speed)
+  altitude: 0.45            # [m] fixed flight altitude (authors' code)
+  time_constant: 0.3        # [s] first-order velocity response of the kinematic backend (herdctl)
+  max_acceleration: 5.0     # [m/s^2] horizontal acceleration bound of the kinematic backend (herdctl)
+
+scenario:  # spawn distribution; FACTS.md section 2
+  herd_distance_min: 8.0    # [m] herd centre at least this far from the origin (authors' code)
+  herd_distance_max: 13.0   # [m] and at most this far, at a uniform bearing (authors' code)
+  herd_half_width: 2.0      # [m] each cow within +- this of the herd centre per axis (authors' code);
+                            #     grown automatically when the herd cannot fit at cow_min_separation
+  cow_min_separation: 0.8   # [m] minimum spawn distance between cows (authors' code)
+  drone_spawn_half_width: 1.5 # [m] drones spawn within +- this of the origin per axis (herdctl)
+  drone_min_separation: 0.5 # [m] minimum spawn distance between drones (herdctl; > 0.2 m collision)

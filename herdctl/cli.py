@@ -1,0 +1,91 @@
+"""The ``herdctl`` command line: parse, compose the config, call one library function, print.
+
+Errors meant for the user are one line on stderr and a non-zero exit; ``--debug`` shows the traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Annotated
+
+import typer
+from typer.exceptions import TyperException
+
+from herdctl._version import __version__
+from herdctl.errors import HerdctlError
+
+app = typer.Typer(
+    name="herdctl",
+    help="Experiment manager for multi-drone cattle herding with reinforcement learning.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _version_callback(value: bool) -> None:
+    if value:
+        typer.echo(f"herdctl {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version_callback, is_eager=True, help="Show the version.")
+    ] = False,
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks on errors.")] = False,
+) -> None:
+    """Train, evaluate and report drone herding policies; see the README for the two-command start."""
+
+
+OverridesArg = Annotated[
+    list[str] | None, typer.Argument(help="Hydra overrides, e.g. env.cattle.count=32 drones.max=8")
+]
+
+
+@app.command("config")
+def config_command(overrides: OverridesArg = None) -> None:
+    """Compose and validate the config from conf/ with overrides, and print it as YAML."""
+    from omegaconf import OmegaConf
+
+    from herdctl.configuration import compose, world_config
+
+    cfg = compose(overrides or [])
+    world_config(cfg)
+    typer.echo(OmegaConf.to_yaml(cfg), nl=False)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point; returns the exit code."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in args
+    try:
+        app(args=args, prog_name="herdctl", standalone_mode=False)
+    except typer.Exit as exc:
+        return exc.exit_code
+    except TyperException as exc:  # usage errors: unknown option, missing argument
+        show = getattr(exc, "show", None)
+        if show is not None:
+            show()
+        else:
+            typer.echo(f"error: {exc.format_message()}", err=True)
+        return exc.exit_code
+    except (typer.Abort, KeyboardInterrupt):
+        typer.echo("aborted", err=True)
+        return 130
+    except HerdctlError as exc:
+        if debug:
+            raise
+        typer.echo(f"error: {exc}", err=True)
+        return 2
+    except Exception as exc:  # anything unexpected: still one line, the traceback behind --debug
+        if debug:
+            raise
+        typer.echo(f"error: {type(exc).__name__}: {exc} (run with --debug for the traceback)", err=True)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,114 @@
+"""The batched herding world: ``W`` episodes of cattle and drones stepping together.
+
+Shapes: cattle ``(W, n, 2)``; drones ``(W, D, 2)`` over ``D = drones.max`` slots with a ``(W, D)`` mask of
+the drones that fly. The world knows physics only: no observations, rewards or episode ends (the
+environment layer adds those).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from herdctl.config import WorldConfig
+from herdctl.world.backends import make_backend
+from herdctl.world.cattle import FlockingModel, integrate
+from herdctl.world.drones import DroneBackend
+from herdctl.world.scenario import sample_scenarios
+
+
+class HerdingWorld:
+    """``n_worlds`` herding episodes stepped as NumPy arrays.
+
+    Args:
+        config: validated on construction.
+        n_worlds: number of worlds ``W``.
+        seed: experiment seed; with the scenario ids it fixes every episode's start.
+    """
+
+    def __init__(self, config: WorldConfig, n_worlds: int, seed: int = 0) -> None:
+        config.validate()
+        if n_worlds < 1:
+            raise ValueError(f"n_worlds={n_worlds} must be >= 1")
+        self.config = config
+        self.n_worlds = n_worlds
+        self.seed = seed
+        self.n_slots = config.drones.max
+        self.n_cows = config.env.cattle.count
+        self.dt = config.env.dt
+        self.flocking = FlockingModel.from_config(config.env.cattle)
+        self.drones: DroneBackend = make_backend(config.env, n_worlds, self.n_slots)
+        self.cattle_pos = np.zeros((n_worlds, self.n_cows, 2))
+        self.cattle_vel = np.zeros((n_worlds, self.n_cows, 2))
+        self.steps = np.zeros(n_worlds, dtype=np.int64)  # control steps since each world's reset
+        self.scenario_id = np.full(n_worlds, -1, dtype=np.int64)
+        self.episodes_started = np.zeros(n_worlds, dtype=np.int64)
+
+    # -- views ------------------------------------------------------------------------------------------
+    @property
+    def drone_pos(self) -> np.ndarray:
+        """``(W, D, 2)`` drone positions, m."""
+        return self.drones.position
+
+    @property
+    def drone_vel(self) -> np.ndarray:
+        """``(W, D, 2)`` drone velocities, m/s."""
+        return self.drones.velocity
+
+    @property
+    def drone_mask(self) -> np.ndarray:
+        """``(W, D)`` bool, True for the drones that fly."""
+        return self.drones.mask
+
+    @property
+    def drone_count(self) -> np.ndarray:
+        """``(W,)`` drones flying in each world."""
+        return self.drones.mask.sum(axis=1)
+
+    # -- lifecycle --------------------------------------------------------------------------------------
+    def reset(
+        self,
+        worlds: np.ndarray | None = None,
+        scenario_ids: np.ndarray | None = None,
+        drone_counts: np.ndarray | int | None = None,
+    ) -> None:
+        """Start new episodes in ``worlds`` (default all).
+
+        Without ``scenario_ids``, world ``w`` takes id ``episodes_started[w] * W + w``: every episode of a
+        training run gets a scenario of its own, the same ones for the same seed.
+        """
+        idx = np.arange(self.n_worlds) if worlds is None else np.asarray(worlds, dtype=np.int64).reshape(-1)
+        if idx.size == 0:
+            return
+        if scenario_ids is None:
+            ids = self.episodes_started[idx] * self.n_worlds + idx
+        else:
+            ids = np.asarray(scenario_ids, dtype=np.int64).reshape(-1)
+            if ids.shape != idx.shape:
+                raise ValueError(f"{ids.size} scenario ids for {idx.size} worlds")
+        scenario = sample_scenarios(self.config, self.seed, ids, drone_counts)
+        self.cattle_pos[idx] = scenario.cattle_xy
+        self.cattle_vel[idx] = 0.0
+        self.drones.reset(idx, scenario.drone_xy, scenario.drone_mask)
+        self.steps[idx] = 0
+        self.scenario_id[idx] = ids
+        self.episodes_started[idx] += 1
+
+    def step(self, velocity_command: np.ndarray) -> None:
+        """Advance all worlds one control period.
+
+        Args:
+            velocity_command: planar drone velocity commands ``(W, D, 2)``, m/s (clipped to the top speed).
+        """
+        acc = self.flocking.acceleration(self.cattle_pos, self.cattle_vel, self.drone_pos, self.drone_mask)
+        self.drones.step(velocity_command)
+        self.cattle_pos, self.cattle_vel = integrate(
+            self.cattle_pos, self.cattle_vel, acc, self.dt, self.config.env.cattle.max_speed
+        )
+        self.steps += 1
+
+    def own_state(self) -> np.ndarray:
+        """``(W, D, 10)`` the drones' own state (see :data:`herdctl.world.drones.OWN_STATE_FIELDS`)."""
+        return self.drones.own_state()
+
+    def close(self) -> None:
+        self.drones.close()
