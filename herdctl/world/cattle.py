@@ -131,7 +131,7 @@ class FlockingModel:
         return pairs[:, 0], pairs[:, 1]
 
     def alpha_term(self, pos: FloatArray, vel: FloatArray) -> FloatArray:
-        """Paper eq. (1), ``(W, n, 2)``: ``c1a sum_j phi_alpha(||q_ij||_s) n_ij + c2a sum_j a_ij (p_j - p_i)``."""
+        """Paper eq. (1), (W, n, 2): c1a sum_j phi_alpha(||q_ij||_s) n_ij + c2a sum_j a_ij (p_j - p_i)."""
         worlds, n, _ = pos.shape
         i, j = self.neighbour_pairs(pos)
         flat_pos = pos.reshape(-1, 2)
