@@ -1,0 +1,1 @@
+"""Training: PPO with a shared actor and a centralised critic, the curriculum, checkpoints."""
