@@ -1,0 +1,177 @@
+"""Running a herdctl task under ``@hydra.main``: run folders, ``--cfg``, ``-m`` multirun and launchers.
+
+Hydra's compose API makes one config and no run folder (FACTS section 6), so ``herdctl train`` hands its
+arguments to a real ``@hydra.main`` entry instead. Before Hydra creates any folder, every override is
+composed and validated once with the compose API, so that a bad key or value is one clear error and leaves
+no half-made run folder behind. A task that still fails inside a job (a combination only a sweep makes) has
+its job folder removed unless the task wrote something worth keeping, and a sweep carries on with the
+other jobs; the outcomes come back as :class:`JobOutcome` records.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig
+
+from herdctl.configuration import compose, conf_dir
+from herdctl.errors import ConfigError, HerdctlError
+
+# Hydra options herdctl passes through; any other dash argument is refused by name.
+_FLAGS_WITH_VALUE = {"--cfg", "-c", "--package", "-p"}
+_FLAGS = {"-m", "--multirun", "--resolve"}
+
+
+@dataclass
+class JobOutcome:
+    """What one Hydra job did."""
+
+    overrides: list[str]
+    output_dir: str
+    ok: bool
+    error: str | None = None
+    value: Any = None
+
+
+@dataclass(frozen=True)
+class HydraArgs:
+    """herdctl's split of a Hydra command line."""
+
+    overrides: list[str]
+    multirun: bool
+    print_config: str | None  # --cfg job|hydra|all
+    passthrough: list[str]
+
+
+def split_args(args: Sequence[str]) -> HydraArgs:
+    """Separate overrides from the Hydra flags herdctl supports, refusing unknown flags by name."""
+    overrides: list[str] = []
+    passthrough: list[str] = []
+    multirun = False
+    print_config = None
+    it = iter(args)
+    for arg in it:
+        if arg in _FLAGS:
+            multirun = multirun or arg in ("-m", "--multirun")
+            passthrough.append(arg)
+        elif arg in _FLAGS_WITH_VALUE:
+            value = next(it, None)
+            if value is None:
+                raise ConfigError(f"{arg} needs a value")
+            if arg in ("--cfg", "-c"):
+                if value not in ("job", "hydra", "all"):
+                    raise ConfigError(f"--cfg {value!r} is unknown: allowed job, hydra, all")
+                print_config = value
+            passthrough += [arg, value]
+        elif arg.startswith("-"):
+            allowed = ", ".join(sorted(_FLAGS | _FLAGS_WITH_VALUE))
+            raise ConfigError(f"unknown option {arg!r}: allowed {allowed}, or key=value overrides")
+        else:
+            if "=" not in arg:
+                raise ConfigError(f"override {arg!r} is not of the form key=value")
+            overrides.append(arg)
+    return HydraArgs(overrides, multirun, print_config, passthrough)
+
+
+def sweep_variants(overrides: Sequence[str]) -> list[list[str]]:
+    """Override lists that between them use every value of every sweep (``k=a,b``, ``range(...)``) once:
+    the first values of all sweeps, then each other value of one sweep with the others at their first."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(list(overrides))
+    except Exception as exc:  # Hydra's parser raises its own OverrideParseException with the position
+        raise ConfigError(str(exc).splitlines()[0]) from exc
+    choices: list[list[str]] = []
+    for override, text in zip(parsed, overrides, strict=True):
+        if override.is_sweep_override():
+            key = override.get_key_element()
+            choices.append([f"{key}={value}" for value in override.sweep_string_iterator()])
+        else:
+            choices.append([text])
+    base = [c[0] for c in choices]
+    variants = [base]
+    for i, c in enumerate(choices):
+        for value in c[1:]:
+            variants.append(base[:i] + [value] + base[i + 1 :])
+    return variants
+
+
+def prevalidate(overrides: Sequence[str], validate: Callable[[DictConfig], None], multirun: bool) -> None:
+    """Compose and validate before Hydra makes a folder (Hydra's own settings are left to Hydra)."""
+    own = [o for o in overrides if not o.lstrip("+~").startswith("hydra")]
+    for variant in sweep_variants(own) if multirun else [own]:
+        validate(compose(variant))
+
+
+def run_hydra(
+    task: Callable[[DictConfig, Path], Any],
+    args: Sequence[str],
+    validate: Callable[[DictConfig], None],
+    config_name: str = "config",
+) -> list[JobOutcome]:
+    """Run ``task(cfg, output_dir)`` as a Hydra app over the herdctl ``conf/`` tree.
+
+    Args:
+        task: the job; it gets the composed config and the job's run folder.
+        args: overrides and Hydra flags (``-m``, ``--cfg job``, ...), as typed after the command.
+        validate: raises :class:`ConfigError` for a config the task cannot run.
+        config_name: the primary config in ``conf/``.
+
+    Returns:
+        One outcome per job (none for ``--cfg``, which only prints).
+    """
+    import hydra
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.hydra_config import HydraConfig
+
+    parsed = split_args(args)
+    if parsed.print_config is None:
+        prevalidate(parsed.overrides, validate, parsed.multirun)
+    outcomes: list[JobOutcome] = []
+
+    def job(cfg: DictConfig) -> None:
+        runtime = HydraConfig.get()
+        output_dir = Path(runtime.runtime.output_dir)
+        overrides = list(runtime.overrides.task)
+        try:
+            validate(cfg)
+            value = task(cfg, output_dir)
+        except HerdctlError as exc:
+            _discard_if_empty(output_dir)
+            outcomes.append(JobOutcome(overrides, str(output_dir), False, str(exc)))
+            return
+        except Exception as exc:  # one job's bug must not end a sweep; the traceback goes to the job log
+            logging.getLogger("herdctl").exception("job failed")
+            outcomes.append(JobOutcome(overrides, str(output_dir), False, f"{type(exc).__name__}: {exc}"))
+            return
+        outcomes.append(JobOutcome(overrides, str(output_dir), True, value=value))
+
+    entry = hydra.main(config_path=str(conf_dir()), config_name=config_name, version_base="1.3")(job)
+    GlobalHydra.instance().clear()
+    # Let errors Hydra itself raises reach herdctl's one-line handler instead of Hydra's printed report.
+    os.environ.setdefault("HYDRA_FULL_ERROR", "1")
+    saved_argv = sys.argv
+    sys.argv = [saved_argv[0] if saved_argv else "herdctl", *parsed.overrides, *parsed.passthrough]
+    try:
+        entry()
+    finally:
+        sys.argv = saved_argv
+        GlobalHydra.instance().clear()
+    return outcomes
+
+
+def _discard_if_empty(output_dir: Path) -> None:
+    """Remove a job folder that holds nothing but Hydra's own files (no half-made run folders)."""
+    if not output_dir.is_dir():
+        return
+    own = {".hydra", "herdctl.log"}
+    if all(p.name in own for p in output_dir.iterdir()):
+        shutil.rmtree(output_dir)
