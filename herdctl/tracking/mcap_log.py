@@ -1,0 +1,539 @@
+"""MCAP logs: per-update metrics and sampled episodes' trajectories, JSON-encoded, readable after a crash.
+
+Writing. :class:`McapLogWriter` writes zstd-compressed chunks of JSON messages. A chunk is closed and
+handed to the operating system when it reaches ``chunk_size`` bytes or ``flush_interval_s`` seconds after
+the previous one, whichever comes first, so a process that is killed loses at most that much; closing the
+writer (also on ``KeyboardInterrupt`` when used as a context manager) writes MCAP's summary so the file is
+complete.
+
+- Metrics: :meth:`McapLogWriter.write_metrics` takes flat, ``/``-separated names as SB3 and CleanRL use them
+  (``{"reward/centroid": 0.4, "success_rate": 0.1}``) and writes them nested
+  (``{"reward": {"centroid": 0.4}, ...}``), so Foxglove plots them as ``/train/metrics.reward.centroid``.
+  The channel's JSON schema is taken from the first message; non-finite numbers are written as ``null``.
+- Trajectories: :meth:`McapLogWriter.write_scene` writes one ``foxglove.SceneUpdate`` per step
+  (:mod:`herdctl.tracking.foxglove`), which plays in Foxglove's 3D panel.
+
+Times. MCAP log times are nanoseconds; herdctl passes seconds. Convention: metrics at the seconds elapsed
+since the writer opened (:meth:`McapLogWriter.elapsed_s`); an episode's steps at the episode's start on that
+clock plus its simulated time, one topic per sampled episode (``/train/episodes/<n>/scene``), so playback
+runs at simulated speed and each episode sits where it happened during training.
+
+Reading. :class:`McapLogReader` iterates a topic's messages with JSON decoded. A complete file is read through
+its index (chunks of other topics are skipped); a file whose writer died is read linearly up to its last
+whole chunk, and the reader reports it incomplete instead of failing.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import os
+import re
+import struct
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any, NamedTuple
+
+import numpy as np
+import zstandard
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader, SeekingReader
+from mcap.records import Channel, Message, Schema
+from mcap.writer import CompressionType, Writer
+
+from herdctl._version import __version__
+from herdctl.tracking._json import encode_json
+from herdctl.tracking.errors import McapLogError
+from herdctl.tracking.foxglove import SCENE_UPDATE, SceneStyle, scene_update_json, scene_update_schema
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+# 256 KiB of JSON is about one second of a 28-agent scene at 60 Hz, or hours of per-update metrics.
+DEFAULT_CHUNK_SIZE = 256 * 1024
+DEFAULT_FLUSH_INTERVAL_S = 5.0
+COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+# Bytes a Message record adds to its data inside a chunk: opcode, length, channel, sequence, two times.
+_MESSAGE_OVERHEAD = 1 + 8 + 2 + 4 + 8 + 8
+_NAME_PART = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_TOPIC = re.compile(r"/[A-Za-z0-9_./-]*")
+# What a cut or damaged file raises inside the mcap reader (short reads surface as struct or zstd errors).
+_READ_ERRORS = (
+    McapError,
+    struct.error,
+    zstandard.ZstdError,
+    ValueError,
+    KeyError,
+    IndexError,
+    EOFError,
+    RuntimeError,
+)
+
+
+def seconds_to_ns(seconds: float) -> int:
+    """A log time in integer nanoseconds from seconds (must be finite and >= 0)."""
+    if not (isinstance(seconds, (int, float, np.number)) and math.isfinite(seconds) and seconds >= 0):
+        raise McapLogError(f"log time {seconds!r} s is not allowed: expected a finite number of seconds >= 0")
+    return int(round(float(seconds) * 1e9))
+
+
+# -- metrics: names, nesting, schemas -------------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=4096)
+def _name_parts(name: str) -> tuple[str, ...]:
+    parts = tuple(name.split("/"))
+    for part in parts:
+        if not _NAME_PART.fullmatch(part):
+            raise McapLogError(
+                f"metric name {name!r} is not allowed: use '/'-separated parts of letters, digits and '_', "
+                "each starting with a letter or '_' (e.g. 'reward/centroid')"
+            )
+    return parts
+
+
+_SCALARS = (float, int, bool, str, type(None))
+_NOT_NAME_CHARS = re.compile(r"[^A-Za-z0-9_/]")
+
+
+def sanitize_metric_name(name: str) -> str:
+    """A metric name :func:`nest_metrics` accepts: other characters become ``_``, empty parts are dropped,
+    and a part starting with a digit gets a leading ``_``: ``"eval/success rate@8"`` becomes
+    ``"eval/success_rate_8"``.
+    """
+    parts = [p for p in _NOT_NAME_CHARS.sub("_", str(name)).split("/") if p]
+    return "/".join(p if not p[0].isdigit() else f"_{p}" for p in parts) or "_"
+
+
+def nest_metrics(metrics: Mapping[str, Any]) -> dict[str, Any]:
+    """``{"a/b": 1, "c": 2}`` -> ``{"a": {"b": 1}, "c": 2}``; every name part must be an identifier.
+
+    Values may be numbers (NumPy too), strings, booleans, None, arrays, or mappings (nested in turn).
+    """
+    nested: dict[str, Any] = {}
+    for name, value in metrics.items():
+        parts = _name_parts(str(name))
+        node = nested
+        for i in range(len(parts) - 1):
+            child = node.setdefault(parts[i], {})
+            if not isinstance(child, dict):
+                raise McapLogError(f"metric {name!r} clashes with metric {'/'.join(parts[: i + 1])!r}")
+            node = child
+        if type(value) not in _SCALARS and isinstance(value, Mapping):
+            value = nest_metrics(value)
+        leaf = parts[-1]
+        if leaf in node and (isinstance(node[leaf], dict) or isinstance(value, dict)):
+            raise McapLogError(f"metric {name!r} clashes with another metric under {name!r}")
+        node[leaf] = value
+    return nested
+
+
+def flatten_metrics(nested: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """The inverse of :func:`nest_metrics`: ``{"a": {"b": 1}}`` -> ``{"a/b": 1}``."""
+    flat: dict[str, Any] = {}
+    for key, value in nested.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(flatten_metrics(value, f"{name}/"))
+        else:
+            flat[name] = value
+    return flat
+
+
+def json_schema_of(value: Any, title: str | None = None) -> dict[str, Any]:
+    """A JSON schema describing ``value``'s structure: objects, numbers, booleans, strings, arrays."""
+    schema: dict[str, Any]
+    if isinstance(value, Mapping):
+        schema = {"type": "object", "properties": {str(k): json_schema_of(v) for k, v in value.items()}}
+    elif isinstance(value, (bool, np.bool_)):
+        schema = {"type": "boolean"}
+    elif isinstance(value, (int, float, np.number)):
+        schema = {"type": "number"}
+    elif isinstance(value, str):
+        schema = {"type": "string"}
+    elif isinstance(value, (list, tuple, np.ndarray)):
+        items = list(value) if not isinstance(value, np.ndarray) else value.tolist()
+        schema = {"type": "array", "items": json_schema_of(items[0]) if items else {}}
+    else:
+        schema = {}
+    if title is not None:
+        schema = {"title": title, **schema}
+    return schema
+
+
+# -- writing ----------------------------------------------------------------------------------------------
+
+
+class _Channel(NamedTuple):
+    id: int
+    schema_name: str
+
+
+class McapLogWriter:
+    """Writes JSON messages to an MCAP file in small compressed chunks (see the module docstring).
+
+    :param path: the file to write (e.g. ``run.log_path("train.mcap")``); its folder is made if missing.
+    :param chunk_size: bytes of messages after which a chunk is closed and written out.
+    :param flush_interval_s: seconds after which the open chunk is closed at the next message, so that a
+        slow trickle of messages (metrics) reaches the disk too; ``None`` for size only.
+    :param compression: ``"zstd"`` (default), ``"lz4"`` or ``"none"``.
+    :param overwrite: replace an existing file; by default an existing file is an error.
+    :param metadata: string key-values stored in the file as a ``herdctl`` metadata record (run id, seed...).
+    :param clock: seconds, monotonic; replaced in tests.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        flush_interval_s: float | None = DEFAULT_FLUSH_INTERVAL_S,
+        compression: str = "zstd",
+        overwrite: bool = False,
+        metadata: Mapping[str, str] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
+            raise McapLogError(f"chunk_size={chunk_size!r} is out of range: allowed an integer >= 1 byte")
+        if flush_interval_s is not None and not (flush_interval_s > 0):
+            raise McapLogError(
+                f"flush_interval_s={flush_interval_s!r} is out of range: allowed > 0 s or None"
+            )
+        if compression not in COMPRESSIONS:
+            raise McapLogError(f"compression={compression!r} is unknown: allowed {', '.join(COMPRESSIONS)}")
+        if not hasattr(Writer, "flush"):
+            raise McapLogError("herdctl needs mcap >= 1.6 (Writer.flush); upgrade the mcap package")
+        self.path = Path(path)
+        if self.path.exists() and not overwrite:
+            raise McapLogError(f"{self.path} exists: choose another file name, or pass overwrite=True")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._chunk_size = chunk_size
+        self._flush_interval_s = flush_interval_s
+        self._clock = clock
+        self._file: IO[bytes] = open(self.path, "wb")  # closed in close()
+        # The writer never closes a chunk by itself: chunks are closed here, by size or time, via flush().
+        self._writer = Writer(self._file, chunk_size=2**62, compression=COMPRESSIONS[compression])
+        self._writer.start(profile="", library=f"herdctl {__version__}")
+        if metadata:
+            self._writer.add_metadata("herdctl", {str(k): str(v) for k, v in metadata.items()})
+        self._channels: dict[str, _Channel] = {}
+        self._sequence: dict[int, int] = {}
+        self._pending = 0
+        self._opened_at = clock()
+        self._last_flush = self._opened_at
+        self._closed = False
+        self.messages_written = 0
+
+    # -- channels ------------------------------------------------------------------------------------
+
+    @property
+    def topics(self) -> tuple[str, ...]:
+        """The topics registered so far."""
+        return tuple(self._channels)
+
+    def register_json_channel(
+        self, topic: str, schema: Mapping[str, Any], schema_name: str | None = None
+    ) -> None:
+        """Declare a topic of JSON messages described by a JSON ``schema``.
+
+        :param topic: e.g. ``/train/metrics``: starts with ``/``; letters, digits, ``_``, ``.``, ``-``, ``/``.
+        :param schema: the JSON schema of its messages.
+        :param schema_name: the schema's name (Foxglove recognises e.g. ``foxglove.SceneUpdate``); default
+            the schema's ``title``, else the topic.
+
+        Registering a topic again with the same schema name does nothing; with another it is an error.
+        """
+        self._check_open()
+        name = schema_name or str(schema.get("title") or topic)
+        existing = self._channels.get(topic)
+        if existing is not None:
+            if existing.schema_name != name:
+                raise McapLogError(
+                    f"topic {topic} is registered with schema {existing.schema_name}: "
+                    f"cannot register it as {name}"
+                )
+            return
+        if not isinstance(topic, str) or not _TOPIC.fullmatch(topic):
+            raise McapLogError(
+                f"topic {topic!r} is not allowed: start with '/' and use letters, digits, '_', '.', '-', '/'"
+            )
+        schema_id = self._writer.register_schema(name=name, encoding="jsonschema", data=encode_json(schema))
+        channel_id = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=schema_id)
+        self._channels[topic] = _Channel(channel_id, name)
+        self._sequence[channel_id] = 0
+
+    # -- messages ------------------------------------------------------------------------------------
+
+    def write(self, topic: str, message: Any, log_time_s: float) -> None:
+        """Write one JSON message (a mapping, or anything :func:`encode_json` takes) on a registered topic."""
+        self._check_open()
+        channel = self._channels.get(topic)
+        if channel is None:
+            known = ", ".join(self._channels) or "none yet"
+            raise McapLogError(
+                f"topic {topic!r} is not registered (registered: {known}): call register_json_channel first"
+            )
+        try:
+            data = encode_json(message)
+        except TypeError as exc:
+            raise McapLogError(f"message on {topic} cannot be written as JSON: {exc}") from exc
+        self._add(channel.id, data, seconds_to_ns(log_time_s))
+
+    def write_metrics(self, topic: str, metrics: Mapping[str, Any], log_time_s: float) -> None:
+        """Write one set of metrics, e.g. ``{"timesteps": 4096, "reward/centroid": 0.4}`` (see module doc).
+
+        The first call on a topic registers it with a schema of the names it gives (``herdctl.metrics``);
+        later calls may add names (the schema lists the first call's; decoding is unaffected).
+        """
+        nested = nest_metrics(metrics)
+        channel = self._channels.get(topic)
+        if channel is not None and channel.schema_name == SCENE_UPDATE:
+            raise McapLogError(
+                f"topic {topic} carries {SCENE_UPDATE} messages: write metrics on another topic"
+            )
+        if channel is None:
+            self.register_json_channel(
+                topic, json_schema_of(nested, title="herdctl.metrics"), "herdctl.metrics"
+            )
+        self.write(topic, nested, log_time_s)
+
+    def write_scene(
+        self,
+        topic: str,
+        log_time_s: float,
+        drones: np.ndarray,
+        cows: np.ndarray,
+        *,
+        drone_mask: np.ndarray | None = None,
+        style: SceneStyle | None = None,
+        metadata: Mapping[str, Any] | None = None,
+    ) -> None:
+        """Write one step of an episode as a ``foxglove.SceneUpdate``.
+
+        :param topic: one per episode, e.g. ``/eval/episodes/17/scene``.
+        :param log_time_s: the step's time in seconds (see the module doc for the convention).
+        :param drones: ``(D, 2)`` drone positions in metres; ``drone_mask`` ``(D,)`` picks the flying slots.
+        :param cows: ``(C, 2)`` cow positions in metres.
+        :param style: sizes and colours (:class:`~herdctl.tracking.foxglove.SceneStyle`).
+        :param metadata: key-values attached to the step's entities, e.g. ``{"episode": 17}``.
+        """
+        channel = self._channels.get(topic)
+        if channel is None:
+            self.register_json_channel(topic, scene_update_schema(), SCENE_UPDATE)
+        elif channel.schema_name != SCENE_UPDATE:
+            raise McapLogError(
+                f"topic {topic} is registered with schema {channel.schema_name}: "
+                f"cannot write {SCENE_UPDATE} on it"
+            )
+        time_ns = seconds_to_ns(log_time_s)
+        try:
+            data = scene_update_json(time_ns, drones, cows, drone_mask, style or SceneStyle(), metadata)
+        except ValueError as exc:
+            raise McapLogError(f"scene on {topic}: {exc}") from exc
+        self._check_open()
+        self._add(self._channels[topic].id, data, time_ns)
+
+    def elapsed_s(self) -> float:
+        """Seconds since this writer opened (the clock for metrics' log times)."""
+        return self._clock() - self._opened_at
+
+    def _add(self, channel_id: int, data: bytes, time_ns: int) -> None:
+        seq = self._sequence[channel_id]
+        self._sequence[channel_id] = seq + 1
+        self._writer.add_message(
+            channel_id=channel_id, log_time=time_ns, data=data, publish_time=time_ns, sequence=seq
+        )
+        self.messages_written += 1
+        self._pending += len(data) + _MESSAGE_OVERHEAD
+        if self._pending >= self._chunk_size or (
+            self._flush_interval_s is not None and self._clock() - self._last_flush >= self._flush_interval_s
+        ):
+            self.flush()
+
+    # -- ending --------------------------------------------------------------------------------------
+
+    def flush(self) -> None:
+        """Close the open chunk (if it holds messages) and hand everything written so far to the OS."""
+        self._check_open()
+        self._writer.flush()
+        self._pending = 0
+        self._last_flush = self._clock()
+
+    def close(self) -> None:
+        """Write the summary and close the file; the file is then complete. Calling it again does nothing."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._writer.finish()
+            self._file.flush()
+            os.fsync(self._file.fileno())
+        finally:
+            self._file.close()
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` was called."""
+        return self._closed
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise McapLogError(f"the MCAP writer for {self.path} is closed: open a new one to write more")
+
+    def __enter__(self) -> McapLogWriter:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        """Close the file whatever ended the block (an error, ``KeyboardInterrupt``); exceptions propagate."""
+        self.close()
+
+
+# -- reading ----------------------------------------------------------------------------------------------
+
+
+class LoggedMessage(NamedTuple):
+    """One decoded message.
+
+    :param topic: its topic.
+    :param log_time_ns: its log time in nanoseconds.
+    :param data: the decoded JSON.
+    :param schema_name: e.g. ``herdctl.metrics`` or ``foxglove.SceneUpdate``.
+    """
+
+    topic: str
+    log_time_ns: int
+    data: Any
+    schema_name: str
+
+    @property
+    def log_time_s(self) -> float:
+        """The log time in seconds."""
+        return self.log_time_ns / 1e9
+
+
+class McapLogReader:
+    """Reads the JSON messages of an MCAP log, complete or cut short.
+
+    After an iteration has run to its end, :attr:`complete` says whether the file was whole (``None``
+    before) and :attr:`problem` describes what stopped it otherwise. Each iteration reads the file anew.
+
+    :param path: the MCAP file.
+    :param validate_crcs: check chunk checksums (slower); a mismatch then stops reading like a cut file.
+    :raises McapLogError: the file is missing or is not an MCAP file.
+    """
+
+    def __init__(self, path: str | Path, *, validate_crcs: bool = False) -> None:
+        self.path = Path(path)
+        self.validate_crcs = validate_crcs
+        self.complete: bool | None = None
+        self.problem: str | None = None
+        if not self.path.is_file():
+            raise McapLogError(f"no MCAP log at {self.path}: the file does not exist")
+        with open(self.path, "rb") as fh:
+            head = fh.read(len(MCAP_MAGIC))
+        if not (head == MCAP_MAGIC or (len(head) < len(MCAP_MAGIC) and MCAP_MAGIC.startswith(head))):
+            raise McapLogError(
+                f"{self.path} is not an MCAP file: it starts with {head!r}, "
+                f"not MCAP's magic bytes {MCAP_MAGIC!r}"
+            )
+
+    def iter_messages(self, topics: str | Iterable[str] | None = None) -> Iterator[LoggedMessage]:
+        """The messages of ``topics`` (one, several, or all when ``None``) in file order, JSON decoded."""
+        wanted = [topics] if isinstance(topics, str) else (None if topics is None else list(topics))
+        for schema, channel, message in self._iter_raw(wanted):
+            if channel.message_encoding != "json":
+                raise McapLogError(
+                    f"{self.path}: topic {channel.topic} is encoded as {channel.message_encoding!r}: "
+                    "herdctl reads json channels only"
+                )
+            try:
+                data = json.loads(message.data)
+            except ValueError as exc:
+                raise McapLogError(
+                    f"{self.path}: message on {channel.topic} at {message.log_time} ns "
+                    f"is not valid JSON ({exc})"
+                ) from exc
+            yield LoggedMessage(channel.topic, message.log_time, data, schema.name if schema else "")
+
+    def read(self, topics: str | Iterable[str] | None = None) -> list[LoggedMessage]:
+        """:meth:`iter_messages` as a list; :attr:`complete` is set afterwards."""
+        return list(self.iter_messages(topics))
+
+    def topic_counts(self) -> dict[str, int]:
+        """Messages per topic in the file (all that can be read); sets :attr:`complete`."""
+        counts: dict[str, int] = {}
+        for _, channel, _ in self._iter_raw(None):
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        return counts
+
+    def metadata(self) -> dict[str, dict[str, str]]:
+        """The file's metadata records by name (``herdctl``: the writer's ``metadata``), as far as readable.
+
+        The writer puts them right after the header, so a cut file keeps them.
+        """
+        found: dict[str, dict[str, str]] = {}
+        with open(self.path, "rb") as fh:
+            try:
+                for record in NonSeekingReader(fh).iter_metadata():
+                    found[record.name] = dict(record.metadata)
+            except _READ_ERRORS:
+                pass
+        return found
+
+    def _iter_raw(self, topics: list[str] | None) -> Iterator[tuple[Schema | None, Channel, Message]]:
+        self.complete = None
+        self.problem = None
+        with open(self.path, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size < 2 * len(MCAP_MAGIC):
+                self._stop(
+                    f"{self.path} is incomplete: {size} bytes, no MCAP records (the writer died at once)"
+                )
+                return
+            fh.seek(-len(MCAP_MAGIC), os.SEEK_END)
+            whole = fh.read(len(MCAP_MAGIC)) == MCAP_MAGIC
+            fh.seek(0)
+            count = 0
+            try:
+                if whole and self._has_index(fh):
+                    fh.seek(0)
+                    source = SeekingReader(fh, validate_crcs=self.validate_crcs)
+                else:
+                    fh.seek(0)
+                    source = NonSeekingReader(fh, validate_crcs=self.validate_crcs)
+                for record in source.iter_messages(topics=topics, log_time_order=False):
+                    count += 1
+                    yield record
+            except _READ_ERRORS as exc:
+                where = fh.tell()
+                cause = "it ends inside a record" if where >= size else f"a record is damaged ({exc!r})"
+                self._stop(
+                    f"{self.path} is incomplete: {cause} near byte {where} of {size}; "
+                    f"{count} messages before that were read (was the writing process killed?)"
+                )
+                return
+        self.complete = True
+
+    def _has_index(self, fh: IO[bytes]) -> bool:
+        try:
+            summary = SeekingReader(fh).get_summary()
+        except _READ_ERRORS:
+            return False
+        return summary is not None and len(summary.chunk_indexes) > 0
+
+    def _stop(self, problem: str) -> None:
+        self.complete = False
+        self.problem = problem
+
+
+def read_topic(path: str | Path, topic: str) -> tuple[list[LoggedMessage], bool]:
+    """The messages of one topic and whether the file was complete."""
+    reader = McapLogReader(path)
+    messages = reader.read(topic)
+    return messages, bool(reader.complete)
