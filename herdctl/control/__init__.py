@@ -1,0 +1,31 @@
+"""Controllers that drive the drones of a batched world: the rule-based CBF herder and a random floor.
+
+Every controller keeps to :class:`Controller`: ``reset(world, worlds)`` and ``act(world) -> (W, D, 2)``
+planar velocity commands in m/s.
+"""
+
+from herdctl.control.base import Controller
+from herdctl.control.cbf import CBFController, CBFStats, attraction_repulsion
+from herdctl.control.config import (
+    CBFConfig,
+    ConvergenceConfig,
+    DriveConfig,
+    NominalConfig,
+    QPConfig,
+    SafetyConfig,
+)
+from herdctl.control.random_herder import RandomController
+
+__all__ = [
+    "CBFConfig",
+    "CBFController",
+    "CBFStats",
+    "Controller",
+    "ConvergenceConfig",
+    "DriveConfig",
+    "NominalConfig",
+    "QPConfig",
+    "RandomController",
+    "SafetyConfig",
+    "attraction_repulsion",
+]
