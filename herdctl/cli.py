@@ -56,6 +56,23 @@ def config_command(overrides: OverridesArg = None) -> None:
     typer.echo(OmegaConf.to_yaml(cfg), nl=False)
 
 
+env_app = typer.Typer(help="The herding environment: observation layout and spaces.", no_args_is_help=True)
+app.add_typer(env_app, name="env")
+
+
+@env_app.command("describe")
+def env_describe_command(overrides: OverridesArg = None) -> None:
+    """Print the observation (paper eq. 8) and global-state layouts of the composed config as tables."""
+    from rich.console import Console
+
+    from herdctl.configuration import compose
+    from herdctl.env import describe, env_config
+
+    console = Console()
+    for renderable in describe(env_config(compose(overrides or []))):
+        console.print(renderable)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point; returns the exit code."""
     args = list(sys.argv[1:] if argv is None else argv)

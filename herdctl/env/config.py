@@ -1,0 +1,320 @@
+"""Typed configuration of the herding environment: observation, rewards, terminations.
+
+Three Hydra groups hold the values (``conf/obs/``, ``conf/reward/``, ``conf/termination/``); these frozen
+dataclasses hold the schema, loaded with :func:`herdctl.config.from_mapping` (unknown keys and wrong types
+are rejected by name) and checked by ``validate`` (ranges). The parts a curriculum level changes, reward
+weights and parameters, termination thresholds, the episode length and the drone count range, form a
+:class:`TaskConfig` that :meth:`herdctl.env.HerdingEnvCore.set_task` swaps at runtime; the observation
+layout is fixed for the life of an environment, since a policy's input size depends on it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from omegaconf import DictConfig
+
+from herdctl.config import MAX_DRONES, DronesConfig, WorldConfig, from_mapping
+from herdctl.errors import ConfigError
+
+
+def _require(ok: bool, key: str, value: Any, allowed: str) -> None:
+    if not ok:
+        raise ConfigError(f"{key}={value!r} is out of range: allowed {allowed}")
+
+
+# -- observation ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ObservationConfig:
+    """The actor's observation, paper eq. (8) and section 3.6 (layout in :mod:`herdctl.env.layout`)."""
+
+    neighbour_drones: int = 4  # max_neighbour_drones of eq. (8)
+    neighbour_flags: bool = True  # a 0/1 flag per neighbour slot (0 where fewer drones exist)
+    active_flag: bool = True  # a last value 1 for a flying drone, 0 in a padded slot (all-zero observation)
+    nearby_cattle: int | None = None  # max_nearby_cattle of eq. (8); None: the whole herd
+    action_buffer_seconds: float = 0.15  # s of past actions; x control_hz = action_buffer_size
+    angle_scale: float = math.pi  # rad, roll / pitch / yaw divided by this
+    rate_scale: float = 10.0  # rad/s, angular rates divided by this (then clipped)
+    drone_range: float = 8.0  # m, neighbour vectors divided by this (then clipped to the unit disc)
+    cattle_range: float = 20.0  # m, cow vectors divided by this (then clipped to the unit disc)
+    state_range: float = 20.0  # m, global-state positions divided by this (then clipped)
+
+    def validate(self, world: WorldConfig, prefix: str = "obs") -> None:
+        _require(
+            0 <= self.neighbour_drones <= MAX_DRONES,
+            f"{prefix}.neighbour_drones",
+            self.neighbour_drones,
+            f"an integer in [0, {MAX_DRONES}] (slots beyond the other drones that fly are padded)",
+        )
+        cows = world.env.cattle.count
+        if self.nearby_cattle is not None:
+            _require(
+                1 <= self.nearby_cattle <= cows,
+                f"{prefix}.nearby_cattle",
+                self.nearby_cattle,
+                f"null (the whole herd) or an integer in [1, env.cattle.count = {cows}]",
+            )
+        _require(
+            self.action_buffer_seconds >= 0,
+            f"{prefix}.action_buffer_seconds",
+            self.action_buffer_seconds,
+            ">= 0 s",
+        )
+        for name in ("angle_scale", "rate_scale", "drone_range", "cattle_range", "state_range"):
+            value = getattr(self, name)
+            _require(value > 0, f"{prefix}.{name}", value, "> 0")
+
+    def cattle_slots(self, world: WorldConfig) -> int:
+        """Cows in the observation: ``nearby_cattle``, or the whole herd when it is None."""
+        return world.env.cattle.count if self.nearby_cattle is None else self.nearby_cattle
+
+    def action_buffer_steps(self, world: WorldConfig) -> int:
+        """action_buffer_size of eq. (8): ``round(action_buffer_seconds * control_hz)`` past actions."""
+        return int(round(self.action_buffer_seconds * world.env.control_hz))
+
+
+# -- rewards -------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class DroneCattleSpacingConfig:
+    """Paper eq. (2)-(3) with the section 4.1 values; ``nearest_cows`` says which cows a drone scores."""
+
+    a: float = 1.5  # A, positive amplification
+    b: float = 2.1  # B, negative amplification
+    c: float = 3.3  # m, width of the positive Gaussian
+    k: float = 0.3  # m, width of the negative Gaussian
+    d: float = -1.0  # m, positive peak offset
+    r0: float = 1.3  # m, piecewise threshold
+    lam: float = 0.8  # 1/m, exponential decay lambda
+    nearest_cows: int = 1  # a drone's term is the mean of f over its this many nearest cows
+
+    def validate(self, world: WorldConfig, prefix: str) -> None:
+        for name in ("c", "k", "r0"):
+            value = getattr(self, name)
+            _require(value > 0, f"{prefix}.{name}", value, "> 0 m")
+        _require(self.lam >= 0, f"{prefix}.lam", self.lam, ">= 0 1/m")
+        cows = world.env.cattle.count
+        _require(
+            1 <= self.nearest_cows <= cows,
+            f"{prefix}.nearest_cows",
+            self.nearest_cows,
+            f"an integer in [1, env.cattle.count = {cows}]",
+        )
+
+
+@dataclass(frozen=True)
+class DroneDroneSpacingConfig:
+    """Paper eq. (4)-(7) with the section 4.1 values; P_coll and r_max are herdctl's choice (see
+    :func:`herdctl.env.rewards.drone_drone_spacing`)."""
+
+    d_star: float = 0.8  # m, desired inter-drone distance
+    sigma: float = 0.25  # m, width of the Gaussian G
+    r_coll: float = 0.3  # m, collision-penalty threshold
+    p_coll: float = 1.0  # P_coll, collision penalty at r = 0 (herdctl)
+    r_l: float = 1.5  # m, start of the long-range penalty L
+    r_max: float = 8.0  # m, L reaches -1 here (herdctl: the isolation distance)
+    neighbours: int = 4  # a drone's term is the mean of R over its this many nearest drones
+
+    def validate(self, world: WorldConfig, prefix: str) -> None:
+        _require(self.d_star > 0, f"{prefix}.d_star", self.d_star, "> 0 m")
+        _require(self.sigma > 0, f"{prefix}.sigma", self.sigma, "> 0 m")
+        _require(self.r_coll > 0, f"{prefix}.r_coll", self.r_coll, "> 0 m")
+        _require(self.p_coll >= 0, f"{prefix}.p_coll", self.p_coll, ">= 0")
+        _require(self.r_l >= 0, f"{prefix}.r_l", self.r_l, ">= 0 m")
+        _require(self.r_max > self.r_l, f"{prefix}.r_max", self.r_max, f"> r_l ({self.r_l} m)")
+        _require(
+            1 <= self.neighbours <= MAX_DRONES,
+            f"{prefix}.neighbours",
+            self.neighbours,
+            f"an integer in [1, {MAX_DRONES}] (with fewer other drones flying, the mean is over those)",
+        )
+
+
+@dataclass(frozen=True)
+class CentringConfig:
+    """herdctl's optional centring term ``exp(-distance / scale)`` (FACTS section 7); weight 0 in paper."""
+
+    scale: float = 2.0  # m
+
+    def validate(self, prefix: str) -> None:
+        _require(self.scale > 0, f"{prefix}.scale", self.scale, "> 0 m")
+
+
+@dataclass(frozen=True)
+class TerminalBonusConfig:
+    """The bonus of an episode that ends without failure (paper section 4.1): a centroid part and a herding
+    part. Only the 1.5 x distance penalty is the paper's number; the rest are herdctl's choice."""
+
+    reach_distance: float = 1.0  # m, the drones "reached the cattle centroid" within this distance
+    reached_bonus: float = 5.0  # bonus when they did
+    distance_penalty: float = 1.5  # 1/m, else minus this times the centroid distance (paper: 1.5)
+    herded_all_bonus: float = 10.0  # every cow enclosed; a fraction f in (0, 1) earns f times this
+    herded_none_penalty: float = -5.0  # no cow enclosed
+
+    def validate(self, prefix: str) -> None:
+        _require(self.reach_distance >= 0, f"{prefix}.reach_distance", self.reach_distance, ">= 0 m")
+        _require(self.distance_penalty >= 0, f"{prefix}.distance_penalty", self.distance_penalty, ">= 0")
+
+
+@dataclass(frozen=True)
+class RewardWeightsConfig:
+    """Weights of the normalised terms (paper section 4.1: centroid 1.0, drone-drone 0.8, drone-cattle
+    0.6)."""
+
+    centroid: float = 1.0
+    drone_drone: float = 0.8
+    drone_cattle: float = 0.6
+    centring: float = 0.0  # herdctl, off in the paper
+    terminal: float = 1.0  # herdctl, the paper gives the bonus no weight
+    failure: float = 0.0  # herdctl, the paper names no failure penalty
+
+    def as_dict(self) -> dict[str, float]:
+        return {
+            "centroid": self.centroid,
+            "drone_drone": self.drone_drone,
+            "drone_cattle": self.drone_cattle,
+            "centring": self.centring,
+            "terminal": self.terminal,
+            "failure": self.failure,
+        }
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Every reward parameter (``conf/reward/``); formulas in :mod:`herdctl.env.rewards`."""
+
+    weights: RewardWeightsConfig = field(default_factory=RewardWeightsConfig)
+    drone_cattle: DroneCattleSpacingConfig = field(default_factory=DroneCattleSpacingConfig)
+    drone_drone: DroneDroneSpacingConfig = field(default_factory=DroneDroneSpacingConfig)
+    centring: CentringConfig = field(default_factory=CentringConfig)
+    terminal: TerminalBonusConfig = field(default_factory=TerminalBonusConfig)
+
+    def validate(self, world: WorldConfig, prefix: str = "reward") -> None:
+        self.drone_cattle.validate(world, f"{prefix}.drone_cattle")
+        self.drone_drone.validate(world, f"{prefix}.drone_drone")
+        self.centring.validate(f"{prefix}.centring")
+        self.terminal.validate(f"{prefix}.terminal")
+
+
+# -- terminations --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TerminationConfig:
+    """When an episode ends (FACTS section 2): failures and success terminate, the time limit truncates.
+
+    Success is off unless a success key is set; ``success_effectiveness`` then costs one winding-number
+    test of every world per step.
+    """
+
+    collision_distance: float = 0.2  # m, two drones closer than this
+    isolation_distance: float = 8.0  # m, a drone farther than this from every other
+    centroid_distance: float = 15.0  # m, drone centroid farther than this from the herd centroid
+    altitude_error: float = 0.6  # fraction of the target altitude
+    episode_seconds: float = 80.0  # s, the time limit (a truncation)
+    success_effectiveness: float | None = None  # %, success once at least this many cows are enclosed
+    success_centroid_distance: float | None = None  # m, ... and the centroids are within this
+
+    def validate(self, world: WorldConfig, prefix: str = "termination") -> None:
+        _require(
+            self.collision_distance >= 0, f"{prefix}.collision_distance", self.collision_distance, ">= 0 m"
+        )
+        _require(
+            self.isolation_distance > 0, f"{prefix}.isolation_distance", self.isolation_distance, "> 0 m"
+        )
+        _require(self.centroid_distance > 0, f"{prefix}.centroid_distance", self.centroid_distance, "> 0 m")
+        _require(self.altitude_error > 0, f"{prefix}.altitude_error", self.altitude_error, "> 0")
+        hz = world.env.control_hz
+        _require(
+            self.episode_seconds * hz >= 1,
+            f"{prefix}.episode_seconds",
+            self.episode_seconds,
+            f">= one control period (1 / env.control_hz = {1.0 / hz:g} s)",
+        )
+        if self.success_effectiveness is not None:
+            _require(
+                0 <= self.success_effectiveness <= 100,
+                f"{prefix}.success_effectiveness",
+                self.success_effectiveness,
+                "null (off) or a percentage in [0, 100]",
+            )
+        if self.success_centroid_distance is not None:
+            _require(
+                self.success_centroid_distance > 0,
+                f"{prefix}.success_centroid_distance",
+                self.success_centroid_distance,
+                "null (off) or > 0 m",
+            )
+
+    def episode_steps(self, world: WorldConfig) -> int:
+        """The time limit in control steps: ``round(episode_seconds * control_hz)``."""
+        return max(1, int(round(self.episode_seconds * world.env.control_hz)))
+
+
+# -- aggregates ----------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TaskConfig:
+    """What a curriculum level may change at runtime: rewards, terminations (with the episode length) and
+    the drone count range (within the environment's drone slots)."""
+
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    termination: TerminationConfig = field(default_factory=TerminationConfig)
+    drones: DronesConfig = field(default_factory=DronesConfig)
+
+    def validate(self, world: WorldConfig) -> None:
+        self.drones.validate("drones")
+        slots = world.drones.max
+        _require(
+            self.drones.max <= slots,
+            "drones.max",
+            self.drones.max,
+            f"<= the environment's drone slots ({slots})",
+        )
+        self.reward.validate(world)
+        self.termination.validate(world)
+
+
+@dataclass(frozen=True)
+class HerdingEnvConfig:
+    """Everything a herding environment needs: the world, the observation and the task."""
+
+    world: WorldConfig = field(default_factory=WorldConfig)
+    obs: ObservationConfig = field(default_factory=ObservationConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+
+    def validate(self) -> None:
+        self.world.validate()
+        self.obs.validate(self.world)
+        self.task.validate(self.world)
+
+
+def task_config(cfg: DictConfig | dict[str, Any]) -> TaskConfig:
+    """The :class:`TaskConfig` of a composed config (groups reward, termination, drones), unvalidated.
+
+    For a curriculum level: compose the run's config with the level's overrides and pass the result to
+    :meth:`herdctl.env.HerdingEnvCore.set_task`, which validates it against the environment (its drone
+    slots stay those the environment was built with).
+    """
+    from herdctl.configuration import to_container
+
+    data = to_container(cfg)
+    return TaskConfig(
+        reward=from_mapping(RewardConfig, data.get("reward") or {}, "reward"),
+        termination=from_mapping(TerminationConfig, data.get("termination") or {}, "termination"),
+        drones=from_mapping(DronesConfig, data.get("drones") or {}, "drones"),
+    )
+
+
+def env_config(cfg: DictConfig | dict[str, Any]) -> HerdingEnvConfig:
+    """The validated :class:`HerdingEnvConfig` of a composed config (groups env, drones, obs, reward,
+    termination). The task's drone count range starts as the ``drones`` group."""
+    from herdctl.configuration import to_container, world_config
+
+    world = world_config(cfg)
+    data = to_container(cfg)
+    config = HerdingEnvConfig(
+        world=world,
+        obs=from_mapping(ObservationConfig, data.get("obs") or {}, "obs"),
+        task=task_config(data),
+    )
+    config.validate()
+    return config

@@ -1,0 +1,360 @@
+"""Rewards: the paper's formulas as pure functions, and how a drone's reward is formed from them.
+
+To change a term, edit its function here and its keys in ``conf/reward/`` (schema
+:class:`herdctl.env.config.RewardConfig`). Nothing here keeps state: every function is a function of its
+arguments, so a step's reward can be recomputed from the step's geometry.
+
+How a drone's reward is formed each step (all terms are per drone, ``(W, D)``, and 0 in padded slots):
+
+- ``centroid`` (paper section 3.3): the team's progress in bringing the drones' centroid to the herd's,
+  ``(previous distance - distance) / ((drone top speed + cow top speed) * dt)``. The denominator is the
+  fastest the distance can change in one step, so the term lies in [-1, 1]. Every drone gets its team's
+  value.
+- ``drone_drone`` (eq. 4-7): the mean of :func:`drone_drone_spacing` over the drone's
+  ``reward.drone_drone.neighbours`` nearest other active drones (fewer when fewer exist).
+- ``drone_cattle`` (eq. 2-3): the mean of :func:`drone_cattle_spacing` over the drone's
+  ``reward.drone_cattle.nearest_cows`` nearest cows (default 1: its standoff from the nearest cow).
+- ``centring`` (herdctl, FACTS section 7, weight 0 in the paper preset): ``exp(-distance / scale)`` of the
+  centroid distance, the same for every drone.
+- ``terminal_centroid`` and ``terminal_herding`` (section 4.1): the terminal bonus, only on the last step of
+  an episode that ends without failure (time limit or success), the same for every drone.
+- ``failure``: -1 on the last step of an episode ended by a failure (collision, isolation, centroid
+  distance, altitude), the same for every drone; weight 0 in the paper preset, which names no such penalty.
+
+Normalisation (section 3.3, "normalised to [-1, 1]"): the two spacing terms are divided by their peak
+value over ``r >= 0`` (so that the ideal spacing scores exactly +1) and clipped to [-1, 1]; the centroid
+term is normalised by construction; the terminal bonus and failure are not normalised. Then
+``total = sum_k weight_k * term_k`` with the weights of ``reward.weights`` (paper: centroid 1.0,
+drone-drone 0.8, drone-cattle 0.6), the weight ``terminal`` applying to both terminal parts.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from herdctl.env.config import (
+    DroneCattleSpacingConfig,
+    DroneDroneSpacingConfig,
+    RewardConfig,
+    TerminalBonusConfig,
+)
+
+ArrayLike = np.ndarray | float
+
+# Names of the terms, in the order they are reported.
+TERM_NAMES: tuple[str, ...] = (
+    "centroid",
+    "drone_drone",
+    "drone_cattle",
+    "centring",
+    "terminal_centroid",
+    "terminal_herding",
+    "failure",
+)
+# The weight (a key of reward.weights) that multiplies each term.
+TERM_WEIGHT: dict[str, str] = {
+    "centroid": "centroid",
+    "drone_drone": "drone_drone",
+    "drone_cattle": "drone_cattle",
+    "centring": "centring",
+    "terminal_centroid": "terminal",
+    "terminal_herding": "terminal",
+    "failure": "failure",
+}
+
+
+def _out(value: np.ndarray) -> np.ndarray:
+    """A NumPy scalar for 0-d results, the array otherwise."""
+    return value[()] if value.ndim == 0 else value
+
+
+# -- paper eq. (2)-(3): drone-cattle spacing -----------------------------------------------------------------
+def drone_cattle_continuity(
+    *,
+    a: float = 1.5,
+    b: float = 2.1,
+    c: float = 3.3,
+    k: float = 0.3,
+    d: float = -1.0,
+    r0: float = 1.3,
+    lam: float = 0.8,
+) -> float:
+    """Paper eq. (3): the C that makes eq. (2) continuous at ``r0``.
+
+    ``C = (A exp(-(r0 - d)^2 / (2 c^2)) - B exp(-r0^2 / (2 k^2))) / exp(-lambda r0)``.
+    """
+    near = a * np.exp(-((r0 - d) ** 2) / (2.0 * c * c)) - b * np.exp(-(r0 * r0) / (2.0 * k * k))
+    return float(near / np.exp(-lam * r0))
+
+
+def drone_cattle_spacing(
+    r: ArrayLike,
+    *,
+    a: float = 1.5,
+    b: float = 2.1,
+    c: float = 3.3,
+    k: float = 0.3,
+    d: float = -1.0,
+    r0: float = 1.3,
+    lam: float = 0.8,
+) -> np.ndarray:
+    """Paper eq. (2), the repulsion-attraction reward of a drone at distance ``r`` (m) from a cow.
+
+    ``f(r) = A exp(-(r - d)^2 / (2 c^2)) - B exp(-r^2 / (2 k^2))`` for ``r <= r0``, ``C exp(-lambda r)``
+    beyond, with ``C`` from eq. (3) (:func:`drone_cattle_continuity`). Defaults are the paper's section 4.1
+    values, which peak at about +1.25 near 0.9 m and give about -0.67 at 0.
+
+    Args:
+        r: distances, any shape, m.
+
+    Returns:
+        ``f(r)``, the shape of ``r`` (unnormalised).
+    """
+    r = np.asarray(r, dtype=float)
+    big_c = drone_cattle_continuity(a=a, b=b, c=c, k=k, d=d, r0=r0, lam=lam)
+    near = a * np.exp(-((r - d) ** 2) / (2.0 * c * c)) - b * np.exp(-(r * r) / (2.0 * k * k))
+    far = big_c * np.exp(-lam * r)
+    return _out(np.where(r <= r0, near, far))
+
+
+# -- paper eq. (4)-(7): drone-drone spacing ------------------------------------------------------------------
+def drone_drone_attraction(r: ArrayLike, *, d_star: float = 0.8, sigma: float = 0.25) -> np.ndarray:
+    """Paper eq. (5): ``G(r) = exp(-((r - d*) / sigma)^2 / 2)``, 1 at the desired distance ``d*``."""
+    r = np.asarray(r, dtype=float)
+    z = (r - d_star) / sigma
+    return _out(np.exp(-0.5 * z * z))
+
+
+def drone_drone_collision(r: ArrayLike, *, r_coll: float = 0.3, p_coll: float = 1.0) -> np.ndarray:
+    """Paper eq. (6): ``C(r) = -P_coll (1 - r / r_coll)`` below ``r_coll``, 0 beyond.
+
+    Written as ``-P_coll max(0, 1 - r / r_coll)``, the same function (both pieces are 0 at ``r_coll``).
+    """
+    r = np.asarray(r, dtype=float)
+    return _out(-p_coll * np.maximum(1.0 - r / r_coll, 0.0))
+
+
+def drone_drone_long_range(r: ArrayLike, *, r_l: float = 1.5, r_max: float = 8.0) -> np.ndarray:
+    """Paper eq. (7): ``L(r) = -(r - r_L) / (r_max - r_L)`` beyond ``r_L``, 0 below; -1 at ``r_max``.
+
+    Written as ``-max(0, r - r_L) / (r_max - r_L)``, the same function.
+    """
+    r = np.asarray(r, dtype=float)
+    return _out(np.maximum(r - r_l, 0.0) * (-1.0 / (r_max - r_l)))
+
+
+def drone_drone_spacing(
+    r: ArrayLike,
+    *,
+    d_star: float = 0.8,
+    sigma: float = 0.25,
+    r_coll: float = 0.3,
+    p_coll: float = 1.0,
+    r_l: float = 1.5,
+    r_max: float = 8.0,
+) -> np.ndarray:
+    """Paper eq. (4): ``R(r) = G(r) + C(r) + L(r)`` (eq. 5-7) for two drones ``r`` metres apart.
+
+    The paper gives ``d* = 0.8``, ``sigma = 0.25``, ``r_coll = 0.3``, ``r_L = 1.5`` (section 4.1) but not
+    ``P_coll`` or ``r_max``. herdctl takes ``P_coll = 1``, so that two drones on top of each other score
+    ``G(0) - 1 = -0.994``, the bottom of the normalised range, and ``r_max = 8 m``, the isolation distance
+    at which an episode ends, so that ``L`` reaches -1 exactly where a drone is lost. ``R`` then peaks at
+    ``1`` at ``r = d*`` and stays within [-1, 1] for ``r <= r_max``.
+
+    Args:
+        r: distances, any shape, m.
+
+    Returns:
+        ``R(r)``, the shape of ``r`` (unnormalised).
+    """
+    r = np.asarray(r, dtype=float)
+    total = (
+        drone_drone_attraction(r, d_star=d_star, sigma=sigma)
+        + drone_drone_collision(r, r_coll=r_coll, p_coll=p_coll)
+        + drone_drone_long_range(r, r_l=r_l, r_max=r_max)
+    )
+    return _out(np.asarray(total))
+
+
+# -- normalisation -------------------------------------------------------------------------------------------
+def peak_value(fn, r_max: float = 20.0, resolution: float = 1e-4) -> float:
+    """The largest value of ``fn(r)`` over ``0 <= r <= r_max`` on a grid of the given resolution (m)."""
+    grid = np.linspace(0.0, r_max, int(round(r_max / resolution)) + 1)
+    return float(np.max(fn(grid)))
+
+
+def drone_cattle_peak(p: DroneCattleSpacingConfig) -> float:
+    """Peak of eq. (2) over r >= 0 for the parameters ``p`` (the normaliser of the drone-cattle term)."""
+    return peak_value(
+        lambda r: drone_cattle_spacing(r, a=p.a, b=p.b, c=p.c, k=p.k, d=p.d, r0=p.r0, lam=p.lam)
+    )
+
+
+def drone_drone_peak(p: DroneDroneSpacingConfig) -> float:
+    """Peak of eq. (4) over r >= 0 for the parameters ``p`` (the normaliser of the drone-drone term)."""
+    return peak_value(
+        lambda r: drone_drone_spacing(
+            r, d_star=p.d_star, sigma=p.sigma, r_coll=p.r_coll, p_coll=p.p_coll, r_l=p.r_l, r_max=p.r_max
+        ),
+        r_max=max(20.0, 2.0 * p.d_star),
+    )
+
+
+def normalise(value: np.ndarray, peak: float) -> np.ndarray:
+    """``clip(value / peak, -1, 1)``: the peak maps to +1 (section 3.3's normalisation to [-1, 1])."""
+    return np.clip(value / peak, -1.0, 1.0)
+
+
+# -- per-drone terms, batched --------------------------------------------------------------------------------
+def drone_drone_term(
+    distance: np.ndarray, valid: np.ndarray, p: DroneDroneSpacingConfig, peak: float
+) -> np.ndarray:
+    """Normalised drone-drone term ``(W, D)``: mean of eq. (4) over each drone's valid nearest neighbours.
+
+    Args:
+        distance: ``(W, D, K)`` distances to the ``K`` nearest other drones, nearest first, m.
+        valid: ``(W, D, K)`` bool, False where fewer than ``K`` other drones fly (those entries are ignored).
+        p: the eq. (4)-(7) parameters.
+        peak: :func:`drone_drone_peak` of ``p``.
+    """
+    r = np.where(valid, distance, 0.0)
+    value = drone_drone_spacing(
+        r, d_star=p.d_star, sigma=p.sigma, r_coll=p.r_coll, p_coll=p.p_coll, r_l=p.r_l, r_max=p.r_max
+    )
+    value = normalise(value, peak) * valid
+    return value.sum(-1) / np.maximum(valid.sum(-1), 1)
+
+
+def drone_cattle_term(distance: np.ndarray, p: DroneCattleSpacingConfig, peak: float) -> np.ndarray:
+    """Normalised drone-cattle term ``(W, D)``: mean of eq. (2) over each drone's nearest cows.
+
+    Args:
+        distance: ``(W, D, m)`` distances to the ``m = nearest_cows`` nearest cows, m.
+        p: the eq. (2)-(3) parameters.
+        peak: :func:`drone_cattle_peak` of ``p``.
+    """
+    value = drone_cattle_spacing(distance, a=p.a, b=p.b, c=p.c, k=p.k, d=p.d, r0=p.r0, lam=p.lam)
+    return normalise(value, peak).mean(-1)
+
+
+def centroid_progress(distance: ArrayLike, previous: ArrayLike, max_change: float) -> np.ndarray:
+    """Section 3.3's centroid reward ``(W,)``: progress of the drones' centroid towards the herd's.
+
+    ``clip((previous - distance) / max_change, -1, 1)``, with ``max_change`` the largest change of the
+    distance in one step, ``(drone top speed + cow top speed) * dt`` (m).
+    """
+    d = np.asarray(distance, dtype=float)
+    return _out(np.clip((np.asarray(previous, dtype=float) - d) / max_change, -1.0, 1.0))
+
+
+def centring(distance: ArrayLike, scale: float) -> np.ndarray:
+    """herdctl's centring term ``exp(-distance / scale)`` in (0, 1] (FACTS section 7)."""
+    return _out(np.exp(-np.asarray(distance, dtype=float) / scale))
+
+
+def terminal_bonus(
+    centroid_distance: ArrayLike, enclosed_fraction: ArrayLike, p: TerminalBonusConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Section 4.1's terminal bonus of an episode that ended without failure, ``(centroid, herding)``.
+
+    Centroid part: ``reached_bonus`` if the centroid distance is at most ``reach_distance``, else
+    ``-distance_penalty * distance`` (paper: 1.5 x the distance). Herding part: ``herded_all_bonus`` when
+    every cow is enclosed, ``herded_none_penalty`` when none is, ``fraction * herded_all_bonus`` between.
+
+    Args:
+        centroid_distance: ``(k,)`` drone-centroid to herd-centroid distance, m.
+        enclosed_fraction: ``(k,)`` fraction of cows inside the drones' polygon, in [0, 1].
+    """
+    d = np.asarray(centroid_distance, dtype=float)
+    f = np.asarray(enclosed_fraction, dtype=float)
+    centroid_part = np.where(d <= p.reach_distance, p.reached_bonus, -p.distance_penalty * d)
+    herding_part = np.where(
+        f >= 1.0, p.herded_all_bonus, np.where(f <= 0.0, p.herded_none_penalty, f * p.herded_all_bonus)
+    )
+    return _out(centroid_part), _out(herding_part)
+
+
+class RewardTerms(NamedTuple):
+    """Every reward term of one step, unweighted, ``(W, D)`` each (0 in padded slots), and the total."""
+
+    terms: dict[str, np.ndarray]
+    total: np.ndarray
+
+
+class RewardModel:
+    """A :class:`RewardConfig` with its normalisers computed once; :meth:`compute` is pure.
+
+    Args:
+        config: the reward parameters and weights.
+        max_centroid_change: ``(drone top speed + cow top speed) * dt``, m (normaliser of ``centroid``).
+    """
+
+    def __init__(self, config: RewardConfig, max_centroid_change: float) -> None:
+        self.config = config
+        self.max_centroid_change = max_centroid_change
+        self.drone_drone_peak = drone_drone_peak(config.drone_drone)
+        self.drone_cattle_peak = drone_cattle_peak(config.drone_cattle)
+        weights = config.weights.as_dict()
+        self.weights = {name: weights[TERM_WEIGHT[name]] for name in TERM_NAMES}
+
+    def compute(
+        self,
+        *,
+        mask: np.ndarray,
+        neighbour_distance: np.ndarray,
+        neighbour_valid: np.ndarray,
+        cow_distance: np.ndarray,
+        centroid_distance: np.ndarray,
+        previous_centroid_distance: np.ndarray,
+        bonus_centroid: np.ndarray,
+        bonus_herding: np.ndarray,
+        failed: np.ndarray,
+    ) -> RewardTerms:
+        """All terms and the weighted total of one step.
+
+        Args:
+            mask: ``(W, D)`` bool, the drones that fly.
+            neighbour_distance: ``(W, D, K)`` distances to the nearest other drones (at least
+                ``drone_drone.neighbours`` of them), nearest first, m.
+            neighbour_valid: ``(W, D, K)`` bool, which of those exist.
+            cow_distance: ``(W, D, m)`` distances to the nearest cows (at least ``nearest_cows``), m.
+            centroid_distance: ``(W,)`` this step's drone-centroid to herd-centroid distance, m.
+            previous_centroid_distance: ``(W,)`` the same a step earlier, m.
+            bonus_centroid: ``(W,)`` terminal bonus centroid part (0 where no bonus is due).
+            bonus_herding: ``(W,)`` terminal bonus herding part (0 where no bonus is due).
+            failed: ``(W,)`` bool, the episode ended in a failure this step.
+        """
+        cfg = self.config
+        kd = cfg.drone_drone.neighbours
+        kc = cfg.drone_cattle.nearest_cows
+        world = {
+            "centroid": centroid_progress(
+                centroid_distance, previous_centroid_distance, self.max_centroid_change
+            ),
+            "centring": centring(centroid_distance, cfg.centring.scale),
+            "terminal_centroid": bonus_centroid,
+            "terminal_herding": bonus_herding,
+            "failure": -np.asarray(failed, dtype=float),
+        }
+        maskf = mask.astype(float)
+        terms = {
+            "centroid": world["centroid"][:, None] * maskf,
+            "drone_drone": drone_drone_term(
+                neighbour_distance[..., :kd],
+                neighbour_valid[..., :kd],
+                cfg.drone_drone,
+                self.drone_drone_peak,
+            )
+            * maskf,
+            "drone_cattle": drone_cattle_term(
+                cow_distance[..., :kc], cfg.drone_cattle, self.drone_cattle_peak
+            )
+            * maskf,
+        }
+        for name in ("centring", "terminal_centroid", "terminal_herding", "failure"):
+            terms[name] = np.asarray(world[name], dtype=float).reshape(-1)[:, None] * maskf
+        terms = {name: terms[name] for name in TERM_NAMES}
+        total = sum(self.weights[name] * terms[name] for name in TERM_NAMES)
+        return RewardTerms(terms=terms, total=np.asarray(total))

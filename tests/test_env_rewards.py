@@ -1,0 +1,199 @@
+"""Reward functions against the paper's formulas (eq. 2-7), normalisation, weights and the terminal bonus."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import herdctl.env.rewards as env_rewards
+import herdctl.rewards as rewards
+from herdctl.config import DronesConfig, WorldConfig
+from herdctl.env import HerdingEnvConfig, HerdingEnvCore, RewardConfig, TaskConfig
+from herdctl.env.config import RewardWeightsConfig, TerminalBonusConfig
+
+
+def test_public_module_is_the_env_module():
+    assert rewards.drone_cattle_spacing is env_rewards.drone_cattle_spacing
+    assert rewards.drone_drone_spacing is env_rewards.drone_drone_spacing
+
+
+# -- eq. (2)-(3) ---------------------------------------------------------------------------------------------
+A, B, C_, K, D_, R0, LAM = 1.5, 2.1, 3.3, 0.3, -1.0, 1.3, 0.8  # paper section 4.1
+
+
+def _paper_near(r: float) -> float:
+    return A * math.exp(-((r - D_) ** 2) / (2 * C_**2)) - B * math.exp(-(r**2) / (2 * K**2))
+
+
+def test_drone_cattle_equals_eq2_at_sample_points():
+    big_c = _paper_near(R0) / math.exp(-LAM * R0)  # eq. (3)
+    for r in (0.0, 0.3, 0.75, 1.0, 1.3):
+        assert rewards.drone_cattle_spacing(r) == pytest.approx(_paper_near(r), rel=1e-12)
+    for r in (1.31, 2.0, 5.0, 12.0):
+        assert rewards.drone_cattle_spacing(r) == pytest.approx(big_c * math.exp(-LAM * r), rel=1e-12)
+    assert rewards.drone_cattle_continuity() == pytest.approx(big_c, rel=1e-12)
+
+
+def test_drone_cattle_is_continuous_at_r0():
+    eps = 1e-9
+    below = rewards.drone_cattle_spacing(R0 - eps)
+    above = rewards.drone_cattle_spacing(R0 + eps)
+    assert abs(above - below) < 1e-8
+    # Without eq. (3)'s C the two pieces would not meet: the far piece with C = 1 is far off.
+    assert abs(math.exp(-LAM * R0) - _paper_near(R0)) > 0.5
+
+
+def test_drone_cattle_shape_penalises_proximity_and_peaks_near_a_metre():
+    r = np.linspace(0.0, 10.0, 10001)
+    f = rewards.drone_cattle_spacing(r)
+    assert f[0] == pytest.approx(_paper_near(0.0)) and f[0] < -0.6
+    peak_r = r[np.argmax(f)]
+    assert 0.7 < peak_r < 1.1
+    assert 1.2 < f.max() < 1.3
+    assert (np.diff(f[r > 1.3]) < 0).all()  # monotone attraction at long range
+
+
+def test_drone_cattle_uses_its_parameters():
+    r = np.linspace(0.0, 10.0, 10001)
+    shifted = rewards.drone_cattle_spacing(r, k=0.6)
+    assert r[np.argmax(shifted)] > r[np.argmax(rewards.drone_cattle_spacing(r))]
+
+
+# -- eq. (4)-(7) ---------------------------------------------------------------------------------------------
+def _paper_r(r: float, d=0.8, s=0.25, rc=0.3, p=1.0, rl=1.5, rmax=8.0) -> float:
+    g = math.exp(-0.5 * ((r - d) / s) ** 2)
+    c = -p * (1 - r / rc) if r < rc else 0.0
+    lr = -(r - rl) / (rmax - rl) if r > rl else 0.0
+    return g + c + lr
+
+
+@pytest.mark.parametrize("r", [0.0, 0.1, 0.29, 0.3, 0.5, 0.8, 1.2, 1.5, 2.0, 4.0, 8.0])
+def test_drone_drone_equals_eq4_at_sample_points(r):
+    assert rewards.drone_drone_spacing(r) == pytest.approx(_paper_r(r), abs=1e-12)
+
+
+def test_drone_drone_components():
+    assert rewards.drone_drone_attraction(0.8) == pytest.approx(1.0)
+    assert rewards.drone_drone_attraction(1.05) == pytest.approx(math.exp(-0.5))
+    assert rewards.drone_drone_collision(0.0) == pytest.approx(-1.0)
+    assert rewards.drone_drone_collision(0.15) == pytest.approx(-0.5)
+    assert rewards.drone_drone_collision(0.3) == 0.0 and rewards.drone_drone_collision(2.0) == 0.0
+    assert rewards.drone_drone_long_range(1.5) == 0.0 and rewards.drone_drone_long_range(0.2) == 0.0
+    assert rewards.drone_drone_long_range(8.0) == pytest.approx(-1.0)
+    assert rewards.drone_drone_collision(0.0, p_coll=3.0) == pytest.approx(-3.0)
+
+
+def test_drone_drone_peaks_at_d_star():
+    r = np.linspace(0.0, 10.0, 100001)
+    assert r[np.argmax(rewards.drone_drone_spacing(r))] == pytest.approx(0.8, abs=1e-4)
+    assert rewards.drone_drone_spacing(0.8) == pytest.approx(1.0)
+    assert r[np.argmax(rewards.drone_drone_spacing(r, d_star=1.2))] == pytest.approx(1.2, abs=1e-4)
+    # Within [-1, 1] up to r_max with herdctl's P_coll = 1 and r_max = 8 m.
+    inside = rewards.drone_drone_spacing(r[r <= 8.0])
+    assert inside.min() >= -1.0 - 1e-12 and inside.max() <= 1.0 + 1e-12
+
+
+# -- normalisation, centroid, terminal bonus -----------------------------------------------------------------
+def test_normalisers_map_the_peaks_to_one():
+    model = env_rewards.RewardModel(RewardConfig(), max_centroid_change=0.1)
+    assert model.drone_drone_peak == pytest.approx(1.0, abs=1e-9)
+    grid = rewards.drone_cattle_spacing(np.linspace(0.0, 20.0, 200001))
+    assert model.drone_cattle_peak == pytest.approx(grid.max(), rel=1e-9)
+    p = RewardConfig().drone_cattle
+    at_peak = np.array([[[np.linspace(0, 20, 200001)[np.argmax(grid)]]]])
+    assert env_rewards.drone_cattle_term(at_peak, p, model.drone_cattle_peak)[0, 0] == pytest.approx(1.0)
+    # Far beyond r_max the drone-drone term is clipped at -1.
+    far = np.full((1, 1, 1), 30.0)
+    term = env_rewards.drone_drone_term(far, np.ones((1, 1, 1), bool), RewardConfig().drone_drone, 1.0)
+    assert term[0, 0] == -1.0
+
+
+def test_drone_drone_term_averages_only_existing_neighbours():
+    p = RewardConfig().drone_drone
+    distance = np.array([[[0.8, 1.05, np.inf, np.inf]]])
+    valid = np.isfinite(distance)
+    term = env_rewards.drone_drone_term(distance, valid, p, 1.0)
+    assert term[0, 0] == pytest.approx((1.0 + math.exp(-0.5)) / 2)
+
+
+def test_centroid_progress_is_normalised_by_the_fastest_change():
+    assert rewards.centroid_progress(9.9, 10.0, 0.1) == pytest.approx(1.0)
+    assert rewards.centroid_progress(10.05, 10.0, 0.1) == pytest.approx(-0.5)
+    assert rewards.centroid_progress(5.0, 10.0, 0.1) == 1.0  # clipped
+
+
+def test_terminal_bonus_parts():
+    p = TerminalBonusConfig()
+    centroid, herding = rewards.terminal_bonus(np.array([0.5, 4.0]), np.array([1.0, 0.0]), p)
+    assert centroid.tolist() == [p.reached_bonus, -1.5 * 4.0]
+    assert herding.tolist() == [p.herded_all_bonus, p.herded_none_penalty]
+    _, half = rewards.terminal_bonus(3.0, 0.5, p)
+    assert half == pytest.approx(0.5 * p.herded_all_bonus)
+
+
+def test_reward_model_is_pure():
+    model = env_rewards.RewardModel(RewardConfig(), max_centroid_change=0.05)
+    rng = np.random.default_rng(0)
+    kwargs = dict(
+        mask=np.ones((2, 3), bool),
+        neighbour_distance=rng.uniform(0.1, 3.0, (2, 3, 4)),
+        neighbour_valid=np.ones((2, 3, 4), bool),
+        cow_distance=rng.uniform(0.1, 3.0, (2, 3, 16)),
+        centroid_distance=np.array([4.0, 5.0]),
+        previous_centroid_distance=np.array([4.02, 4.99]),
+        bonus_centroid=np.zeros(2),
+        bonus_herding=np.zeros(2),
+        failed=np.zeros(2, bool),
+    )
+    first = model.compute(**kwargs)
+    second = model.compute(**kwargs)
+    for name in env_rewards.TERM_NAMES:
+        np.testing.assert_array_equal(first.terms[name], second.terms[name])
+    assert first.terms["centroid"][0, 0] == pytest.approx(0.4)
+    assert first.terms["centroid"][1, 0] == pytest.approx(-0.2)
+
+
+# -- weights in the environment ------------------------------------------------------------------------------
+def _scene_core() -> HerdingEnvCore:
+    drones = DronesConfig(min=4, max=6)
+    config = HerdingEnvConfig(world=WorldConfig(drones=drones), task=TaskConfig(drones=drones))
+    core = HerdingEnvCore(config, 1, seed=0)
+    xy = np.zeros((1, 6, 2))
+    xy[0, :4] = [(0.0, 0.0), (0.9, 0.0), (0.0, 1.1), (1.0, 1.0)]
+    mask = np.zeros((1, 6), bool)
+    mask[0, :4] = True
+    cows = np.stack(np.meshgrid(np.arange(4.0), np.arange(4.0)), -1).reshape(1, 16, 2) + 3.0
+    core.reset_scene(xy, mask, cows)
+    return core
+
+
+def test_total_is_the_weighted_sum_of_the_terms_and_follows_the_weights():
+    core = _scene_core()
+    action = np.zeros((1, 6, 2))
+    action[0, :4] = [0.5, 0.5]
+    result = core.step(action)
+    weights = RewardWeightsConfig()
+    expected = (
+        weights.centroid * result.terms["centroid"]
+        + weights.drone_drone * result.terms["drone_drone"]
+        + weights.drone_cattle * result.terms["drone_cattle"]
+    )
+    np.testing.assert_allclose(result.reward, expected, rtol=1e-6)
+    assert (result.terms["centroid"][0, :4] > 0).all()  # moving towards the herd
+    assert np.count_nonzero(result.terms["drone_drone"][0, :4]) == 4
+
+    heavier = dataclasses.replace(weights, drone_drone=2.0, centroid=0.0)
+    task = core.task
+    core2 = _scene_core()
+    core2.set_task(dataclasses.replace(task, reward=dataclasses.replace(task.reward, weights=heavier)))
+    result2 = core2.step(action)
+    np.testing.assert_array_equal(result2.terms["drone_drone"], result.terms["drone_drone"])
+    np.testing.assert_allclose(
+        result2.reward,
+        2.0 * result.terms["drone_drone"] + weights.drone_cattle * result.terms["drone_cattle"],
+        rtol=1e-6,
+    )
+    assert (result2.reward[0, 4:] == 0).all() and (result.reward[0, 4:] == 0).all()  # padded slots
