@@ -21,7 +21,7 @@ from herdctl.errors import ConfigError
 T = TypeVar("T")
 
 # Drone backends that can be selected with ``env.backend``.
-BACKENDS: tuple[str, ...] = ("kinematic",)
+BACKENDS: tuple[str, ...] = ("kinematic", "pybullet")
 
 
 def _require(ok: bool, key: str, value: Any, allowed: str) -> None:
@@ -108,14 +108,111 @@ class DroneConfig:
 
     max_speed: float = 2.5  # m/s (0.3 x 30 km/h)
     altitude: float = 0.45  # m
-    time_constant: float = 0.3  # s, first-order velocity response
-    max_acceleration: float = 5.0  # m/s^2, horizontal
+    # Fitted to the pybullet backend's closed loop (default env.pybullet) by
+    # herdctl.world.pybullet_drones.fit_kinematic_response (`python -m herdctl.world.pybullet_drones`), so a
+    # policy trained on the kinematic backend meets the same response on pybullet. Refit after changing
+    # the pybullet gains or tilt limit.
+    time_constant: float = 0.274  # s, first-order velocity response (fitted)
+    max_acceleration: float = 2.87  # m/s^2, horizontal (fitted)
 
     def validate(self, prefix: str) -> None:
         _require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s")
         _require(self.altitude > 0, f"{prefix}.altitude", self.altitude, "> 0 m")
         _require(self.time_constant > 0, f"{prefix}.time_constant", self.time_constant, "> 0 s")
         _require(self.max_acceleration > 0, f"{prefix}.max_acceleration", self.max_acceleration, "> 0 m/s^2")
+
+
+def _is_whole_multiple(rate: float, base: float) -> bool:
+    """True when ``rate / base`` is a whole number >= 1 (to rounding)."""
+    ratio = rate / base
+    return round(ratio) >= 1 and abs(ratio - round(ratio)) < 1e-9 * max(1.0, ratio)
+
+
+def _require_vector(
+    values: tuple[float, ...], key: str, allowed: str, ok: typing.Callable[[float], bool]
+) -> None:
+    for axis, value in zip("xyz", values, strict=True):
+        _require(ok(value), f"{key}[{axis}]", value, allowed)
+
+
+@dataclass(frozen=True)
+class PybulletConfig:
+    """The pybullet quadrotor backend: Crazyflie 2.x motors and its cascaded PID (FACTS section 3).
+
+    Velocity command -> thrust vector (velocity loop in x, y; altitude loop in z) -> attitude loop -> motor
+    PWM -> rpm. In velocity mode the horizontal position setpoint is the drone's own position (as in the
+    authors' velocity-controlled environment), so FACTS' x/y force P and I gains have no role and are not
+    keys; the z ones hold the altitude. Vectors are per body axis (x, y, z).
+    """
+
+    gui: bool = False  # world 0 in pybullet's GUI (needs a display); the other worlds stay DIRECT
+    attitude_hz: float = 120.0  # Hz, attitude loop rate: divides physics_hz, a multiple of control_hz
+    velocity_gain: tuple[float, float, float] = (0.2, 0.2, 0.5)  # N/(m/s), FACTS force D
+    altitude_gain: float = 1.25  # N/m, FACTS force P (z)
+    altitude_integral_gain: float = 0.05  # N/(m s), FACTS force I (z)
+    altitude_integral_limit: float = 0.15  # m s, anti-windup bound of the altitude error integral
+    max_tilt: float = 20.0  # deg, thrust leans at most this far (Crazyflie firmware rLimit, pLimit)
+    attitude_gain: tuple[float, float, float] = (7e4, 7e4, 6e4)  # PWM/rad, FACTS torque P
+    attitude_integral_gain: tuple[float, float, float] = (0.0, 0.0, 500.0)  # PWM/(rad s), FACTS torque I
+    attitude_rate_gain: tuple[float, float, float] = (2e4, 2e4, 1.2e4)  # PWM/(rad/s), FACTS torque D
+    attitude_integral_limit: tuple[float, float, float] = (1.0, 1.0, 1500.0)  # rad s, anti-windup
+    max_torque_pwm: float = 3200.0  # PWM, bound of each axis' torque command before mixing
+    thrust_coefficient: float = 3.16e-10  # kf, N/rpm^2 (FACTS)
+    torque_coefficient: float = 7.94e-12  # km, N m/rpm^2 (FACTS)
+    pwm_to_rpm_scale: float = 0.2685  # rpm per PWM unit (FACTS)
+    pwm_to_rpm_offset: float = 4070.3  # rpm at PWM 0 (FACTS)
+    pwm_min: float = 20000.0  # PWM (FACTS)
+    pwm_max: float = 65535.0  # PWM (FACTS)
+
+    def validate(self, prefix: str) -> None:
+        _require(0 < self.attitude_hz <= 10000, f"{prefix}.attitude_hz", self.attitude_hz, "(0, 10000] Hz")
+        _require_vector(self.velocity_gain, f"{prefix}.velocity_gain", "> 0", lambda v: v > 0)
+        _require(self.altitude_gain > 0, f"{prefix}.altitude_gain", self.altitude_gain, "> 0 N/m")
+        _require(
+            self.altitude_integral_gain >= 0,
+            f"{prefix}.altitude_integral_gain",
+            self.altitude_integral_gain,
+            ">= 0 N/(m s)",
+        )
+        _require(
+            self.altitude_integral_limit >= 0,
+            f"{prefix}.altitude_integral_limit",
+            self.altitude_integral_limit,
+            ">= 0 m s",
+        )
+        _require(0 < self.max_tilt < 90, f"{prefix}.max_tilt", self.max_tilt, "(0, 90) deg")
+        _require_vector(self.attitude_gain, f"{prefix}.attitude_gain", "> 0", lambda v: v > 0)
+        _require_vector(
+            self.attitude_integral_gain, f"{prefix}.attitude_integral_gain", ">= 0", lambda v: v >= 0
+        )
+        _require_vector(self.attitude_rate_gain, f"{prefix}.attitude_rate_gain", ">= 0", lambda v: v >= 0)
+        _require_vector(
+            self.attitude_integral_limit, f"{prefix}.attitude_integral_limit", ">= 0", lambda v: v >= 0
+        )
+        _require(self.max_torque_pwm > 0, f"{prefix}.max_torque_pwm", self.max_torque_pwm, "> 0 PWM")
+        _require(
+            self.thrust_coefficient > 0,
+            f"{prefix}.thrust_coefficient",
+            self.thrust_coefficient,
+            "> 0 N/rpm^2",
+        )
+        _require(
+            self.torque_coefficient > 0,
+            f"{prefix}.torque_coefficient",
+            self.torque_coefficient,
+            "> 0 N m/rpm^2",
+        )
+        _require(self.pwm_to_rpm_scale > 0, f"{prefix}.pwm_to_rpm_scale", self.pwm_to_rpm_scale, "> 0")
+        _require(self.pwm_min >= 0, f"{prefix}.pwm_min", self.pwm_min, ">= 0 PWM")
+        _require(
+            self.pwm_max > self.pwm_min, f"{prefix}.pwm_max", self.pwm_max, f"> pwm_min ({self.pwm_min})"
+        )
+        _require(
+            self.pwm_to_rpm_scale * self.pwm_min + self.pwm_to_rpm_offset >= 0,
+            f"{prefix}.pwm_to_rpm_offset",
+            self.pwm_to_rpm_offset,
+            f"an offset that keeps the rpm at pwm_min ({self.pwm_min}) >= 0",
+        )
 
 
 @dataclass(frozen=True)
@@ -161,8 +258,10 @@ class EnvConfig:
 
     backend: str = "kinematic"
     control_hz: float = 60.0  # Hz
+    physics_hz: float = 240.0  # Hz, rigid-body step of the pybullet backend; a whole multiple of control_hz
     cattle: CattleConfig = field(default_factory=CattleConfig)
     drone: DroneConfig = field(default_factory=DroneConfig)
+    pybullet: PybulletConfig = field(default_factory=PybulletConfig)
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
 
     @property
@@ -170,12 +269,38 @@ class EnvConfig:
         """Control period in seconds."""
         return 1.0 / self.control_hz
 
+    @property
+    def physics_substeps(self) -> int:
+        """Physics steps per control period (``physics_hz / control_hz``, checked whole by ``validate``)."""
+        return max(1, round(self.physics_hz / self.control_hz))
+
     def validate(self, prefix: str = "env") -> None:
         if self.backend not in BACKENDS:
             raise ConfigError(f"{prefix}.backend={self.backend!r} is unknown: allowed {', '.join(BACKENDS)}")
         _require(0 < self.control_hz <= 1000, f"{prefix}.control_hz", self.control_hz, "(0, 1000] Hz")
+        _require(0 < self.physics_hz <= 10000, f"{prefix}.physics_hz", self.physics_hz, "(0, 10000] Hz")
         self.cattle.validate(f"{prefix}.cattle")
         self.drone.validate(f"{prefix}.drone")
+        self.pybullet.validate(f"{prefix}.pybullet")
+        if self.backend == "pybullet":
+            # Commands and rotor speeds are held over whole physics steps; a fractional ratio of the rates
+            # would make the loops drift against the physics clock.
+            _require(
+                _is_whole_multiple(self.physics_hz, self.control_hz),
+                f"{prefix}.physics_hz",
+                self.physics_hz,
+                f"a whole multiple of {prefix}.control_hz ({self.control_hz:g} Hz), "
+                f"e.g. {self.control_hz * max(1, round(self.physics_hz / self.control_hz)):g} Hz",
+            )
+            attitude_hz = self.pybullet.attitude_hz
+            _require(
+                _is_whole_multiple(self.physics_hz, attitude_hz)
+                and _is_whole_multiple(attitude_hz, self.control_hz),
+                f"{prefix}.pybullet.attitude_hz",
+                attitude_hz,
+                f"a whole multiple of {prefix}.control_hz ({self.control_hz:g} Hz) that divides "
+                f"{prefix}.physics_hz ({self.physics_hz:g} Hz)",
+            )
         self.scenario.validate(f"{prefix}.scenario")
 
 

@@ -1,6 +1,7 @@
 # The simulated world (herdctl.config.EnvConfig). Units in brackets; sources in parentheses.
-backend: kinematic  # drone physics: kinematic (fast point mass)
+backend: kinematic  # drone physics: kinematic (fast point mass) or pybullet (Crazyflie 2.x rigid bodies)
 control_hz: 60.0    # [Hz] control rate (authors' code: 60 Hz control, 240 Hz physics)
+physics_hz: 240.0   # [Hz] pybullet rigid-body step, a whole multiple of control_hz (authors' code: 240 Hz)
 
 cattle:  # Olfati-Saber alpha-lattice flocking, paper eq. (1); FACTS.md section 1
   count: 16                 # [cows] herd size (paper: 16); works up to 200+
@@ -26,8 +27,36 @@ cattle:  # Olfati-Saber alpha-lattice flocking, paper eq. (1); FACTS.md section 
 drone:  # flight limits and the kinematic backend's response
   max_speed: 2.5            # [m/s] top speed, 0.3 x 30 km/h (authors' code; Crazyflie 2.x top speed)
   altitude: 0.45            # [m] fixed flight altitude (authors' code)
-  time_constant: 0.3        # [s] first-order velocity response of the kinematic backend (herdctl)
-  max_acceleration: 5.0     # [m/s^2] horizontal acceleration bound of the kinematic backend (herdctl)
+  # The kinematic backend's response, FITTED to the pybullet closed loop below by
+  # herdctl.world.pybullet_drones.fit_kinematic_response (run `python -m herdctl.world.pybullet_drones`);
+  # refit after changing the pybullet gains or max_tilt.
+  time_constant: 0.274      # [s] first-order velocity response of the kinematic backend (fitted)
+  max_acceleration: 2.87    # [m/s^2] horizontal acceleration bound of the kinematic backend (fitted)
+
+pybullet:  # the pybullet backend (env.backend=pybullet): Crazyflie 2.x motors and cascaded PID; FACTS.md section 3
+  gui: false                # show world 0 in pybullet's window (needs a display); other worlds stay DIRECT
+  attitude_hz: 120.0        # [Hz] attitude loop rate; divides physics_hz, a multiple of control_hz. At 60 Hz
+                            #      FACTS' attitude gains limit-cycle; 240 Hz is a little cleaner, ~25 % slower (herdctl)
+  # velocity command -> thrust vector. x, y: velocity loop; z: altitude loop. In velocity mode the horizontal
+  # position setpoint is the drone's own position (authors' code), so FACTS' x/y force P and I have no role.
+  velocity_gain: [0.2, 0.2, 0.5]       # [N/(m/s)] force D per axis (FACTS)
+  altitude_gain: 1.25                  # [N/m] force P, z (FACTS)
+  altitude_integral_gain: 0.05         # [N/(m s)] force I, z (FACTS)
+  altitude_integral_limit: 0.15        # [m s] anti-windup bound of the altitude error integral (DSL PID, gym-pybullet-drones)
+  max_tilt: 20.0                       # [deg] the thrust leans at most this far (Crazyflie firmware rLimit/pLimit)
+  # thrust vector -> attitude -> torque commands, in PWM units before mixing
+  attitude_gain: [70000.0, 70000.0, 60000.0]   # [PWM/rad] torque P (FACTS)
+  attitude_integral_gain: [0.0, 0.0, 500.0]    # [PWM/(rad s)] torque I (FACTS)
+  attitude_rate_gain: [20000.0, 20000.0, 12000.0]  # [PWM/(rad/s)] torque D, on the body rates (FACTS)
+  attitude_integral_limit: [1.0, 1.0, 1500.0]  # [rad s] anti-windup bound per axis (DSL PID, gym-pybullet-drones)
+  max_torque_pwm: 3200.0               # [PWM] bound of each axis' torque command (DSL PID, gym-pybullet-drones)
+  # motors: PWM -> rpm -> thrust kf rpm^2 and drag torque km rpm^2 per rotor
+  thrust_coefficient: 3.16e-10         # [N/rpm^2] kf (FACTS)
+  torque_coefficient: 7.94e-12         # [N m/rpm^2] km (FACTS)
+  pwm_to_rpm_scale: 0.2685             # [rpm/PWM] (FACTS)
+  pwm_to_rpm_offset: 4070.3            # [rpm] (FACTS)
+  pwm_min: 20000.0                     # [PWM] (FACTS)
+  pwm_max: 65535.0                     # [PWM] (FACTS)
 
 scenario:  # spawn distribution; FACTS.md section 2
   herd_distance_min: 8.0    # [m] herd centre at least this far from the origin (authors' code)
