@@ -3,6 +3,25 @@
 defaults:
   - env: default
   - drones: paper
+  - obs: default
+  - reward: paper
+  - termination: default
+  - curriculum: paper
+  - algo: ppo
+  - train: default
   - _self_
 
-seed: 0  # experiment seed: scenarios, drone counts and network initialisation all derive from it
+seed: 0     # experiment seed: scenarios, drone counts and network initialisation all derive from it
+name: paper # run name: the run folder is runs/<date>/<time>-<name>
+resume: null    # herdctl train resume=<run folder>: continue that run from its newest checkpoint
+init_from: null # a checkpoint whose weights start this run (with curriculum.start_level: any level)
+
+hydra:
+  run:
+    dir: runs/${now:%Y-%m-%d}/${now:%H-%M-%S}-${name}
+  sweep:
+    dir: runs/sweeps/${now:%Y-%m-%d}/${now:%H-%M-%S}-${name}
+    subdir: ${hydra.job.num}
+  job:
+    name: herdctl
+    chdir: false

@@ -50,10 +50,32 @@ def config_command(overrides: OverridesArg = None) -> None:
     from omegaconf import OmegaConf
 
     from herdctl.configuration import compose, world_config
+    from herdctl.train.trainer import plan_training
 
     cfg = compose(overrides or [])
     world_config(cfg)
+    plan_training(cfg)
     typer.echo(OmegaConf.to_yaml(cfg), nl=False)
+
+
+@app.command(
+    "train",
+    context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
+)
+def train_command(ctx: typer.Context) -> None:
+    """Train over the curriculum: herdctl train [key=value ...] [-m] [--cfg job] | resume=<run folder>.
+
+    Overrides go to Hydra (e.g. +experiment=smoke seed=3 drones.max=8); -m sweeps comma lists, one run
+    folder per job under runs/. resume=<run folder> continues an interrupted or killed run.
+    """
+    from herdctl.train.launch import train_from_args
+
+    for outcome in train_from_args(list(ctx.args)):
+        summary = outcome.value or {}
+        typer.echo(
+            f"run {outcome.output_dir}: level {summary.get('level')} reached, "
+            f"{summary.get('agent_steps', 0):,} agent-steps at {summary.get('agent_steps_per_s', 0):,.0f}/s"
+        )
 
 
 env_app = typer.Typer(help="The herding environment: observation layout and spaces.", no_args_is_help=True)

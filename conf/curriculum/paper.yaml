@@ -2,7 +2,8 @@
 # Each level: Hydra overrides on top of the run's config, a success test on each episode's final state, and a
 # promotion rule (success rate over a window of episodes, with a step budget as a cap).
 # Budgets are in agent-steps (one drone, one control step); the sum bounds `make train` (~60 min here).
-start_level: 0  # [level index] start here, e.g. with init_from=<checkpoint>
+start_level: 0    # [level index] start here, e.g. with init_from=<checkpoint>
+budget_scale: 1.0 # [-] every level's max_timesteps x this (the smoke experiment shrinks them)
 
 levels:
   # -- formation: drones learn to hold their spacing (drone-drone term only), 4 drones, 40 s episodes

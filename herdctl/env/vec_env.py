@@ -26,16 +26,39 @@ For a trainer, beyond SB3's contract (all reachable through SB3's VecEnv wrapper
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
+from herdctl import metrics
 from herdctl.env.config import HerdingEnvConfig, TaskConfig
 from herdctl.env.core import HerdingEnvCore
 from herdctl.env.layout import Layout, concatenate
-from herdctl.env.terminations import end_reason
+from herdctl.env.terminations import FAILURES, end_reason
+
+
+class TerminalSnapshot(NamedTuple):
+    """The last state of the episodes that ended in a step, taken before their worlds reset.
+
+    Attributes:
+        worlds: ``(k,)`` indices of the worlds whose episode ended.
+        reasons: ``(k,)`` how each ended (a name of :data:`herdctl.env.terminations.ENDINGS`).
+        failed: ``(k,)`` True where a failure (not the time limit or a success) ended it.
+        drone_xy: ``(k, D, 2)`` final drone positions, m.
+        cattle_xy: ``(k, n, 2)`` final cow positions, m.
+        drone_mask: ``(k, D)`` the drones that flew.
+        effectiveness: ``(k,)`` final effectiveness, % (0 where a collision ended the episode).
+    """
+
+    worlds: np.ndarray
+    reasons: tuple[str, ...]
+    failed: np.ndarray
+    drone_xy: np.ndarray
+    cattle_xy: np.ndarray
+    drone_mask: np.ndarray
+    effectiveness: np.ndarray
 
 
 class HerdingVecEnv(VecEnv):
@@ -75,6 +98,7 @@ class HerdingVecEnv(VecEnv):
         self._pending_seed: int | None = None
         self.reward_terms: dict[str, np.ndarray] = {}
         self.last_endings: dict[str, np.ndarray] = {}
+        self.last_terminal: TerminalSnapshot | None = None
 
     # -- herdctl extras --------------------------------------------------------------------------------------
     @property
@@ -162,7 +186,9 @@ class HerdingVecEnv(VecEnv):
         self.last_endings = result.endings
         done_worlds = np.flatnonzero(ended)
         self._compose()
+        self.last_terminal = None
         if done_worlds.size:
+            self.last_terminal = self._snapshot(done_worlds, result.endings)
             terminal_obs = self._slot_obs[done_worlds].copy()
             terminal_state = self.core.global_state(done_worlds)
             for j, w in enumerate(done_worlds):
@@ -178,6 +204,14 @@ class HerdingVecEnv(VecEnv):
             self.core.reset(done_worlds)
             self._compose(done_worlds)
         return self._slot_obs.reshape(self.num_envs, -1).copy(), result.reward.reshape(-1), dones, infos
+
+    def _snapshot(self, worlds: np.ndarray, endings: dict[str, np.ndarray]) -> TerminalSnapshot:
+        w = self.core.world
+        reasons = tuple(end_reason(endings, int(i)) or "time_limit" for i in worlds)
+        failed = np.logical_or.reduce([endings[name][worlds] for name in FAILURES])
+        drones, cows, mask = w.drone_pos[worlds], w.cattle_pos[worlds], w.drone_mask[worlds]  # copies
+        effectiveness = np.where(endings["collision"][worlds], 0.0, metrics.effectiveness(drones, cows, mask))
+        return TerminalSnapshot(worlds, reasons, failed, drones, cows, mask, effectiveness)
 
     def close(self) -> None:
         self.core.close()

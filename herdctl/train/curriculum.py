@@ -10,6 +10,7 @@ as a cap (FACTS section 2 lists the knobs the authors used).
 
 from __future__ import annotations
 
+import dataclasses
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -100,6 +101,7 @@ class CurriculumConfig:
 
     levels: tuple[LevelConfig, ...] = ()
     start_level: int = 0  # [level index] e.g. to resume a later level from a checkpoint
+    budget_scale: float = 1.0  # [-] every level's max_timesteps x this (smoke runs, quick studies)
 
     def validate(self, prefix: str = "curriculum") -> None:
         if not self.levels:
@@ -109,6 +111,7 @@ class CurriculumConfig:
         names = [level.name for level in self.levels]
         if len(set(names)) != len(names):
             raise ConfigError(f"{prefix}.levels: names must be unique, got {names}")
+        _require(self.budget_scale > 0, f"{prefix}.budget_scale", self.budget_scale, "> 0")
         _require(
             0 <= self.start_level < len(self.levels),
             f"{prefix}.start_level",
@@ -125,6 +128,18 @@ def curriculum_config(data: dict[str, Any]) -> CurriculumConfig:
     """The validated curriculum of a composed config's ``curriculum`` mapping."""
     config = from_mapping(CurriculumConfig, data, "curriculum")
     config.validate()
+    if config.budget_scale != 1.0:
+        levels = tuple(
+            dataclasses.replace(
+                level,
+                promotion=dataclasses.replace(
+                    level.promotion,
+                    max_timesteps=max(1, int(level.promotion.max_timesteps * config.budget_scale)),
+                ),
+            )
+            for level in config.levels
+        )
+        config = dataclasses.replace(config, levels=levels)
     return config
 
 

@@ -1,0 +1,20 @@
+# PPO with one actor shared by all drones and a centralised critic (herdctl.train.config.AlgoConfig).
+# MAPPO practice (Yu et al., FACTS.md section 5): parameter sharing, few epochs, large minibatches.
+n_worlds: 64          # [worlds] stepped together; SB3 sees n_worlds x drones.max slots
+n_steps: 64           # [control steps] per rollout and slot
+batch_size: 8192      # [drone-steps] minibatch of active rows (padded slots are never trained on)
+n_epochs: 5           # [-] passes over each rollout (MAPPO: 5-15)
+learning_rate: 3.0e-4 # [-] Adam step size (SB3 default)
+gamma: 0.995          # [-] discount per control step (60 Hz: horizon ~3.3 s) (herdctl)
+gae_lambda: 0.95      # [-] GAE lambda (SB3 default)
+clip_range: 0.2       # [-] PPO ratio clip (SB3 default)
+ent_coef: 0.0         # [-] entropy bonus (SB3 default)
+vf_coef: 0.5          # [-] value-loss weight (SB3 default)
+max_grad_norm: 0.5    # [-] gradient clipping (SB3 default)
+target_kl: null       # [-] stop an update's epochs past this KL (null: off)
+log_std_init: -0.5    # [-] initial log std of the Gaussian actions (herdctl)
+actor_net: [64, 64]   # hidden layers of the shared actor (local observation only)
+critic_net: [256, 256] # hidden layers of the centralised critic (local observation + global state)
+activation: tanh      # tanh | relu
+normalize_returns: true # divide rewards by a running std of the discounted return (value normalisation)
+torch_threads: 2      # [threads] CPU threads for torch

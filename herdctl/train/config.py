@@ -1,0 +1,89 @@
+"""Typed configuration of training: PPO hyperparameters (``conf/algo/``) and the run's own settings."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from herdctl.errors import ConfigError
+
+ACTIVATIONS = ("tanh", "relu")
+
+
+def _require(ok: bool, key: str, value: Any, allowed: str) -> None:
+    if not ok:
+        raise ConfigError(f"{key}={value!r} is out of range: allowed {allowed}")
+
+
+@dataclass(frozen=True)
+class AlgoConfig:
+    """PPO with parameter sharing (MAPPO practice, FACTS section 5); names as in SB3's ``PPO``."""
+
+    n_worlds: int = 64  # [worlds] stepped together; VecEnv slots = n_worlds x drones.max
+    n_steps: int = 64  # [control steps] per rollout, per slot
+    batch_size: int = 8192  # [rows] minibatch of active drone-steps
+    n_epochs: int = 5  # [-] passes over each rollout (MAPPO: 5-15)
+    learning_rate: float = 3e-4  # [-] Adam step size
+    gamma: float = 0.995  # [-] discount per control step (60 Hz: a horizon of about 3 s)
+    gae_lambda: float = 0.95  # [-] GAE lambda
+    clip_range: float = 0.2  # [-] PPO ratio clip
+    ent_coef: float = 0.0  # [-] entropy bonus
+    vf_coef: float = 0.5  # [-] value loss weight
+    max_grad_norm: float = 0.5  # [-] gradient clipping
+    target_kl: float | None = None  # [-] early stop of an update's epochs (None: off)
+    log_std_init: float = -0.5  # [-] initial log std of the Gaussian actions
+    actor_net: tuple[int, ...] = (64, 64)  # hidden sizes of the shared actor (local observation only)
+    critic_net: tuple[int, ...] = (256, 256)  # hidden sizes of the centralised critic
+    activation: str = "tanh"
+    normalize_returns: bool = True  # scale rewards by a running std of the returns (value normalisation)
+    torch_threads: int = 2  # [threads] for the CPU
+
+    def validate(self, prefix: str = "algo") -> None:
+        for name in ("n_worlds", "n_steps", "batch_size", "n_epochs", "torch_threads"):
+            value = getattr(self, name)
+            _require(value >= 1, f"{prefix}.{name}", value, "an integer >= 1")
+        _require(self.learning_rate > 0, f"{prefix}.learning_rate", self.learning_rate, "> 0")
+        _require(0 < self.gamma <= 1, f"{prefix}.gamma", self.gamma, "(0, 1]")
+        _require(0 <= self.gae_lambda <= 1, f"{prefix}.gae_lambda", self.gae_lambda, "[0, 1]")
+        _require(self.clip_range > 0, f"{prefix}.clip_range", self.clip_range, "> 0")
+        _require(self.ent_coef >= 0, f"{prefix}.ent_coef", self.ent_coef, ">= 0")
+        _require(self.vf_coef >= 0, f"{prefix}.vf_coef", self.vf_coef, ">= 0")
+        _require(self.max_grad_norm > 0, f"{prefix}.max_grad_norm", self.max_grad_norm, "> 0")
+        if self.target_kl is not None:
+            _require(self.target_kl > 0, f"{prefix}.target_kl", self.target_kl, "null or > 0")
+        for name in ("actor_net", "critic_net"):
+            sizes = getattr(self, name)
+            _require(all(s >= 1 for s in sizes), f"{prefix}.{name}", list(sizes), "positive layer sizes")
+        if self.activation not in ACTIVATIONS:
+            raise ConfigError(
+                f"{prefix}.activation={self.activation!r} is unknown: allowed {', '.join(ACTIVATIONS)}"
+            )
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """The training run's own settings (``conf/train/``): checkpoints, logs, display."""
+
+    checkpoint_every: int = 5_000_000  # [agent-steps] periodic checkpoints (0: only level ends and final)
+    keep_checkpoints: int = 3  # [-] periodic checkpoints kept (the newest)
+    trajectory_every: int = 100  # [episodes] world 0's every n-th episode is logged as a trajectory (0: off)
+    trajectory_hz: float = 10.0  # [Hz] steps of a logged trajectory per simulated second
+    log_every: int = 1  # [updates] metrics written every n-th PPO update
+    display: str = "auto"  # live rich display on a terminal (auto), always (live) or plain log lines
+
+    def validate(self, prefix: str = "train") -> None:
+        _require(self.checkpoint_every >= 0, f"{prefix}.checkpoint_every", self.checkpoint_every, ">= 0")
+        _require(self.keep_checkpoints >= 1, f"{prefix}.keep_checkpoints", self.keep_checkpoints, ">= 1")
+        _require(self.trajectory_every >= 0, f"{prefix}.trajectory_every", self.trajectory_every, ">= 0")
+        _require(self.trajectory_hz > 0, f"{prefix}.trajectory_hz", self.trajectory_hz, "> 0 Hz")
+        _require(self.log_every >= 1, f"{prefix}.log_every", self.log_every, ">= 1")
+        if self.display not in ("auto", "live", "plain"):
+            raise ConfigError(f"{prefix}.display={self.display!r} is unknown: allowed auto, live, plain")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """The composed config's training-side groups, typed."""
+
+    algo: AlgoConfig = field(default_factory=AlgoConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)

@@ -1,0 +1,513 @@
+"""``herdctl train``: PPO over the curriculum, with checkpoints, MCAP logs and a tracked run folder.
+
+Read top to bottom it is the algorithm: build the environment and the model, then for every curriculum
+level set the task, learn until the level is mastered or its budget spent, and checkpoint; log every update.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch as th
+import yaml
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.vec_env import VecNormalize
+
+from herdctl.config import DronesConfig, from_mapping
+from herdctl.configuration import to_container
+from herdctl.env import HerdingVecEnv
+from herdctl.env.config import HerdingEnvConfig, TaskConfig, env_config
+from herdctl.env.terminations import FAILURES
+from herdctl.errors import ConfigError
+from herdctl.tracking import McapLogWriter, RunFolder
+from herdctl.tracking.sb3 import McapKVWriter
+from herdctl.train.buffer import MaskedRolloutBuffer
+from herdctl.train.checkpoint import CheckpointError, latest_checkpoint, read_state, save_checkpoint
+from herdctl.train.config import AlgoConfig, TrainConfig
+from herdctl.train.curriculum import (
+    CurriculumConfig,
+    LevelConfig,
+    PromotionTracker,
+    curriculum_config,
+    episode_success,
+)
+from herdctl.train.display import TrainingDisplay
+from herdctl.train.policy import SharedActorCentralCriticPolicy
+
+log = logging.getLogger("herdctl.train")
+
+
+@dataclass(frozen=True)
+class TrainingPlan:
+    """Everything a training run needs, validated: the composed config and its typed parts."""
+
+    config: dict[str, Any]
+    env: HerdingEnvConfig
+    curriculum: CurriculumConfig
+    algo: AlgoConfig
+    train: TrainConfig
+    tasks: tuple[TaskConfig, ...]  # one per curriculum level
+
+    @property
+    def seed(self) -> int:
+        return int(self.config["seed"])
+
+    @property
+    def name(self) -> str:
+        return str(self.config.get("name", "run"))
+
+
+def plan_training(cfg: DictConfig | dict[str, Any]) -> TrainingPlan:
+    """Validate a composed config for training; :class:`ConfigError` names the first bad key."""
+    data = to_container(cfg)
+    for group in ("algo", "train", "curriculum"):
+        if not isinstance(data.get(group), dict):
+            raise ConfigError(f"the config has no {group!r} group: conf/config.yaml must list one")
+    algo = from_mapping(AlgoConfig, data["algo"], "algo")
+    algo.validate()
+    train = from_mapping(TrainConfig, data["train"], "train")
+    train.validate()
+    curriculum = curriculum_config(data["curriculum"])
+    env = env_config(data)
+    tasks = tuple(level_task(data, level, env) for level in curriculum.levels)
+    seed = data.get("seed")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"seed={seed!r} is out of range: allowed a non-negative integer")
+    return TrainingPlan(data, env, curriculum, algo, train, tasks)
+
+
+def level_task(data: dict[str, Any], level: LevelConfig, env: HerdingEnvConfig) -> TaskConfig:
+    """The task of a curriculum level: the run's config with the level's overrides applied.
+
+    The level's drone range is clipped to the run's (``drones.min``/``drones.max``), so a sweep over
+    ``drones.max`` is honoured in every level.
+    """
+    merged = OmegaConf.create(data)
+    OmegaConf.set_struct(merged, True)
+    for override in level.overrides:
+        key, _, text = override.partition("=")
+        try:
+            OmegaConf.update(merged, key.strip(), yaml.safe_load(text), merge=False)
+        except OmegaConfBaseException as exc:
+            raise ConfigError(f"curriculum level {level.name!r}: cannot apply {override!r} ({exc})") from exc
+    try:
+        task = env_config(merged).task
+    except ConfigError as exc:
+        raise ConfigError(f"curriculum level {level.name!r}: {exc}") from exc
+    run = env.world.drones
+    hi = min(task.drones.max, run.max)
+    lo = min(max(task.drones.min, run.min), hi)
+    task = dataclasses.replace(task, drones=DronesConfig(min=lo, max=hi))
+    task.validate(env.world)
+    return task
+
+
+# -- the run ------------------------------------------------------------------------------------------------
+@dataclass
+class TrainResult:
+    """What a finished (or stopped) training run reached."""
+
+    run_dir: Path
+    level: int  # index of the last level trained
+    agent_steps: int
+    wall_s: float
+    checkpoint: Path | None
+
+    @property
+    def agent_steps_per_s(self) -> float:
+        return self.agent_steps / self.wall_s if self.wall_s > 0 else 0.0
+
+
+def train(cfg: DictConfig, run_dir: Path, argv: Sequence[str] | None = None) -> TrainResult:
+    """Train in ``run_dir`` (Hydra's job folder): a new run from the composed config."""
+    plan = plan_training(cfg)
+    overrides = _hydra_overrides()
+    run = RunFolder.create_at(
+        run_dir,
+        plan.name,
+        plan.config,
+        seed=plan.seed,
+        argv=list(argv) if argv is not None else sys.argv,
+        overrides=overrides,
+    )
+    init_from = plan.config.get("init_from")
+    with run:
+        return Trainer(plan, run, init_from=Path(init_from) if init_from else None).run()
+
+
+def resume(run_dir: str | Path, force: bool = False) -> TrainResult:
+    """Continue a run that was interrupted, failed or killed, from its newest checkpoint."""
+    run = RunFolder.resume(run_dir, force=force)
+    with run:
+        plan = plan_training(run.load_config())
+        checkpoint = latest_checkpoint(run.checkpoints_dir)
+        if checkpoint is None:
+            log.info("no checkpoint in %s: starting the run's training from the beginning", run.path)
+        return Trainer(plan, run, resume_from=checkpoint).run()
+
+
+def _hydra_overrides() -> list[str]:
+    from hydra.core.hydra_config import HydraConfig
+
+    try:
+        return list(HydraConfig.get().overrides.task)
+    except ValueError:  # not under Hydra (tests, plain Python)
+        return []
+
+
+class Trainer:
+    """One training run: the environment, the model and the curriculum loop.
+
+    Args:
+        plan: the validated configuration.
+        run: the run folder (manifest, checkpoints, logs).
+        resume_from: a checkpoint of this run to continue from.
+        init_from: a checkpoint (of any run) whose weights start this one.
+    """
+
+    def __init__(
+        self,
+        plan: TrainingPlan,
+        run: RunFolder,
+        resume_from: Path | None = None,
+        init_from: Path | None = None,
+    ) -> None:
+        self.plan = plan
+        self.run_folder = run
+        th.set_num_threads(plan.algo.torch_threads)
+        # Each slot's observation is [the drone's own observation | its world's global state]: the actor
+        # reads the first part only, the centralised critic all of it (herdctl.train.policy).
+        self.herding = HerdingVecEnv(plan.env, plan.algo.n_worlds, seed=plan.seed, global_state_in_obs=True)
+        self.herding.set_task(plan.tasks[plan.curriculum.start_level])
+        if self.herding.active_flag_index is None:
+            raise ConfigError("obs.active_flag=false: training needs the active flag to mask padded slots")
+        self.vec = (
+            VecNormalize(self.herding, norm_obs=False, norm_reward=True, gamma=plan.algo.gamma)
+            if plan.algo.normalize_returns
+            else self.herding
+        )
+        self.state: dict[str, Any] = {"level": plan.curriculum.start_level, "agent_steps": 0, "tracker": None}
+        source = resume_from or init_from
+        if source is not None:
+            self.model, saved = self._load(source)
+            if resume_from is not None:
+                self.state.update(
+                    level=int(saved["level"]), agent_steps=int(saved["agent_steps"]), tracker=saved["tracker"]
+                )
+                self.herding.core.world.episodes_started[:] = saved.get("episodes_started", 0)
+        else:
+            self.model = self._new_model()
+
+    # -- model -------------------------------------------------------------------------------------------
+    def _new_model(self) -> PPO:
+        a = self.plan.algo
+        rows = a.n_steps * self.vec.num_envs
+        return PPO(
+            SharedActorCentralCriticPolicy,
+            self.vec,
+            learning_rate=a.learning_rate,
+            n_steps=a.n_steps,
+            batch_size=min(a.batch_size, rows),
+            n_epochs=a.n_epochs,
+            gamma=a.gamma,
+            gae_lambda=a.gae_lambda,
+            clip_range=a.clip_range,
+            ent_coef=a.ent_coef,
+            vf_coef=a.vf_coef,
+            max_grad_norm=a.max_grad_norm,
+            target_kl=a.target_kl,
+            seed=self.plan.seed,
+            device="cpu",
+            rollout_buffer_class=MaskedRolloutBuffer,
+            rollout_buffer_kwargs={"active_flag_index": self.herding.active_flag_index},
+            policy_kwargs={
+                "actor_obs_dim": self.herding.actor_obs_dim,
+                "net_arch": {"pi": list(a.actor_net), "vf": list(a.critic_net)},
+                "activation_fn": th.nn.Tanh if a.activation == "tanh" else th.nn.ReLU,
+                "log_std_init": a.log_std_init,
+            },
+            verbose=0,
+        )
+
+    def _load(self, path: Path) -> tuple[PPO, dict[str, Any]]:
+        saved = read_state(path)
+        expected = self.herding.observation_space.shape
+        model = self._new_model()
+        try:
+            loaded = PPO.load(path, env=None, device="cpu")
+        except Exception as exc:  # SB3 raises many kinds for a damaged archive
+            raise CheckpointError(f"checkpoint {path} cannot be loaded: {type(exc).__name__}: {exc}") from exc
+        if loaded.observation_space.shape != expected:
+            raise CheckpointError(
+                f"checkpoint {path} expects observations of shape {loaded.observation_space.shape}, "
+                f"this config makes {expected}: the observation layout differs"
+            )
+        model.policy.load_state_dict(loaded.policy.state_dict())
+        model.num_timesteps = loaded.num_timesteps
+        if isinstance(self.vec, VecNormalize) and saved.get("return_rms"):
+            rms = saved["return_rms"]
+            self.vec.ret_rms.mean = np.asarray(rms["mean"], dtype=np.float64)
+            self.vec.ret_rms.var = np.asarray(rms["var"], dtype=np.float64)
+            self.vec.ret_rms.count = float(rms["count"])
+        return model, saved
+
+    def save(self, name: str) -> Path:
+        state = {
+            "config": self.plan.config,
+            "level": self.state["level"],
+            "level_name": self.plan.curriculum.levels[self.state["level"]].name,
+            "agent_steps": self.state["agent_steps"],
+            "tracker": self.state["tracker"],
+            "episodes_started": self.herding.core.world.episodes_started.tolist(),
+            "observation_layout": [
+                {"name": s.name, "offset": s.offset, "length": s.length} for s in self.herding.layout
+            ],
+            "actor_obs_dim": self.herding.actor_obs_dim,
+            "return_rms": (
+                {
+                    "mean": float(self.vec.ret_rms.mean),
+                    "var": float(self.vec.ret_rms.var),
+                    "count": float(self.vec.ret_rms.count),
+                }
+                if isinstance(self.vec, VecNormalize)
+                else None
+            ),
+        }
+        return save_checkpoint(self.model, self.run_folder.checkpoints_dir / name, state)
+
+    # -- the curriculum loop -----------------------------------------------------------------------------
+    def run(self) -> TrainResult:
+        plan, run = self.plan, self.run_folder
+        started = time.perf_counter()
+        steps_at_start = self.state["agent_steps"]
+        log_name = "train.mcap" if run.manifest.attempts == 1 else f"train-{run.manifest.attempts}.mcap"
+        last: Path | None = None
+        with (
+            McapLogWriter(run.log_path(log_name)) as mcap,
+            TrainingDisplay(plan, mode=plan.train.display) as ui,
+        ):
+            self.model.set_logger(Logger(folder=None, output_formats=[McapKVWriter(mcap, "/train/sb3")]))
+            callback = CurriculumCallback(self, mcap, ui)
+            try:
+                for k in range(self.state["level"], len(plan.curriculum.levels)):
+                    level = plan.curriculum.levels[k]
+                    self.state["level"] = k
+                    self.herding.set_task(plan.tasks[k])
+                    tracker = PromotionTracker(level.promotion)
+                    if self.state["tracker"] is not None:
+                        tracker.load_state(self.state["tracker"])
+                    callback.start_level(k, tracker)
+                    run.update(level=k, level_name=level.name, timesteps=self.state["agent_steps"])
+                    log.info(
+                        "level %d/%d %s: %s", k + 1, len(plan.curriculum.levels), level.name, level.phase
+                    )
+                    self.model.learn(
+                        total_timesteps=2**62,
+                        callback=callback,
+                        reset_num_timesteps=False,
+                        progress_bar=False,
+                    )
+                    self.state["tracker"] = tracker.state()
+                    last = self.save(plan.curriculum.checkpoint_name(k))
+                    run.update(
+                        extra={
+                            f"level_{k + 1}": {
+                                "name": level.name,
+                                "mastered": tracker.mastered,
+                                "success_rate": tracker.success_rate,
+                                "episodes": tracker.episodes,
+                                "agent_steps": tracker.timesteps,
+                            }
+                        }
+                    )
+                    self.state["tracker"] = None
+                last = self.save("final.zip")
+            except KeyboardInterrupt:
+                self.state["tracker"] = callback.tracker.state() if callback.tracker else None
+                last = self.save("interrupted.zip")
+                raise
+            finally:
+                wall = time.perf_counter() - started
+                done = self.state["agent_steps"] - steps_at_start
+                run.update(
+                    timesteps=self.state["agent_steps"],
+                    extra={"agent_steps_per_s": done / wall if wall > 0 else 0.0, "wall_s": wall},
+                )
+        return TrainResult(run.path, self.state["level"], self.state["agent_steps"], wall, last)
+
+
+class CurriculumCallback(BaseCallback):
+    """Per step: count agent-steps, judge finished episodes, checkpoint; per update: log; stop a level
+    when its promotion rule says so."""
+
+    def __init__(self, trainer: Trainer, mcap: McapLogWriter, ui: TrainingDisplay) -> None:
+        super().__init__()
+        self.trainer = trainer
+        self.mcap = mcap
+        self.ui = ui
+        self.tracker: PromotionTracker | None = None
+        self.level = 0
+        self.updates = 0
+        self.next_checkpoint = 0
+        self.episode_count = 0
+        self.trajectory: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] | None = None
+        self._reset_window()
+
+    def start_level(self, level: int, tracker: PromotionTracker) -> None:
+        self.level = level
+        self.tracker = tracker
+        every = self.trainer.plan.train.checkpoint_every
+        steps = self.trainer.state["agent_steps"]
+        self.next_checkpoint = (steps // every + 1) * every if every else 0
+
+    def _reset_window(self) -> None:
+        self.window_started = time.perf_counter()
+        self.window_steps = 0
+        self.term_sums: dict[str, float] = {}
+        self.episodes = 0
+        self.successes = 0
+        self.endings: dict[str, int] = {}
+        self.final_effectiveness: list[float] = []
+
+    def _on_step(self) -> bool:
+        trainer = self.trainer
+        herding = trainer.herding
+        # The transition's mask is the one of the observations the actions answered.
+        mask = self.locals["obs_tensor"][:, trainer.herding.active_flag_index].numpy() > 0.5
+        active = int(mask.sum())
+        trainer.state["agent_steps"] += active
+        self.window_steps += active
+        assert self.tracker is not None
+        self.tracker.add_steps(active)
+        for name, term in herding.reward_terms.items():
+            self.term_sums[name] = self.term_sums.get(name, 0.0) + float(term[mask].sum())
+        self._sample_trajectory()
+        terminal = herding.last_terminal
+        if terminal is not None and terminal.worlds.size:
+            level = trainer.plan.curriculum.levels[self.level]
+            d_star = trainer.plan.tasks[self.level].reward.drone_drone.d_star
+            ok = episode_success(
+                level.success,
+                terminal.failed,
+                terminal.drone_xy,
+                terminal.cattle_xy,
+                terminal.drone_mask,
+                d_star,
+            )
+            self.tracker.record(ok)
+            self.episodes += int(terminal.worlds.size)
+            self.successes += int(ok.sum())
+            for reason in terminal.reasons:
+                self.endings[reason] = self.endings.get(reason, 0) + 1
+            self.final_effectiveness.extend(terminal.effectiveness.tolist())
+        every = trainer.plan.train.checkpoint_every
+        if every and trainer.state["agent_steps"] >= self.next_checkpoint:
+            self._periodic_checkpoint()
+            self.next_checkpoint += every
+        return not self.tracker.done
+
+    def _sample_trajectory(self) -> None:
+        """World 0's every n-th episode goes to the MCAP log at ``trajectory_hz``."""
+        cfg = self.trainer.plan.train
+        if not cfg.trajectory_every:
+            return
+        world = self.trainer.herding.core.world
+        terminal = self.trainer.herding.last_terminal
+        ended0 = terminal is not None and 0 in terminal.worlds.tolist()
+        if self.trajectory is not None:
+            stride = max(1, int(round(world.config.env.control_hz / cfg.trajectory_hz)))
+            if ended0:
+                i = terminal.worlds.tolist().index(0)
+                self.trajectory.append(
+                    (
+                        self.trajectory[-1][0] + world.dt,
+                        terminal.drone_xy[i],
+                        terminal.cattle_xy[i],
+                        terminal.drone_mask[i],
+                    )
+                )
+                self._write_trajectory()
+            elif world.steps[0] % stride == 0:
+                t = float(world.steps[0]) * world.dt
+                self.trajectory.append(
+                    (t, world.drone_pos[0].copy(), world.cattle_pos[0].copy(), world.drone_mask[0].copy())
+                )
+        if ended0:
+            self.episode_count += 1
+            if self.episode_count % cfg.trajectory_every == 0:
+                self.trajectory = [
+                    (0.0, world.drone_pos[0].copy(), world.cattle_pos[0].copy(), world.drone_mask[0].copy())
+                ]
+                self.trajectory_start = self.mcap.elapsed_s()
+
+    def _write_trajectory(self) -> None:
+        assert self.trajectory is not None
+        topic = f"/train/episodes/{self.episode_count}/scene"
+        meta = {"episode": self.episode_count, "level": self.level}
+        for t, drones, cows, mask in self.trajectory:
+            self.mcap.write_scene(
+                topic, self.trajectory_start + t, drones, cows, drone_mask=mask, metadata=meta
+            )
+        self.trajectory = None
+
+    def _periodic_checkpoint(self) -> None:
+        trainer = self.trainer
+        trainer.state["tracker"] = self.tracker.state() if self.tracker else None
+        steps = trainer.state["agent_steps"]
+        trainer.save(f"herdctl_{steps}_steps.zip")
+        periodic = sorted(
+            trainer.run_folder.checkpoints_dir.glob("herdctl_*_steps.zip"),
+            key=lambda p: int(p.stem.split("_")[1]),
+        )
+        for old in periodic[: -trainer.plan.train.keep_checkpoints]:
+            old.unlink(missing_ok=True)
+        trainer.run_folder.update(timesteps=steps)
+
+    def _on_rollout_end(self) -> None:
+        self.updates += 1
+        if self.updates % self.trainer.plan.train.log_every:
+            return
+        elapsed = max(time.perf_counter() - self.window_started, 1e-9)
+        n = max(self.window_steps, 1)
+        sb3 = self.model.logger.name_to_value  # the previous update's losses, not yet dumped
+        tracker = self.tracker
+        assert tracker is not None
+        metrics: dict[str, Any] = {
+            "level": self.level + 1,
+            "level_name": self.trainer.plan.curriculum.levels[self.level].name,
+            "agent_steps": self.trainer.state["agent_steps"],
+            "agent_steps_per_s": self.window_steps / elapsed,
+            "success_rate": tracker.success_rate,
+            "level_episodes": tracker.episodes,
+            "episodes": self.episodes,
+            "effectiveness": float(np.mean(self.final_effectiveness)) if self.final_effectiveness else None,
+            "collisions": self.endings.get("collision", 0),
+            "failures": sum(self.endings.get(name, 0) for name in FAILURES),
+        }
+        for name, total in self.term_sums.items():
+            metrics[f"reward/{name}"] = total / n
+        for key in (
+            "policy_gradient_loss",
+            "value_loss",
+            "entropy_loss",
+            "approx_kl",
+            "clip_fraction",
+            "explained_variance",
+        ):
+            if f"train/{key}" in sb3:
+                metrics[f"loss/{key}"] = float(sb3[f"train/{key}"])
+        self.mcap.write_metrics("/train/metrics", metrics, self.mcap.elapsed_s())
+        self.ui.update(metrics)
+        self._reset_window()
