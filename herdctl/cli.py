@@ -95,6 +95,16 @@ def env_describe_command(overrides: OverridesArg = None) -> None:
         console.print(renderable)
 
 
+def _register_report_commands() -> None:
+    from herdctl.report.cli import render_command, report_command
+
+    app.command("report")(report_command)
+    app.command("render")(render_command)
+
+
+_register_report_commands()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point; returns the exit code."""
     args = list(sys.argv[1:] if argv is None else argv)

@@ -1,0 +1,588 @@
+"""``herdctl report``: from run, evaluation and sweep folders to figures, tables, HTML and Markdown.
+
+:func:`compute_report` reads nothing but what :func:`~herdctl.report.inputs.load_inputs` gave it and
+returns every number behind every figure and table (:class:`ReportData`); :func:`make_report` loads the
+folders, computes, draws, writes and prints. Files written to the output folder:
+
+- ``report.html`` (self-contained, figures embedded) and ``report.md`` (links the PNGs);
+- ``fig3_effectiveness.png``, ``fig4_timing.png``, ``fig5_episode.png`` when there are evaluations;
+- ``learning_curves.png`` and ``train_episode.png`` (a sampled training episode) when there are runs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from rich.console import Console
+from rich.markup import escape
+
+from herdctl.report import eval_data as ev
+from herdctl.report.document import Section, Table, fmt, render_html, render_markdown, rich_table
+from herdctl.report.errors import ReportInputError
+from herdctl.report.inputs import (
+    Inputs,
+    LogFile,
+    TrainingRun,
+    eval_scene_topic,
+    load_inputs,
+    read_scene,
+    train_scene_topic,
+)
+from herdctl.report.stats import BOOTSTRAP_RESAMPLES, CONFIDENCE
+from herdctl.report.table import EpisodeTable
+from herdctl.report.train_data import (
+    CURVE_METRICS,
+    CurveGroup,
+    LearningCurve,
+    curve_band,
+    last_finite,
+    learning_curve,
+)
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+FIGURE_FILES: dict[str, str] = {
+    "fig3": "fig3_effectiveness.png",
+    "fig4": "fig4_timing.png",
+    "fig5": "fig5_episode.png",
+    "learning_curves": "learning_curves.png",
+    "train_episode": "train_episode.png",
+}
+FIG5_SERIES = ("centroid_distance", "drone_range", "cattle_range", "evenness")
+PAIRED_METRICS = ("final_effectiveness", "collided")
+
+
+@dataclass(frozen=True)
+class ReportOptions:
+    """What the report shows beyond its defaults.
+
+    :param episode_controller: Figure 5's controller (label or name); default the first that is not CBF.
+    :param episode_drones: Figure 5's drone count; default 8 (the paper's), else the middle one.
+    :param episode: Figure 5's episode; default the first with a recorded scene.
+    :param bootstrap_seed: seed of the paired differences' bootstrap.
+    :param resamples: bootstrap resamples.
+    :param confidence: the intervals' confidence level.
+    """
+
+    episode_controller: str | None = None
+    episode_drones: int | None = None
+    episode: int | None = None
+    bootstrap_seed: int = 0
+    resamples: int = BOOTSTRAP_RESAMPLES
+    confidence: float = CONFIDENCE
+
+
+@dataclass
+class ReportData:
+    """Every number behind the report's figures and tables (see :mod:`herdctl.report.eval_data` and
+    :mod:`herdctl.report.train_data` for each).
+
+    Evaluation parts are empty (``None``) without evaluation folders, training parts without runs.
+    """
+
+    inputs: Inputs
+    labels: list[ev.Label] = field(default_factory=list)
+    table: EpisodeTable = field(default_factory=lambda: EpisodeTable({}))
+    boxes: list[ev.BoxGroup] = field(default_factory=list)
+    timing: list[ev.TimingRow] = field(default_factory=list)
+    collisions: list[ev.CollisionRow] = field(default_factory=list)
+    comparison: list[ev.ComparisonRow] = field(default_factory=list)
+    paired: list[ev.PairedDifference] = field(default_factory=list)
+    episode: ev.EpisodeChoice | None = None
+    episode_figure: ev.EpisodeFigure | None = None
+    curve_groups: list[CurveGroup] = field(default_factory=list)
+    run_curves: list[tuple[TrainingRun, LearningCurve]] = field(default_factory=list)
+    train_segments: ev.TrajectorySegments | None = None
+    train_segments_title: str = ""
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def incomplete(self) -> list[LogFile]:
+        """The MCAP files that were cut short, with what was recovered from each."""
+        return [log for log in self.inputs.logs if not log.complete]
+
+
+def compute_report(inputs: Inputs, options: ReportOptions = ReportOptions()) -> ReportData:
+    """All figure and table data of a report over ``inputs``."""
+    data = ReportData(inputs, notes=list(inputs.notes))
+    if inputs.evals:
+        _compute_eval(data, options)
+    if inputs.runs:
+        _compute_train(data)
+    return data
+
+
+def _compute_eval(data: ReportData, options: ReportOptions) -> None:
+    sources = data.inputs.evals
+    data.labels = ev.source_labels(sources)
+    data.table = table = ev.combined_table(sources, data.labels)
+    data.boxes = ev.effectiveness_boxes(table)
+    data.timing = ev.timing_means(table)
+    data.collisions = ev.collision_counts(table)
+    data.comparison = ev.comparison_rows(table, data.labels)
+    pairs, notes = ev.comparable_pairs(sources, data.labels)
+    data.notes.extend(notes)
+    for metric in PAIRED_METRICS:
+        data.paired.extend(
+            ev.paired_differences(
+                table,
+                pairs,
+                metric,
+                resamples=options.resamples,
+                confidence=options.confidence,
+                seed=options.bootstrap_seed,
+            )
+        )
+    choice = ev.choose_episode(
+        sources,
+        data.labels,
+        table,
+        label=options.episode_controller,
+        drone_count=options.episode_drones,
+        episode=options.episode,
+    )
+    data.episode = choice
+    data.episode_figure = _episode_figure(data, choice)
+
+
+def _episode_figure(data: ReportData, choice: ev.EpisodeChoice) -> ev.EpisodeFigure:
+    """Figure 5's data for the chosen episode; what is missing (no scene, no series) is noted."""
+    source = data.inputs.evals[choice.source]
+    table = data.table
+    segments = None
+    topic = source.scenes.get((choice.controller, choice.drone_count, choice.episode))
+    if topic is None:
+        data.notes.append(
+            f"Figure 5: no scene recorded for {choice.label} at {choice.drone_count} drones, episode "
+            f"{choice.episode} (no topic "
+            f"{eval_scene_topic(choice.controller, choice.drone_count, choice.episode)}): "
+            "the trajectory panel is left out"
+        )
+    else:
+        try:
+            frames, _ = read_scene(source.log_path, topic)
+        except ReportInputError as exc:
+            data.notes.append(f"Figure 5: the trajectory panel is left out: {exc}")
+        else:
+            segments = ev.trajectory_segments(frames)
+    group = ev.group_series(source.series, choice.controller, choice.drone_count)
+    mine = next((s for s in group if s.episode == choice.episode), None)
+    if mine is None and source.log is not None:
+        data.notes.append(
+            f"Figure 5: {source.log_path} holds no series of {choice.label} at {choice.drone_count} drones, "
+            f"episode {choice.episode}: the plots show the other episodes only"
+        )
+    bands = {name: ev.series_band(group, name) for name in FIG5_SERIES} if group else {}
+    step_s = ev.control_step_s(table.where(label=choice.label))
+    return ev.EpisodeFigure(
+        title=f"{choice.label}, {choice.drone_count} drones, episode {choice.episode}",
+        segments=segments,
+        episode=mine.series if mine else None,
+        dt=mine.dt if mine else (group[0].dt if group else 0.1),
+        bands=bands,
+        sample_to_step=(1.0 / step_s) if step_s else None,
+        convergence=ev.convergence_steps(table),
+        labels=[lab.label for lab in data.labels],
+    )
+
+
+def _compute_train(data: ReportData) -> None:
+    data.run_curves = [(run, learning_curve(run.name, run.records)) for run in data.inputs.runs]
+    groups: dict[str, list[tuple[TrainingRun, LearningCurve]]] = {}
+    for run, curve in data.run_curves:
+        groups.setdefault(run.group, []).append((run, curve))
+    for key, members in groups.items():
+        runs = [run for run, _ in members]
+        curves = [curve for _, curve in members]
+        name = runs[0].name if len(runs) == 1 else f"{key}, {len(runs)} seeds"
+        bands = {m: curve_band(curves, m) for m in CURVE_METRICS} if len(runs) > 1 else {}
+        data.curve_groups.append(CurveGroup(name, curves, bands))
+    for run in data.inputs.runs:
+        if run.superseded:
+            data.notes.append(
+                f"{run.name}: {run.superseded} updates of an earlier attempt were superseded by a resume "
+                "from an earlier checkpoint and are not shown"
+            )
+    first = data.inputs.runs[0]
+    if first.scene_topics:
+        episode = max(first.scene_topics)
+        try:
+            frames, _ = read_scene(first.scene_topics[episode], train_scene_topic(episode))
+        except ReportInputError as exc:
+            data.notes.append(f"training episode {episode} of {first.name} is not shown: {exc}")
+        else:
+            data.train_segments = ev.trajectory_segments(frames)
+            data.train_segments_title = f"{first.name}: sampled training episode {episode}"
+
+
+# -- tables ----------------------------------------------------------------------------------------------
+
+
+def input_table(inputs: Inputs) -> Table:
+    """What was read: each run and evaluation folder with what it held."""
+    rows = []
+    for run in inputs.runs:
+        complete = all(log.complete for log in run.logs)
+        rows.append(
+            (
+                str(run.path),
+                "train",
+                run.manifest.status.value,
+                f"{len(run.records)} updates, {len(run.logs)} log(s)",
+                "yes" if complete else "no",
+            )
+        )
+    for s in inputs.evals:
+        status = s.manifest.status.value if s.manifest else "-"
+        complete = "-" if s.log is None else ("yes" if s.log.complete else "no")
+        rows.append(
+            (str(s.path), "eval", status, f"{len(s.table)} episodes, {len(s.series)} series", complete)
+        )
+    return Table("Inputs", ("folder", "kind", "status", "read", "logs complete"), tuple(rows))
+
+
+def incomplete_table(logs: Sequence[LogFile]) -> Table:
+    """The MCAP files cut short and what was recovered."""
+    rows = tuple((str(log.path), str(log.messages), log.problem or "") for log in logs)
+    return Table(
+        "Incomplete MCAP files (read up to their last whole chunk)",
+        ("file", "messages recovered", "problem"),
+        rows,
+        "the report shows what these files held before they were cut",
+    )
+
+
+def training_table(data: ReportData) -> Table:
+    """Per run: status, attempts, updates, agent-steps, level reached, last success rate and effectiveness."""
+    rows = []
+    for run, curve in data.run_curves:
+        level = curve.levels[-1] if curve.levels else None
+        rows.append(
+            (
+                run.name,
+                run.group,
+                run.manifest.status.value,
+                str(run.manifest.attempts),
+                str(curve.steps.size),
+                f"{int(curve.steps[-1]):,}" if curve.steps.size else "-",
+                f"{level.level} {level.name}" if level else "-",
+                fmt(last_finite(curve.values["success_rate"]), 2),
+                fmt(last_finite(curve.values["effectiveness"])),
+            )
+        )
+    return Table(
+        "Training runs",
+        (
+            "run",
+            "group",
+            "status",
+            "attempts",
+            "updates",
+            "agent-steps",
+            "level reached",
+            "success rate",
+            "effectiveness",
+        ),
+        tuple(rows),
+        "success rate and effectiveness (%) at the last update that logged them; a group is a config's seeds",
+    )
+
+
+def effectiveness_table(boxes: Sequence[ev.BoxGroup]) -> Table:
+    """Figure 3's numbers."""
+    rows = tuple(
+        (
+            b.label,
+            str(b.drone_count),
+            str(b.stats.n),
+            fmt(b.stats.mean),
+            fmt(b.stats.median),
+            fmt(b.stats.q1),
+            fmt(b.stats.q3),
+        )
+        for b in boxes
+    )
+    return Table(
+        "Final effectiveness (%) per drone count (Figure 3)",
+        ("controller", "drones", "episodes", "mean", "median", "q1", "q3"),
+        rows,
+        "final effectiveness: the score at the episode's last step, 0 after a collision",
+    )
+
+
+def timing_table(rows: Sequence[ev.TimingRow]) -> Table:
+    """Figure 4's numbers."""
+    out = []
+    for r in rows:
+        gap = (
+            None
+            if r.first_nonzero_mean is None or r.peak_mean is None
+            else r.peak_mean - r.first_nonzero_mean
+        )
+        out.append(
+            (
+                r.label,
+                "all" if r.drone_count is None else str(r.drone_count),
+                str(r.episodes),
+                str(r.scored),
+                fmt(r.first_nonzero_mean),
+                fmt(r.peak_mean),
+                fmt(gap),
+            )
+        )
+    return Table(
+        "Mean step of the first non-zero and of the peak score (Figure 4)",
+        ("controller", "drones", "episodes", "scored", "first non-zero", "peak", "peak - first"),
+        tuple(out),
+        "means over the episodes that ever scored above zero ('scored'); paper at 8 drones: RL about "
+        "90 steps from first score to peak, CBF about 105",
+    )
+
+
+def collision_table(rows: Sequence[ev.CollisionRow], labels: Sequence[str]) -> Table:
+    """Collision-ended episodes per drone count and label, next to the paper's figure."""
+    counts = sorted({r.drone_count for r in rows})
+    cell = {(r.drone_count, r.label): r for r in rows}
+    out = []
+    for count in counts:
+        cells = []
+        for label in labels:
+            r = cell.get((count, label))
+            cells.append(
+                "-" if r is None else f"{r.collisions}/{r.episodes} ({100 * r.collisions / r.episodes:.0f}%)"
+            )
+        out.append((str(count), *cells, ev.paper_collisions(count)))
+    return Table(
+        "Episodes ended by a drone-drone collision",
+        ("drones", *labels, "paper"),
+        tuple(out),
+        "paper: 29 of 100 RL episodes at 8 drones ended in a collision; CBF never entered an unsafe state",
+    )
+
+
+def comparison_table(rows: Sequence[ev.ComparisonRow]) -> Table:
+    """All drone counts pooled, per label and per controller over several folders."""
+    out = tuple(
+        (
+            r.label,
+            str(r.folders),
+            str(r.episodes),
+            fmt(r.effectiveness.mean) + ("" if r.spread is None else f" ± {fmt(r.spread)}"),
+            fmt(r.effectiveness.median),
+            f"{fmt(r.effectiveness.q1)}-{fmt(r.effectiveness.q3)}",
+            f"{100 * r.collision_rate:.0f}%",
+            fmt(r.first_nonzero_mean),
+            fmt(r.peak_mean),
+            fmt(r.convergence_median),
+        )
+        for r in rows
+    )
+    return Table(
+        "Comparison, all drone counts",
+        (
+            "controller",
+            "folders",
+            "episodes",
+            "mean eff.",
+            "median",
+            "IQR",
+            "collisions",
+            "first non-zero",
+            "peak",
+            "convergence",
+        ),
+        out,
+        "±: standard deviation of the folders' means (seeds); steps are control steps; convergence: "
+        "median step",
+    )
+
+
+def paired_table(rows: Sequence[ev.PairedDifference]) -> Table:
+    """Paired differences with their bootstrap intervals."""
+    out = []
+    for r in rows:
+        scale, unit = (100.0, " pp") if r.metric == "collided" else (1.0, "")
+        out.append(
+            (
+                f"{r.a} - {r.b}",
+                r.metric,
+                "all" if r.drone_count is None else str(r.drone_count),
+                str(r.ci.n),
+                fmt(scale * r.ci.mean, 2) + unit,
+                f"[{fmt(scale * r.ci.low, 2)}, {fmt(scale * r.ci.high, 2)}]",
+            )
+        )
+    confidence = rows[0].ci.confidence if rows else CONFIDENCE
+    return Table(
+        "Paired differences on the same scenarios",
+        ("pair", "metric", "drones", "pairs", "mean difference", f"{100 * confidence:.0f}% bootstrap CI"),
+        tuple(out),
+        "episodes matched on drone count and scenario id; percentile bootstrap of the mean, seeded; collided "
+        "in percentage points of episodes",
+    )
+
+
+def report_sections(data: ReportData, figures: dict[str, Path]) -> list[Section]:
+    """The report's sections in reading order."""
+    sections = [Section("Inputs", tables=(input_table(data.inputs),))]
+    if data.incomplete:
+        sections.append(
+            Section(
+                "Recovered from incomplete files",
+                "These MCAP files were cut short (their writer was killed); everything up to the last whole "
+                "chunk was read.",
+                tables=(incomplete_table(data.incomplete),),
+            )
+        )
+    if data.notes:
+        sections.append(Section("Notes", items=tuple(data.notes)))
+    labels = [lab.label for lab in data.labels]
+    if data.inputs.evals:
+        sections.append(
+            Section(
+                "Figure 3: effectiveness",
+                figure=figures.get("fig3"),
+                tables=(effectiveness_table(data.boxes),),
+            )
+        )
+        sections.append(
+            Section(
+                "Figure 4: time to first and peak score",
+                figure=figures.get("fig4"),
+                tables=(timing_table(data.timing),),
+            )
+        )
+        shown = data.episode_figure.title if data.episode_figure else "none"
+        sections.append(
+            Section(
+                "Figure 5: one episode",
+                f"Shown: {shown}. Top: drones (green) and cattle (red) over four consecutive segments. "
+                "Bottom: this episode (solid) over the median and quartiles (dotted, shaded) of all "
+                "episodes of its controller and drone count; convergence: steps until the centroid "
+                "distance settles.",
+                figure=figures.get("fig5"),
+            )
+        )
+        sections.append(Section("Safety", tables=(collision_table(data.collisions, labels),)))
+        if len(data.labels) > 1:
+            tables = [comparison_table(data.comparison)]
+            if data.paired:
+                tables.append(paired_table(data.paired))
+            sections.append(Section("Comparison", tables=tuple(tables)))
+    if data.inputs.runs:
+        sections.append(
+            Section(
+                "Learning curves",
+                "Per PPO update; dashed lines: where the runs entered each curriculum level (mean over "
+                "seeds); several seeds of one config: mean and ± one standard deviation.",
+                figure=figures.get("learning_curves"),
+                tables=(training_table(data),),
+            )
+        )
+        if "train_episode" in figures:
+            sections.append(
+                Section(
+                    "Sampled training episode", data.train_segments_title, figure=figures["train_episode"]
+                )
+            )
+    return sections
+
+
+# -- the whole report ------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Report:
+    """A written report.
+
+    :param out_dir: the folder it was written to.
+    :param html: ``report.html``.
+    :param markdown: ``report.md``.
+    :param figures: figure name (:data:`FIGURE_FILES`) -> PNG path.
+    :param sections: its sections (tables included).
+    :param data: the numbers behind it.
+    """
+
+    out_dir: Path
+    html: Path
+    markdown: Path
+    figures: dict[str, Path]
+    sections: list[Section]
+    data: ReportData
+
+
+def draw_figures(data: ReportData, out_dir: Path) -> dict[str, Path]:
+    """Draw and write every figure the data allows; returns name -> path."""
+    from herdctl.report import plots
+
+    figures: dict[str, Path] = {}
+    labels = [lab.label for lab in data.labels]
+
+    def write(name: str, fig: Figure) -> None:
+        figures[name] = plots.save_png(fig, out_dir / FIGURE_FILES[name])
+        fig.clear()
+
+    if data.inputs.evals:
+        write("fig3", plots.plot_effectiveness_boxes(data.boxes, labels))
+        write("fig4", plots.plot_timing(data.timing, labels))
+    if data.episode_figure is not None:
+        write("fig5", plots.plot_episode(data.episode_figure))
+    if data.curve_groups:
+        write("learning_curves", plots.plot_learning_curves(data.curve_groups))
+    if data.train_segments is not None:
+        write("train_episode", plots.plot_trajectory(data.train_segments, data.train_segments_title))
+    return figures
+
+
+def default_out_dir(folders: Sequence[str | Path], now: datetime | None = None) -> Path:
+    """``<folder>/report`` for one folder; ``reports/<date>_<time>`` for several."""
+    if len(folders) == 1:
+        return Path(folders[0]) / "report"
+    moment = now or datetime.now()
+    return Path("reports") / moment.strftime("%Y-%m-%d_%H-%M-%S")
+
+
+def make_report(
+    folders: Sequence[str | Path],
+    out: str | Path | None = None,
+    options: ReportOptions = ReportOptions(),
+    console: Console | None = None,
+) -> Report:
+    """Read ``folders``, write the report to ``out`` (default :func:`default_out_dir`), and print its key
+    tables to ``console`` when one is given.
+
+    :raises ReportInputError: a folder that is missing, empty, of an unknown kind or damaged.
+    """
+    inputs = load_inputs(folders)
+    data = compute_report(inputs, options)
+    out_dir = Path(out) if out is not None else default_out_dir(folders)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    figures = draw_figures(data, out_dir)
+    sections = report_sections(data, figures)
+    title = "herdctl report: " + ", ".join(Path(f).name for f in folders)
+    intro = [
+        f"made {datetime.now().astimezone().isoformat(timespec='seconds')} from {len(inputs.runs)} training "
+        f"run(s) and {len(inputs.evals)} evaluation folder(s)",
+        *[f"incomplete: {log.path}" for log in data.incomplete],
+    ]
+    html_path = out_dir / "report.html"
+    md_path = out_dir / "report.md"
+    html_path.write_text(render_html(title, intro, sections), encoding="utf-8")
+    md_path.write_text(render_markdown(title, intro, sections, out_dir), encoding="utf-8")
+    if console is not None:
+        print_sections(console, sections)
+    return Report(out_dir, html_path, md_path, figures, sections, data)
+
+
+def print_sections(console: Console, sections: Sequence[Section]) -> None:
+    """The report's tables and notes for a terminal."""
+    for s in sections:
+        for item in s.items:
+            console.print(f"[yellow]note:[/yellow] {escape(item)}")
+        for t in s.tables:
+            console.print(rich_table(t))

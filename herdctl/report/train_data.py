@@ -1,0 +1,222 @@
+"""The data behind the learning-curve figure: per-update metrics over agent-steps, curriculum levels, bands.
+
+A training run logs one ``/train/metrics`` message per PPO update (flattened here with
+:func:`herdctl.tracking.flatten_metrics`): ``level`` (1-based), ``level_name``, ``agent_steps``,
+``success_rate``, ``effectiveness`` (null in updates where no episode ended), ``reward/<term>`` and
+``loss/<name>``. A resumed run writes ``train-<n>.mcap`` for attempt ``n``; it restarts from its last
+checkpoint, so the updates of the earlier attempt past that point never reached the final policy and are
+dropped (:func:`merge_attempts`).
+
+All functions here are pure: lists of dicts and arrays in, arrays and tuples out.
+"""
+
+from __future__ import annotations
+
+import re
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+REWARD_TERMS: tuple[str, ...] = (
+    "centroid",
+    "drone_drone",
+    "drone_cattle",
+    "centring",
+    "terminal_centroid",
+    "terminal_herding",
+    "failure",
+)
+# The panels of the learning-curve figure, in order.
+CURVE_METRICS: tuple[str, ...] = (
+    *(f"reward/{term}" for term in REWARD_TERMS),
+    "success_rate",
+    "effectiveness",
+)
+BAND_POINTS = 200
+_SEED_OVERRIDE = re.compile(r"^\+{0,2}seed=")
+
+
+def merge_attempts(attempts: Sequence[Sequence[Mapping[str, Any]]]) -> tuple[list[dict[str, Any]], int]:
+    """The records of a run's attempts (in attempt order) as one history, and how many were dropped.
+
+    Attempt ``k + 1`` resumed from a checkpoint taken at or before its first record's ``agent_steps``; the
+    records of earlier attempts from that step on are superseded and dropped.
+    """
+    merged: list[dict[str, Any]] = []
+    dropped = 0
+    for records in attempts:
+        if not records:
+            continue
+        start = _steps(records[0])
+        kept = [r for r in merged if _steps(r) < start]
+        dropped += len(merged) - len(kept)
+        merged = kept + [dict(r) for r in records]
+    return merged, dropped
+
+
+def _steps(record: Mapping[str, Any]) -> float:
+    value = record.get("agent_steps")
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else float("nan")
+
+
+class LevelSpan(NamedTuple):
+    """The updates a run spent at one curriculum level.
+
+    :param level: 1-based level number.
+    :param name: e.g. ``formation-1``.
+    :param start_step: agent-steps at the level's first update.
+    :param end_step: agent-steps at its last update.
+    :param updates: number of updates logged at the level.
+    """
+
+    level: int
+    name: str
+    start_step: float
+    end_step: float
+    updates: int
+
+
+@dataclass(frozen=True)
+class LearningCurve:
+    """One run's metrics over training.
+
+    :param run: the run's name.
+    :param steps: ``(N,)`` agent-steps of each logged update.
+    :param values: metric name -> ``(N,)`` values, NaN where the update logged none (``null``).
+    :param levels: the levels in the order the run went through them.
+    """
+
+    run: str
+    steps: np.ndarray
+    values: Mapping[str, np.ndarray]
+    levels: tuple[LevelSpan, ...]
+
+
+def level_spans(steps: np.ndarray, levels: Sequence[Any], names: Sequence[Any]) -> tuple[LevelSpan, ...]:
+    """Consecutive updates at the same level as :class:`LevelSpan` (a level re-entered counts twice)."""
+    spans: list[LevelSpan] = []
+    start = 0
+    for i in range(1, len(levels) + 1):
+        if i == len(levels) or levels[i] != levels[start]:
+            level = levels[start]
+            spans.append(
+                LevelSpan(
+                    int(level) if level is not None else 0,
+                    str(names[start]) if names[start] is not None else f"level-{level}",
+                    float(steps[start]),
+                    float(steps[i - 1]),
+                    i - start,
+                )
+            )
+            start = i
+    return tuple(spans)
+
+
+def learning_curve(
+    run: str, records: Sequence[Mapping[str, Any]], metrics: Sequence[str] = CURVE_METRICS
+) -> LearningCurve:
+    """The :class:`LearningCurve` of flat ``/train/metrics`` records; records without ``agent_steps`` are
+    skipped, and metrics a record lacks (or logged as null) are NaN."""
+    usable = [r for r in records if np.isfinite(_steps(r))]
+    steps = np.array([_steps(r) for r in usable], dtype=float)
+    values = {name: np.array([_number(r.get(name)) for r in usable], dtype=float) for name in metrics}
+    spans = level_spans(steps, [r.get("level") for r in usable], [r.get("level_name") for r in usable])
+    return LearningCurve(run, steps, values, spans)
+
+
+def _number(value: Any) -> float:
+    if isinstance(value, bool):
+        return float(value)
+    if isinstance(value, (int, float)):
+        return float(value)
+    return float("nan")
+
+
+class CurveBand(NamedTuple):
+    """Mean and spread of one metric over several runs on a common agent-steps grid.
+
+    :param metric: the metric name.
+    :param steps: ``(G,)`` the grid.
+    :param mean: ``(G,)`` mean over the runs that cover each grid point (NaN where none does).
+    :param std: ``(G,)`` their standard deviation (ddof 0).
+    :param count: ``(G,)`` how many runs cover each grid point.
+    """
+
+    metric: str
+    steps: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+    count: np.ndarray
+
+
+def resample(steps: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """``values`` at ``steps`` linearly interpolated onto ``grid`` between its first and last finite
+    value; NaN outside that range (a run is never extrapolated)."""
+    finite = np.isfinite(values) & np.isfinite(steps)
+    out = np.full(grid.shape, np.nan)
+    if not finite.any():
+        return out
+    x, y = steps[finite], values[finite]
+    order = np.argsort(x, kind="stable")
+    x, y = x[order], y[order]
+    inside = (grid >= x[0]) & (grid <= x[-1])
+    out[inside] = np.interp(grid[inside], x, y)
+    return out
+
+
+def curve_band(curves: Sequence[LearningCurve], metric: str, points: int = BAND_POINTS) -> CurveBand:
+    """The band of ``metric`` over ``curves``: each run resampled onto ``points`` steps spanning all runs."""
+    starts = [c.steps.min() for c in curves if c.steps.size]
+    ends = [c.steps.max() for c in curves if c.steps.size]
+    if not starts:
+        empty = np.zeros(0)
+        return CurveBand(metric, empty, empty, empty, np.zeros(0, dtype=int))
+    grid = np.linspace(min(starts), max(ends), points)
+    stack = np.array([resample(c.steps, c.values[metric], grid) for c in curves])
+    count = np.isfinite(stack).sum(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # grid points no run covers: NaN, as documented
+        mean = np.nanmean(stack, axis=0)
+        std = np.nanstd(stack, axis=0)
+    return CurveBand(metric, grid, mean, std, count)
+
+
+def mean_level_starts(curves: Sequence[LearningCurve]) -> list[tuple[int, str, float]]:
+    """Per level reached by any run: (level, name, mean agent-steps at which the runs first entered it)."""
+    starts: dict[int, tuple[str, list[float]]] = {}
+    for curve in curves:
+        seen: set[int] = set()
+        for span in curve.levels:
+            if span.level in seen:
+                continue
+            seen.add(span.level)
+            starts.setdefault(span.level, (span.name, []))[1].append(span.start_step)
+    return [(level, name, float(np.mean(s))) for level, (name, s) in sorted(starts.items())]
+
+
+def group_key(overrides: Sequence[str]) -> str:
+    """Runs that differ only in their seed form one group: their overrides without ``seed=...``, sorted."""
+    kept = sorted(o for o in overrides if not _SEED_OVERRIDE.match(o))
+    return " ".join(kept) if kept else "(defaults)"
+
+
+def last_finite(values: np.ndarray) -> float | None:
+    """The last finite value of a series, or ``None``."""
+    finite = values[np.isfinite(values)]
+    return float(finite[-1]) if finite.size else None
+
+
+class CurveGroup(NamedTuple):
+    """Runs drawn as one line: one run, or the seeds of a configuration as a mean and a band.
+
+    :param name: the group's name (the run, or the overrides the seeds share).
+    :param curves: its runs' curves.
+    :param bands: metric -> band (only when the group has several runs).
+    """
+
+    name: str
+    curves: Sequence[LearningCurve]
+    bands: Mapping[str, CurveBand]

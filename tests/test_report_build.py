@@ -1,0 +1,167 @@
+"""herdctl report end to end: every figure file written, the HTML self-contained, tables from the data,
+damaged input reported, and the CLI commands as the lead will register them."""
+
+from __future__ import annotations
+
+import base64
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+import typer
+from rich.console import Console
+
+from herdctl import cli
+from herdctl.report.build import FIGURE_FILES, ReportOptions, make_report
+from herdctl.report.cli import render_command, report_command
+from herdctl.report.synthetic import write_synthetic_eval, write_synthetic_run, write_synthetic_sweep
+
+PNG = b"\x89PNG\r\n\x1a\n"
+KW = {"drone_counts": (4, 8), "episodes": 4, "duration_s": 10.0}
+RUN = {"levels": 3, "updates_per_level": 8, "steps_per_update": 1000}
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("inputs")
+    return {
+        "rl": write_synthetic_eval(root / "rl", "learned", **KW),
+        "cbf": write_synthetic_eval(root / "cbf", "cbf", **KW),
+        "sweep": write_synthetic_sweep(root / "sweep", seeds=(0, 1), failed=1, **RUN),
+        "run": write_synthetic_run(root / "run", seed=5, overrides=["algo.lr=1e-4"], **RUN),
+    }
+
+
+@pytest.fixture(scope="module")
+def report(inputs: dict[str, Path], tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201
+    out = tmp_path_factory.mktemp("out")
+    return make_report(list(inputs.values()), out, ReportOptions(resamples=200))
+
+
+def test_every_figure_file_is_written_as_a_png(report) -> None:  # noqa: ANN001
+    assert set(report.figures) == set(FIGURE_FILES)
+    for name, path in report.figures.items():
+        assert path == report.out_dir / FIGURE_FILES[name]
+        assert path.read_bytes()[:8] == PNG and path.stat().st_size > 5_000
+
+
+def test_the_html_embeds_every_figure_and_the_markdown_links_them(report) -> None:  # noqa: ANN001
+    html = report.html.read_text()
+    embedded = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', html)
+    assert len(embedded) == len(report.figures)
+    assert {base64.b64decode(e) for e in embedded} == {p.read_bytes() for p in report.figures.values()}
+    assert "<script" not in html and "http" not in html  # nothing to fetch
+    md = report.markdown.read_text()
+    for name in FIGURE_FILES.values():
+        assert f"]({name})" in md
+    assert "\n- sweep job 2 (seed=100) failed: ConfigError: synthetic failure\n" in md
+    assert "<li>sweep job 2 (seed=100) failed" in html
+
+
+def test_tables_carry_the_numbers_of_the_figure_data(report) -> None:  # noqa: ANN001
+    tables = {t.title: t for s in report.sections for t in s.tables}
+    fig3 = tables["Final effectiveness (%) per drone count (Figure 3)"]
+    assert len(fig3.rows) == len(report.data.boxes) == 2 * 2  # 2 controllers x 2 drone counts
+    for row, box in zip(fig3.rows, report.data.boxes, strict=True):
+        assert row[:3] == (box.label, str(box.drone_count), str(box.stats.n))
+        assert row[3] == f"{box.stats.mean:.1f}"
+    collisions = tables["Episodes ended by a drone-drone collision"]
+    assert collisions.columns == ("drones", "learned", "cbf", "paper")
+    assert [r[-1] for r in collisions.rows] == ["-", "29/100 (RL)"]
+    training = tables["Training runs"]
+    assert [r[0] for r in training.rows] == ["sweep/0", "sweep/1", "run"]
+    assert "Paired differences on the same scenarios" in tables
+
+
+def test_seeds_of_one_config_become_one_band(report) -> None:  # noqa: ANN001
+    groups = report.data.curve_groups
+    assert [len(g.curves) for g in groups] == [2, 1]
+    band = groups[0].bands["success_rate"]
+    assert band.count.max() == 2 and groups[1].bands == {}
+
+
+def test_a_truncated_log_is_reported_by_name(inputs: dict[str, Path], tmp_path: Path) -> None:
+    run = tmp_path / "killed"
+    shutil.copytree(inputs["run"], run)
+    log = run / "logs" / "train.mcap"
+    log.write_bytes(log.read_bytes()[: log.stat().st_size // 2])
+    console = Console(record=True, width=200)
+    report = make_report([run], tmp_path / "out", console=console)
+    assert [log.path for log in report.data.incomplete] == [log]
+    for text in (report.html.read_text(), report.markdown.read_text(), console.export_text()):
+        assert "Incomplete MCAP files" in text and str(log) in text
+    assert set(report.figures) == {"learning_curves", "train_episode"}
+
+
+def test_the_default_output_folder_of_one_folder_is_inside_it(
+    inputs: dict[str, Path], tmp_path: Path
+) -> None:
+    folder = tmp_path / "rl"
+    shutil.copytree(inputs["rl"], folder)
+    report = make_report([folder])
+    assert report.out_dir == folder / "report" and report.html.is_file()
+    assert set(report.figures) == {"fig3", "fig4", "fig5"}
+
+
+def test_an_eval_folder_without_its_log_still_gives_the_table_figures(
+    inputs: dict[str, Path], tmp_path: Path
+) -> None:
+    folder = tmp_path / "rl"
+    shutil.copytree(inputs["rl"], folder)
+    (folder / "logs" / "eval.mcap").unlink()
+    report = make_report([folder], tmp_path / "out")
+    assert set(report.figures) == {"fig3", "fig4", "fig5"}
+    figure = report.data.episode_figure
+    assert figure.segments is None and figure.episode is None and figure.bands == {}
+    assert figure.convergence["learned"].size > 0  # (h) comes from episodes.csv
+    notes = report.data.notes
+    assert any("has no logs/eval.mcap" in n for n in notes) and any("no scene recorded" in n for n in notes)
+
+
+def _app() -> typer.Typer:
+    app = typer.Typer()
+    app.command("report")(report_command)
+    app.command("render")(render_command)
+    return app
+
+
+def test_the_cli_writes_a_report(
+    inputs: dict[str, Path],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    monkeypatch.setattr(cli, "app", _app())
+    out = tmp_path / "cli"
+    code = cli.main(["report", str(inputs["rl"]), str(inputs["cbf"]), "--out", str(out), "--drones", "4"])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert f"report: {out / 'report.html'}" in printed and "29/100 (RL)" in printed
+    assert "learned, 4 drones, episode 0" in (out / "report.html").read_text()
+
+
+def test_the_cli_renders_an_episode(
+    inputs: dict[str, Path],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    monkeypatch.setattr(cli, "app", _app())
+    out = tmp_path / "ep.gif"
+    code = cli.main(
+        ["render", str(inputs["rl"]), "--episode", "1", "--drones", "8", "--speed", "4", "--out", str(out)]
+    )
+    assert code == 0 and out.read_bytes()[:6] == b"GIF89a"
+    assert f"render: {out} (26 frames; learned, 8 drones, episode 1)" in capsys.readouterr().out
+
+
+def test_the_cli_shows_an_empty_folder_as_one_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(cli, "app", _app())
+    (tmp_path / "empty").mkdir()
+    code = cli.main(["report", str(tmp_path / "empty")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith("error: ") and "it is empty" in err
