@@ -11,3 +11,31 @@ from herdctl.config import WorldConfig
 def world_config() -> WorldConfig:
     """The paper's default world (16 cows, 4-12 drones, kinematic backend, 60 Hz)."""
     return WorldConfig()
+
+
+# A training run small enough for the suite: the whole 7-level curriculum in a few seconds.
+TINY_TRAIN = (
+    "+experiment=smoke",
+    "algo.n_worlds=2",
+    "algo.n_steps=16",
+    "algo.batch_size=256",
+    "curriculum.budget_scale=0.0003",
+    "train.checkpoint_every=1500",
+)
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory: pytest.TempPathFactory):
+    """One tiny training run (folder path), trained once per test session in a temporary runs/ root."""
+    import os
+
+    from herdctl.train.launch import train_from_args
+
+    root = tmp_path_factory.mktemp("tiny-run")
+    cwd = os.getcwd()
+    os.chdir(root)
+    try:
+        (outcome,) = train_from_args(list(TINY_TRAIN))
+    finally:
+        os.chdir(cwd)
+    return outcome

@@ -17,4 +17,5 @@ actor_net: [64, 64]   # hidden layers of the shared actor (local observation onl
 critic_net: [256, 256] # hidden layers of the centralised critic (local observation + global state)
 activation: tanh      # tanh | relu
 normalize_returns: true # divide rewards by a running std of the discounted return (value normalisation)
-torch_threads: 2      # [threads] CPU threads for torch
+torch_threads: 1      # [threads] CPU threads for torch: 1 is 10x faster than 2 on a busy 2-core machine (OpenMP
+                      #     barriers stall when the other core is taken) and loses little when it is idle

@@ -51,7 +51,8 @@ def read_state(path: str | Path) -> dict[str, Any]:
             names = archive.namelist()
             if STATE_ENTRY not in names or "data" not in names:
                 raise CheckpointError(
-                    f"{path} is not a herdctl checkpoint: it lacks {STATE_ENTRY!r} or SB3's 'data' entry"
+                    f"{path} is not a complete herdctl checkpoint (damaged, or not written by herdctl): "
+                    f"it lacks {STATE_ENTRY!r} or SB3's 'data' entry"
                 )
             state = json.loads(archive.read(STATE_ENTRY))
             bad = archive.testzip()

@@ -36,7 +36,7 @@ class AlgoConfig:
     critic_net: tuple[int, ...] = (256, 256)  # hidden sizes of the centralised critic
     activation: str = "tanh"
     normalize_returns: bool = True  # scale rewards by a running std of the returns (value normalisation)
-    torch_threads: int = 2  # [threads] for the CPU
+    torch_threads: int = 1  # [threads] for the CPU (see conf/algo/ppo.yaml)
 
     def validate(self, prefix: str = "algo") -> None:
         for name in ("n_worlds", "n_steps", "batch_size", "n_epochs", "torch_threads"):

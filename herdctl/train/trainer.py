@@ -10,6 +10,7 @@ import dataclasses
 import logging
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -214,6 +215,13 @@ class Trainer:
     def _new_model(self) -> PPO:
         a = self.plan.algo
         rows = a.n_steps * self.vec.num_envs
+        with warnings.catch_warnings():
+            # SB3 asks for batch_size to divide n_steps x n_envs; the masked buffer minibatches the active
+            # rows only, whose count varies, so that advice does not apply here.
+            warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
+            return self._ppo(a, rows)
+
+    def _ppo(self, a: AlgoConfig, rows: int) -> PPO:
         return PPO(
             SharedActorCentralCriticPolicy,
             self.vec,

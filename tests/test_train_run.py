@@ -1,0 +1,209 @@
+"""herdctl train end to end: run folder, checkpoints, MCAP logs, resume, determinism and bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch as th
+from conftest import TINY_TRAIN
+from stable_baselines3 import PPO
+
+from herdctl.configuration import compose
+from herdctl.errors import ConfigError, HerdctlError
+from herdctl.tracking import McapLogReader, RunFolder, RunFolderError, flatten_metrics
+from herdctl.train.checkpoint import CheckpointError, read_state
+from herdctl.train.curriculum import PromotionTracker
+from herdctl.train.launch import train_from_args
+from herdctl.train.trainer import CurriculumCallback, plan_training, resume
+
+LEVELS = ["formation-1", "formation-2", "formation-3", "approach-1", "approach-2", "herding-1", "herding-2"]
+
+
+def test_a_run_folder_holds_manifest_config_checkpoints_and_logs(tiny_run) -> None:
+    run = RunFolder.open(tiny_run.output_dir)
+    m = run.manifest
+    assert m.status.value == "completed" and m.level == 6 and m.level_name == "herding-2"
+    assert m.seed == 0 and m.git_revision and m.herdctl_version and m.started_at and m.ended_at
+    assert "+experiment=smoke" in m.overrides
+    assert (run.path / ".hydra" / "config.yaml").is_file()
+    names = {p.name for p in run.checkpoints_dir.glob("*.zip")}
+    assert {f"level-{k + 1}-{name}.zip" for k, name in enumerate(LEVELS)} <= names
+    assert "final.zip" in names
+    assert 1 <= sum(n.startswith("herdctl_") for n in names) <= 3  # periodic, the newest kept
+    state = read_state(run.checkpoints_dir / "level-4-approach-1.zip")
+    assert state["level"] == 3 and state["level_name"] == "approach-1" and state["agent_steps"] > 0
+    assert state["config"]["seed"] == 0
+
+
+def test_train_mcap_has_metrics_per_update_and_trajectories(tiny_run) -> None:
+    reader = McapLogReader(Path(tiny_run.output_dir) / "logs" / "train.mcap")
+    metrics = [flatten_metrics(m.data) for m in reader.iter_messages("/train/metrics")]
+    assert reader.complete
+    assert sorted({m["level"] for m in metrics}) == list(range(1, 8))
+    levels = [m["level"] for m in metrics]
+    assert levels == sorted(levels)  # the curriculum only moves forward
+    for key in (
+        "reward/centroid",
+        "reward/drone_drone",
+        "reward/drone_cattle",
+        "success_rate",
+        "collisions",
+        "agent_steps_per_s",
+    ):
+        assert key in metrics[-1]
+    steps = [m["agent_steps"] for m in metrics]
+    assert steps == sorted(steps) and steps[-1] > steps[0]
+    topics = reader.topic_counts()
+    assert any(t.startswith("/train/episodes/") for t in topics)  # smoke logs every episode of world 0
+
+
+def test_a_curriculum_level_uses_its_overrides() -> None:
+    plan = plan_training(compose(list(TINY_TRAIN)))
+    formation, herding = plan.tasks[0], plan.tasks[-1]
+    assert (formation.drones.min, formation.drones.max) == (4, 4)
+    assert formation.reward.weights.centroid == 0.0 and formation.termination.episode_seconds == 40
+    assert herding.drones.max == 12 and herding.termination.episode_seconds == 80
+    # The run's own drone range caps every level's (so a sweep over drones.max is honoured).
+    capped = plan_training(compose([*TINY_TRAIN, "drones.max=8"]))
+    assert max(t.drones.max for t in capped.tasks) == 8
+
+
+def _final_weights(folder: Path, seed: int, monkeypatch: pytest.MonkeyPatch) -> list[th.Tensor]:
+    folder.mkdir()
+    monkeypatch.chdir(folder)
+    (outcome,) = train_from_args([*TINY_TRAIN, f"seed={seed}", "curriculum.budget_scale=0.00005"])
+    model = PPO.load(Path(outcome.output_dir) / "checkpoints" / "final.zip", device="cpu")
+    return [p.detach().clone() for p in model.policy.parameters()]
+
+
+def test_same_seed_same_weights_and_another_seed_differs(tmp_path: Path, monkeypatch) -> None:
+    a = _final_weights(tmp_path / "a", 3, monkeypatch)
+    b = _final_weights(tmp_path / "b", 3, monkeypatch)
+    c = _final_weights(tmp_path / "c", 4, monkeypatch)
+    assert all(th.equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not all(th.equal(x, y) for x, y in zip(a, c, strict=True))
+
+
+def test_ctrl_c_checkpoints_closes_the_log_and_resume_finishes(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    original = CurriculumCallback._on_step
+    calls = {"n": 0}
+
+    def interrupt_later(self: CurriculumCallback) -> bool:
+        calls["n"] += 1
+        if calls["n"] == 300:
+            raise KeyboardInterrupt
+        return original(self)
+
+    monkeypatch.setattr(CurriculumCallback, "_on_step", interrupt_later)
+    with pytest.raises(KeyboardInterrupt):
+        train_from_args(list(TINY_TRAIN))
+    (run_dir,) = list((tmp_path / "runs").glob("*/*-smoke"))
+    run = RunFolder.open(run_dir)
+    assert run.manifest.status.value == "interrupted"
+    saved = read_state(run.checkpoints_dir / "interrupted.zip")
+    assert McapLogReader(run.log_path("train.mcap")).read("/train/metrics") is not None
+    reader = McapLogReader(run.log_path("train.mcap"))
+    list(reader.iter_messages())
+    assert reader.complete  # closed properly on Ctrl-C
+
+    monkeypatch.setattr(CurriculumCallback, "_on_step", original)
+    (outcome,) = train_from_args([f"resume={run_dir}"])
+    run = RunFolder.open(run_dir)
+    assert run.manifest.status.value == "completed" and run.manifest.attempts == 2
+    assert run.manifest.level == 6
+    assert outcome.value["agent_steps"] > saved["agent_steps"]
+    first = [
+        flatten_metrics(m.data)["agent_steps"]
+        for m in McapLogReader(run.log_path("train-2.mcap")).iter_messages("/train/metrics")
+    ][0]
+    assert first > saved["agent_steps"]  # continued, not restarted
+    assert (run.checkpoints_dir / f"level-{saved['level'] + 1}-{saved['level_name']}.zip").is_file()
+
+
+def test_kill_9_then_resume(tmp_path: Path) -> None:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    args = [sys.executable, "-m", "herdctl.cli", "train", *TINY_TRAIN, "curriculum.budget_scale=0.0008"]
+    proc = subprocess.Popen(args, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            found = list(tmp_path.glob("runs/*/*-smoke/checkpoints/level-1-*.zip"))
+            if found:
+                break
+            time.sleep(0.05)
+        else:
+            pytest.fail("the training process wrote no level checkpoint within 120 s")
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    run_dir = found[0].parent.parent
+    assert RunFolder.open(run_dir).effective_status == "dead"
+    (outcome,) = train_from_args([f"resume={run_dir}"])
+    manifest = RunFolder.open(run_dir).manifest
+    assert manifest.status.value == "completed" and manifest.level == 6
+    assert Path(outcome.value["checkpoint"]).name == "final.zip"
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("algo.nonsense=1", r"Could not override 'algo.nonsense'"),
+        ("drones.min=9", r"drones.min=9 is out of range: allowed <= drones.max \(8\)"),
+        ("curriculum.start_level=7", r"curriculum.start_level=7 is out of range"),
+        ("algo.n_epochs=abc", r"algo.n_epochs: expected an integer, got 'abc'"),
+        ("algo.gamma=1.5", r"algo.gamma=1.5 is out of range: allowed \(0, 1\]"),
+    ],
+)
+def test_bad_config_is_named_and_leaves_no_run_folder(tmp_path: Path, monkeypatch, override, message) -> None:
+    monkeypatch.chdir(tmp_path)
+    extra = ["drones.max=8"] if override.startswith("drones.min") else []
+    with pytest.raises(ConfigError, match=message):
+        train_from_args([*TINY_TRAIN, *extra, override])
+    assert not (tmp_path / "runs").exists()
+
+
+def test_resume_refuses_what_is_not_a_resumable_run(tmp_path: Path, tiny_run) -> None:
+    with pytest.raises(RunFolderError, match="does not exist"):
+        resume(tmp_path / "nowhere")
+    (tmp_path / "plain").mkdir()
+    with pytest.raises(RunFolderError):
+        resume(tmp_path / "plain")
+    with pytest.raises(RunFolderError, match="completed"):
+        resume(tiny_run.output_dir)
+    with pytest.raises(HerdctlError, match="takes no other arguments"):
+        train_from_args([f"resume={tiny_run.output_dir}", "seed=1"])
+
+
+def test_damaged_checkpoints_are_clear_errors(tmp_path: Path, tiny_run) -> None:
+    good = Path(tiny_run.output_dir) / "checkpoints" / "final.zip"
+    cut = tmp_path / "cut.zip"
+    cut.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    with pytest.raises(CheckpointError, match="damaged"):
+        read_state(cut)
+    with pytest.raises(CheckpointError, match="does not exist"):
+        read_state(tmp_path / "none.zip")
+    other = tmp_path / "other.zip"
+    import zipfile
+
+    with zipfile.ZipFile(other, "w") as z:
+        z.writestr("hello.txt", "hi")
+    with pytest.raises(CheckpointError, match="not a complete herdctl checkpoint"):
+        read_state(other)
+
+
+def test_tracker_state_is_saved_with_each_checkpoint(tiny_run) -> None:
+    state = read_state(Path(tiny_run.output_dir) / "checkpoints" / "level-2-formation-2.zip")
+    tracker = PromotionTracker(plan_training(compose(list(TINY_TRAIN))).curriculum.levels[1].promotion)
+    tracker.load_state(state["tracker"])
+    assert tracker.budget_spent or tracker.mastered
+    assert np.isfinite(state["return_rms"]["var"])
+    assert json.dumps(state["observation_layout"])
