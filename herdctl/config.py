@@ -24,7 +24,8 @@ T = TypeVar("T")
 BACKENDS: tuple[str, ...] = ("kinematic", "pybullet")
 
 
-def _require(ok: bool, key: str, value: Any, allowed: str) -> None:
+def require(ok: bool, key: str, value: Any, allowed: str) -> None:
+    """Raise a :class:`ConfigError` naming ``key``, its ``value`` and what is ``allowed`` unless ``ok``."""
     if not ok:
         raise ConfigError(f"{key}={value!r} is out of range: allowed {allowed}")
 
@@ -39,8 +40,8 @@ class GroupObjectiveConfig:
     velocity_gain: float = 0.2 * math.sqrt(5.0)  # c2g = 0.2 sqrt(c1g), 1/s (authors' code)
 
     def validate(self, prefix: str) -> None:
-        _require(self.position_gain >= 0, f"{prefix}.position_gain", self.position_gain, ">= 0")
-        _require(self.velocity_gain >= 0, f"{prefix}.velocity_gain", self.velocity_gain, ">= 0")
+        require(self.position_gain >= 0, f"{prefix}.position_gain", self.position_gain, ">= 0")
+        require(self.velocity_gain >= 0, f"{prefix}.velocity_gain", self.velocity_gain, ">= 0")
 
 
 @dataclass(frozen=True)
@@ -64,41 +65,41 @@ class CattleConfig:
     group_objective: GroupObjectiveConfig = field(default_factory=GroupObjectiveConfig)
 
     def validate(self, prefix: str) -> None:
-        _require(self.count >= 1, f"{prefix}.count", self.count, "an integer >= 1")
-        _require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s")
-        _require(self.lattice_distance > 0, f"{prefix}.lattice_distance", self.lattice_distance, "> 0 m")
-        _require(
+        require(self.count >= 1, f"{prefix}.count", self.count, "an integer >= 1")
+        require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s")
+        require(self.lattice_distance > 0, f"{prefix}.lattice_distance", self.lattice_distance, "> 0 m")
+        require(
             self.interaction_range > self.lattice_distance,
             f"{prefix}.interaction_range",
             self.interaction_range,
             f"> lattice_distance ({self.lattice_distance} m)",
         )
-        _require(self.sigma_epsilon > 0, f"{prefix}.sigma_epsilon", self.sigma_epsilon, "> 0")
-        _require(
+        require(self.sigma_epsilon > 0, f"{prefix}.sigma_epsilon", self.sigma_epsilon, "> 0")
+        require(
             0 < self.phi_a <= self.phi_b, f"{prefix}.phi_a", self.phi_a, f"0 < phi_a <= phi_b ({self.phi_b})"
         )
-        _require(0 <= self.bump_h < 1, f"{prefix}.bump_h", self.bump_h, "[0, 1)")
-        _require(self.gradient_gain >= 0, f"{prefix}.gradient_gain", self.gradient_gain, ">= 0")
-        _require(self.consensus_gain >= 0, f"{prefix}.consensus_gain", self.consensus_gain, ">= 0")
-        _require(
+        require(0 <= self.bump_h < 1, f"{prefix}.bump_h", self.bump_h, "[0, 1)")
+        require(self.gradient_gain >= 0, f"{prefix}.gradient_gain", self.gradient_gain, ">= 0")
+        require(self.consensus_gain >= 0, f"{prefix}.consensus_gain", self.consensus_gain, ">= 0")
+        require(
             self.drone_repulsion_radius > 0,
             f"{prefix}.drone_repulsion_radius",
             self.drone_repulsion_radius,
             "> 0 m",
         )
-        _require(
+        require(
             self.drone_repulsion_gain >= 0,
             f"{prefix}.drone_repulsion_gain",
             self.drone_repulsion_gain,
             ">= 0",
         )
-        _require(
+        require(
             self.drone_repulsion_softening > 0,
             f"{prefix}.drone_repulsion_softening",
             self.drone_repulsion_softening,
             "> 0 m",
         )
-        _require(self.dense_max_cows >= 1, f"{prefix}.dense_max_cows", self.dense_max_cows, ">= 1")
+        require(self.dense_max_cows >= 1, f"{prefix}.dense_max_cows", self.dense_max_cows, ">= 1")
         self.group_objective.validate(f"{prefix}.group_objective")
 
 
@@ -116,10 +117,10 @@ class DroneConfig:
     max_acceleration: float = 2.87  # m/s^2, horizontal (fitted)
 
     def validate(self, prefix: str) -> None:
-        _require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s")
-        _require(self.altitude > 0, f"{prefix}.altitude", self.altitude, "> 0 m")
-        _require(self.time_constant > 0, f"{prefix}.time_constant", self.time_constant, "> 0 s")
-        _require(self.max_acceleration > 0, f"{prefix}.max_acceleration", self.max_acceleration, "> 0 m/s^2")
+        require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s")
+        require(self.altitude > 0, f"{prefix}.altitude", self.altitude, "> 0 m")
+        require(self.time_constant > 0, f"{prefix}.time_constant", self.time_constant, "> 0 s")
+        require(self.max_acceleration > 0, f"{prefix}.max_acceleration", self.max_acceleration, "> 0 m/s^2")
 
 
 def _is_whole_multiple(rate: float, base: float) -> bool:
@@ -132,7 +133,7 @@ def _require_vector(
     values: tuple[float, ...], key: str, allowed: str, ok: typing.Callable[[float], bool]
 ) -> None:
     for axis, value in zip("xyz", values, strict=True):
-        _require(ok(value), f"{key}[{axis}]", value, allowed)
+        require(ok(value), f"{key}[{axis}]", value, allowed)
 
 
 @dataclass(frozen=True)
@@ -165,22 +166,22 @@ class PybulletConfig:
     pwm_max: float = 65535.0  # PWM (FACTS)
 
     def validate(self, prefix: str) -> None:
-        _require(0 < self.attitude_hz <= 10000, f"{prefix}.attitude_hz", self.attitude_hz, "(0, 10000] Hz")
+        require(0 < self.attitude_hz <= 10000, f"{prefix}.attitude_hz", self.attitude_hz, "(0, 10000] Hz")
         _require_vector(self.velocity_gain, f"{prefix}.velocity_gain", "> 0", lambda v: v > 0)
-        _require(self.altitude_gain > 0, f"{prefix}.altitude_gain", self.altitude_gain, "> 0 N/m")
-        _require(
+        require(self.altitude_gain > 0, f"{prefix}.altitude_gain", self.altitude_gain, "> 0 N/m")
+        require(
             self.altitude_integral_gain >= 0,
             f"{prefix}.altitude_integral_gain",
             self.altitude_integral_gain,
             ">= 0 N/(m s)",
         )
-        _require(
+        require(
             self.altitude_integral_limit >= 0,
             f"{prefix}.altitude_integral_limit",
             self.altitude_integral_limit,
             ">= 0 m s",
         )
-        _require(0 < self.max_tilt < 90, f"{prefix}.max_tilt", self.max_tilt, "(0, 90) deg")
+        require(0 < self.max_tilt < 90, f"{prefix}.max_tilt", self.max_tilt, "(0, 90) deg")
         _require_vector(self.attitude_gain, f"{prefix}.attitude_gain", "> 0", lambda v: v > 0)
         _require_vector(
             self.attitude_integral_gain, f"{prefix}.attitude_integral_gain", ">= 0", lambda v: v >= 0
@@ -189,25 +190,23 @@ class PybulletConfig:
         _require_vector(
             self.attitude_integral_limit, f"{prefix}.attitude_integral_limit", ">= 0", lambda v: v >= 0
         )
-        _require(self.max_torque_pwm > 0, f"{prefix}.max_torque_pwm", self.max_torque_pwm, "> 0 PWM")
-        _require(
+        require(self.max_torque_pwm > 0, f"{prefix}.max_torque_pwm", self.max_torque_pwm, "> 0 PWM")
+        require(
             self.thrust_coefficient > 0,
             f"{prefix}.thrust_coefficient",
             self.thrust_coefficient,
             "> 0 N/rpm^2",
         )
-        _require(
+        require(
             self.torque_coefficient > 0,
             f"{prefix}.torque_coefficient",
             self.torque_coefficient,
             "> 0 N m/rpm^2",
         )
-        _require(self.pwm_to_rpm_scale > 0, f"{prefix}.pwm_to_rpm_scale", self.pwm_to_rpm_scale, "> 0")
-        _require(self.pwm_min >= 0, f"{prefix}.pwm_min", self.pwm_min, ">= 0 PWM")
-        _require(
-            self.pwm_max > self.pwm_min, f"{prefix}.pwm_max", self.pwm_max, f"> pwm_min ({self.pwm_min})"
-        )
-        _require(
+        require(self.pwm_to_rpm_scale > 0, f"{prefix}.pwm_to_rpm_scale", self.pwm_to_rpm_scale, "> 0")
+        require(self.pwm_min >= 0, f"{prefix}.pwm_min", self.pwm_min, ">= 0 PWM")
+        require(self.pwm_max > self.pwm_min, f"{prefix}.pwm_max", self.pwm_max, f"> pwm_min ({self.pwm_min})")
+        require(
             self.pwm_to_rpm_scale * self.pwm_min + self.pwm_to_rpm_offset >= 0,
             f"{prefix}.pwm_to_rpm_offset",
             self.pwm_to_rpm_offset,
@@ -227,24 +226,24 @@ class ScenarioConfig:
     drone_min_separation: float = 0.5  # m
 
     def validate(self, prefix: str) -> None:
-        _require(self.herd_distance_min >= 0, f"{prefix}.herd_distance_min", self.herd_distance_min, ">= 0 m")
-        _require(
+        require(self.herd_distance_min >= 0, f"{prefix}.herd_distance_min", self.herd_distance_min, ">= 0 m")
+        require(
             self.herd_distance_max >= self.herd_distance_min,
             f"{prefix}.herd_distance_max",
             self.herd_distance_max,
             f">= herd_distance_min ({self.herd_distance_min} m)",
         )
-        _require(self.herd_half_width > 0, f"{prefix}.herd_half_width", self.herd_half_width, "> 0 m")
-        _require(
+        require(self.herd_half_width > 0, f"{prefix}.herd_half_width", self.herd_half_width, "> 0 m")
+        require(
             self.cow_min_separation >= 0, f"{prefix}.cow_min_separation", self.cow_min_separation, ">= 0 m"
         )
-        _require(
+        require(
             self.drone_spawn_half_width > 0,
             f"{prefix}.drone_spawn_half_width",
             self.drone_spawn_half_width,
             "> 0 m",
         )
-        _require(
+        require(
             self.drone_min_separation >= 0,
             f"{prefix}.drone_min_separation",
             self.drone_min_separation,
@@ -277,15 +276,15 @@ class EnvConfig:
     def validate(self, prefix: str = "env") -> None:
         if self.backend not in BACKENDS:
             raise ConfigError(f"{prefix}.backend={self.backend!r} is unknown: allowed {', '.join(BACKENDS)}")
-        _require(0 < self.control_hz <= 1000, f"{prefix}.control_hz", self.control_hz, "(0, 1000] Hz")
-        _require(0 < self.physics_hz <= 10000, f"{prefix}.physics_hz", self.physics_hz, "(0, 10000] Hz")
+        require(0 < self.control_hz <= 1000, f"{prefix}.control_hz", self.control_hz, "(0, 1000] Hz")
+        require(0 < self.physics_hz <= 10000, f"{prefix}.physics_hz", self.physics_hz, "(0, 10000] Hz")
         self.cattle.validate(f"{prefix}.cattle")
         self.drone.validate(f"{prefix}.drone")
         self.pybullet.validate(f"{prefix}.pybullet")
         if self.backend == "pybullet":
             # Commands and rotor speeds are held over whole physics steps; a fractional ratio of the rates
             # would make the loops drift against the physics clock.
-            _require(
+            require(
                 _is_whole_multiple(self.physics_hz, self.control_hz),
                 f"{prefix}.physics_hz",
                 self.physics_hz,
@@ -293,7 +292,7 @@ class EnvConfig:
                 f"e.g. {self.control_hz * max(1, round(self.physics_hz / self.control_hz)):g} Hz",
             )
             attitude_hz = self.pybullet.attitude_hz
-            _require(
+            require(
                 _is_whole_multiple(self.physics_hz, attitude_hz)
                 and _is_whole_multiple(attitude_hz, self.control_hz),
                 f"{prefix}.pybullet.attitude_hz",
@@ -318,19 +317,19 @@ class DronesConfig:
     max: int = 12
 
     def validate(self, prefix: str = "drones") -> None:
-        _require(
+        require(
             MIN_DRONES <= self.min <= MAX_DRONES,
             f"{prefix}.min",
             self.min,
             f"an integer in [{MIN_DRONES}, {MAX_DRONES}] (fewer than {MIN_DRONES} drones enclose nothing)",
         )
-        _require(
+        require(
             MIN_DRONES <= self.max <= MAX_DRONES,
             f"{prefix}.max",
             self.max,
             f"an integer in [{MIN_DRONES}, {MAX_DRONES}]",
         )
-        _require(self.min <= self.max, f"{prefix}.min", self.min, f"<= {prefix}.max ({self.max})")
+        require(self.min <= self.max, f"{prefix}.min", self.min, f"<= {prefix}.max ({self.max})")
 
 
 @dataclass(frozen=True)

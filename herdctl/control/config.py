@@ -11,13 +11,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from herdctl.config import from_mapping
-from herdctl.errors import ConfigError
-
-
-def _require(ok: bool, key: str, value: Any, allowed: str) -> None:
-    if not ok:
-        raise ConfigError(f"{key}={value!r} is out of range: allowed {allowed}")
+from herdctl.config import from_mapping, require
 
 
 @dataclass(frozen=True)
@@ -49,32 +43,32 @@ class NominalConfig:
     max_speed: float | None = None
 
     def validate(self, prefix: str) -> None:
-        _require(self.velocity_gain > 0, f"{prefix}.velocity_gain", self.velocity_gain, "> 0 1/s")
-        _require(self.animal_gain >= 0, f"{prefix}.animal_gain", self.animal_gain, ">= 0 m/s")
-        _require(self.animal_distance > 0, f"{prefix}.animal_distance", self.animal_distance, "> 0 m")
-        _require(
+        require(self.velocity_gain > 0, f"{prefix}.velocity_gain", self.velocity_gain, "> 0 1/s")
+        require(self.animal_gain >= 0, f"{prefix}.animal_gain", self.animal_gain, ">= 0 m/s")
+        require(self.animal_distance > 0, f"{prefix}.animal_distance", self.animal_distance, "> 0 m")
+        require(
             self.animal_neighbours >= 1,
             f"{prefix}.animal_neighbours",
             self.animal_neighbours,
             "an integer >= 1",
         )
-        _require(self.length_scale > 0, f"{prefix}.length_scale", self.length_scale, "> 0 m")
-        _require(self.drone_gain >= 0, f"{prefix}.drone_gain", self.drone_gain, ">= 0 m/s")
-        _require(
+        require(self.length_scale > 0, f"{prefix}.length_scale", self.length_scale, "> 0 m")
+        require(self.drone_gain >= 0, f"{prefix}.drone_gain", self.drone_gain, ">= 0 m/s")
+        require(
             self.drone_neighbours >= 0, f"{prefix}.drone_neighbours", self.drone_neighbours, "an integer >= 0"
         )
         if self.drone_spacing is not None:
-            _require(self.drone_spacing > 0, f"{prefix}.drone_spacing", self.drone_spacing, "> 0 m or null")
-        _require(self.drone_spacing_min > 0, f"{prefix}.drone_spacing_min", self.drone_spacing_min, "> 0 m")
-        _require(
+            require(self.drone_spacing > 0, f"{prefix}.drone_spacing", self.drone_spacing, "> 0 m or null")
+        require(self.drone_spacing_min > 0, f"{prefix}.drone_spacing_min", self.drone_spacing_min, "> 0 m")
+        require(
             self.drone_spacing_max >= self.drone_spacing_min,
             f"{prefix}.drone_spacing_max",
             self.drone_spacing_max,
             f">= drone_spacing_min ({self.drone_spacing_min} m)",
         )
-        _require(self.repulsion_cap > 0, f"{prefix}.repulsion_cap", self.repulsion_cap, "> 0")
+        require(self.repulsion_cap > 0, f"{prefix}.repulsion_cap", self.repulsion_cap, "> 0")
         if self.max_speed is not None:
-            _require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s or null")
+            require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s or null")
 
 
 @dataclass(frozen=True)
@@ -86,8 +80,8 @@ class ConvergenceConfig:
     tolerance: float = 0.1  # m
 
     def validate(self, prefix: str) -> None:
-        _require(self.window > 0, f"{prefix}.window", self.window, "> 0 s")
-        _require(self.tolerance > 0, f"{prefix}.tolerance", self.tolerance, "> 0 m")
+        require(self.window > 0, f"{prefix}.window", self.window, "> 0 s")
+        require(self.tolerance > 0, f"{prefix}.tolerance", self.tolerance, "> 0 m")
 
 
 @dataclass(frozen=True)
@@ -106,9 +100,9 @@ class DriveConfig:
     bearing_tolerance: float = 0.3  # rad, leader counts as behind the herd within this bearing error
 
     def validate(self, prefix: str) -> None:
-        _require(self.standoff > 0, f"{prefix}.standoff", self.standoff, "> 0 m")
-        _require(self.circle_speed >= 0, f"{prefix}.circle_speed", self.circle_speed, ">= 0 m/s")
-        _require(
+        require(self.standoff > 0, f"{prefix}.standoff", self.standoff, "> 0 m")
+        require(self.circle_speed >= 0, f"{prefix}.circle_speed", self.circle_speed, ">= 0 m/s")
+        require(
             0 < self.bearing_tolerance < 3.14159,
             f"{prefix}.bearing_tolerance",
             self.bearing_tolerance,
@@ -133,35 +127,35 @@ class SafetyConfig:
     animal_neighbours: int = 4  # nearest animals constrained per drone
 
     def validate(self, prefix: str) -> None:
-        _require(self.drone_distance > 0, f"{prefix}.drone_distance", self.drone_distance, "> 0 m")
-        _require(self.animal_distance > 0, f"{prefix}.animal_distance", self.animal_distance, "> 0 m")
-        _require(
+        require(self.drone_distance > 0, f"{prefix}.drone_distance", self.drone_distance, "> 0 m")
+        require(self.animal_distance > 0, f"{prefix}.animal_distance", self.animal_distance, "> 0 m")
+        require(
             self.max_drone_distance > self.drone_distance + self.margin,
             f"{prefix}.max_drone_distance",
             self.max_drone_distance,
             f"> drone_distance + margin ({self.drone_distance + self.margin} m)",
         )
-        _require(self.margin >= 0, f"{prefix}.margin", self.margin, ">= 0 m")
-        _require(
+        require(self.margin >= 0, f"{prefix}.margin", self.margin, ">= 0 m")
+        require(
             self.braking_acceleration > 0,
             f"{prefix}.braking_acceleration",
             self.braking_acceleration,
             "> 0 m/s^2",
         )
         if self.max_acceleration is not None:
-            _require(
+            require(
                 self.max_acceleration >= self.braking_acceleration,
                 f"{prefix}.max_acceleration",
                 self.max_acceleration,
                 f">= braking_acceleration ({self.braking_acceleration} m/s^2) or null",
             )
         if self.max_speed is not None:
-            _require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s or null")
-        _require(self.polygon_sides >= 4, f"{prefix}.polygon_sides", self.polygon_sides, "an integer >= 4")
-        _require(
+            require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s or null")
+        require(self.polygon_sides >= 4, f"{prefix}.polygon_sides", self.polygon_sides, "an integer >= 4")
+        require(
             self.drone_neighbours >= 1, f"{prefix}.drone_neighbours", self.drone_neighbours, "an integer >= 1"
         )
-        _require(
+        require(
             self.animal_neighbours >= 1,
             f"{prefix}.animal_neighbours",
             self.animal_neighbours,
@@ -181,10 +175,10 @@ class QPConfig:
     tolerance: float = 1.0e-9  # a nominal command passes unfiltered if it meets every row within this
 
     def validate(self, prefix: str) -> None:
-        _require(self.decay_rate >= 0, f"{prefix}.decay_rate", self.decay_rate, ">= 0 1/s")
-        _require(self.decay_weight > 0, f"{prefix}.decay_weight", self.decay_weight, "> 0")
-        _require(self.slack_weight > 0, f"{prefix}.slack_weight", self.slack_weight, "> 0")
-        _require(self.tolerance >= 0, f"{prefix}.tolerance", self.tolerance, ">= 0")
+        require(self.decay_rate >= 0, f"{prefix}.decay_rate", self.decay_rate, ">= 0 1/s")
+        require(self.decay_weight > 0, f"{prefix}.decay_weight", self.decay_weight, "> 0")
+        require(self.slack_weight > 0, f"{prefix}.slack_weight", self.slack_weight, "> 0")
+        require(self.tolerance >= 0, f"{prefix}.tolerance", self.tolerance, ">= 0")
 
 
 @dataclass(frozen=True)
@@ -203,7 +197,7 @@ class CBFConfig:
         self.drive.validate(f"{prefix}.drive")
         self.safety.validate(f"{prefix}.safety")
         self.qp.validate(f"{prefix}.qp")
-        _require(
+        require(
             self.nominal.animal_distance > self.safety.animal_distance + self.safety.margin,
             f"{prefix}.nominal.animal_distance",
             self.nominal.animal_distance,

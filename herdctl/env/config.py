@@ -16,13 +16,7 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from herdctl.config import MAX_DRONES, DronesConfig, WorldConfig, from_mapping
-from herdctl.errors import ConfigError
-
-
-def _require(ok: bool, key: str, value: Any, allowed: str) -> None:
-    if not ok:
-        raise ConfigError(f"{key}={value!r} is out of range: allowed {allowed}")
+from herdctl.config import MAX_DRONES, DronesConfig, WorldConfig, from_mapping, require
 
 
 # -- observation ---------------------------------------------------------------------------------------------
@@ -42,7 +36,7 @@ class ObservationConfig:
     state_range: float = 20.0  # m, global-state positions divided by this (then clipped)
 
     def validate(self, world: WorldConfig, prefix: str = "obs") -> None:
-        _require(
+        require(
             0 <= self.neighbour_drones <= MAX_DRONES,
             f"{prefix}.neighbour_drones",
             self.neighbour_drones,
@@ -50,13 +44,13 @@ class ObservationConfig:
         )
         cows = world.env.cattle.count
         if self.nearby_cattle is not None:
-            _require(
+            require(
                 1 <= self.nearby_cattle <= cows,
                 f"{prefix}.nearby_cattle",
                 self.nearby_cattle,
                 f"null (the whole herd) or an integer in [1, env.cattle.count = {cows}]",
             )
-        _require(
+        require(
             self.action_buffer_seconds >= 0,
             f"{prefix}.action_buffer_seconds",
             self.action_buffer_seconds,
@@ -64,7 +58,7 @@ class ObservationConfig:
         )
         for name in ("angle_scale", "rate_scale", "drone_range", "cattle_range", "state_range"):
             value = getattr(self, name)
-            _require(value > 0, f"{prefix}.{name}", value, "> 0")
+            require(value > 0, f"{prefix}.{name}", value, "> 0")
 
     def cattle_slots(self, world: WorldConfig) -> int:
         """Cows in the observation: ``nearby_cattle``, or the whole herd when it is None."""
@@ -92,10 +86,10 @@ class DroneCattleSpacingConfig:
     def validate(self, world: WorldConfig, prefix: str) -> None:
         for name in ("c", "k", "r0"):
             value = getattr(self, name)
-            _require(value > 0, f"{prefix}.{name}", value, "> 0 m")
-        _require(self.lam >= 0, f"{prefix}.lam", self.lam, ">= 0 1/m")
+            require(value > 0, f"{prefix}.{name}", value, "> 0 m")
+        require(self.lam >= 0, f"{prefix}.lam", self.lam, ">= 0 1/m")
         cows = world.env.cattle.count
-        _require(
+        require(
             1 <= self.nearest_cows <= cows,
             f"{prefix}.nearest_cows",
             self.nearest_cows,
@@ -117,13 +111,13 @@ class DroneDroneSpacingConfig:
     neighbours: int = 4  # a drone's term is the mean of R over its this many nearest drones
 
     def validate(self, world: WorldConfig, prefix: str) -> None:
-        _require(self.d_star > 0, f"{prefix}.d_star", self.d_star, "> 0 m")
-        _require(self.sigma > 0, f"{prefix}.sigma", self.sigma, "> 0 m")
-        _require(self.r_coll > 0, f"{prefix}.r_coll", self.r_coll, "> 0 m")
-        _require(self.p_coll >= 0, f"{prefix}.p_coll", self.p_coll, ">= 0")
-        _require(self.r_l >= 0, f"{prefix}.r_l", self.r_l, ">= 0 m")
-        _require(self.r_max > self.r_l, f"{prefix}.r_max", self.r_max, f"> r_l ({self.r_l} m)")
-        _require(
+        require(self.d_star > 0, f"{prefix}.d_star", self.d_star, "> 0 m")
+        require(self.sigma > 0, f"{prefix}.sigma", self.sigma, "> 0 m")
+        require(self.r_coll > 0, f"{prefix}.r_coll", self.r_coll, "> 0 m")
+        require(self.p_coll >= 0, f"{prefix}.p_coll", self.p_coll, ">= 0")
+        require(self.r_l >= 0, f"{prefix}.r_l", self.r_l, ">= 0 m")
+        require(self.r_max > self.r_l, f"{prefix}.r_max", self.r_max, f"> r_l ({self.r_l} m)")
+        require(
             1 <= self.neighbours <= MAX_DRONES,
             f"{prefix}.neighbours",
             self.neighbours,
@@ -138,7 +132,7 @@ class CentringConfig:
     scale: float = 2.0  # m
 
     def validate(self, prefix: str) -> None:
-        _require(self.scale > 0, f"{prefix}.scale", self.scale, "> 0 m")
+        require(self.scale > 0, f"{prefix}.scale", self.scale, "> 0 m")
 
 
 @dataclass(frozen=True)
@@ -153,8 +147,8 @@ class TerminalBonusConfig:
     herded_none_penalty: float = -5.0  # no cow enclosed
 
     def validate(self, prefix: str) -> None:
-        _require(self.reach_distance >= 0, f"{prefix}.reach_distance", self.reach_distance, ">= 0 m")
-        _require(self.distance_penalty >= 0, f"{prefix}.distance_penalty", self.distance_penalty, ">= 0")
+        require(self.reach_distance >= 0, f"{prefix}.reach_distance", self.reach_distance, ">= 0 m")
+        require(self.distance_penalty >= 0, f"{prefix}.distance_penalty", self.distance_penalty, ">= 0")
 
 
 @dataclass(frozen=True)
@@ -215,30 +209,28 @@ class TerminationConfig:
     success_centroid_distance: float | None = None  # m, ... and the centroids are within this
 
     def validate(self, world: WorldConfig, prefix: str = "termination") -> None:
-        _require(
+        require(
             self.collision_distance >= 0, f"{prefix}.collision_distance", self.collision_distance, ">= 0 m"
         )
-        _require(
-            self.isolation_distance > 0, f"{prefix}.isolation_distance", self.isolation_distance, "> 0 m"
-        )
-        _require(self.centroid_distance > 0, f"{prefix}.centroid_distance", self.centroid_distance, "> 0 m")
-        _require(self.altitude_error > 0, f"{prefix}.altitude_error", self.altitude_error, "> 0")
+        require(self.isolation_distance > 0, f"{prefix}.isolation_distance", self.isolation_distance, "> 0 m")
+        require(self.centroid_distance > 0, f"{prefix}.centroid_distance", self.centroid_distance, "> 0 m")
+        require(self.altitude_error > 0, f"{prefix}.altitude_error", self.altitude_error, "> 0")
         hz = world.env.control_hz
-        _require(
+        require(
             self.episode_seconds * hz >= 1,
             f"{prefix}.episode_seconds",
             self.episode_seconds,
             f">= one control period (1 / env.control_hz = {1.0 / hz:g} s)",
         )
         if self.success_effectiveness is not None:
-            _require(
+            require(
                 0 <= self.success_effectiveness <= 100,
                 f"{prefix}.success_effectiveness",
                 self.success_effectiveness,
                 "null (off) or a percentage in [0, 100]",
             )
         if self.success_centroid_distance is not None:
-            _require(
+            require(
                 self.success_centroid_distance > 0,
                 f"{prefix}.success_centroid_distance",
                 self.success_centroid_distance,
@@ -263,7 +255,7 @@ class TaskConfig:
     def validate(self, world: WorldConfig) -> None:
         self.drones.validate("drones")
         slots = world.drones.max
-        _require(
+        require(
             self.drones.max <= slots,
             "drones.max",
             self.drones.max,

@@ -20,15 +20,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-REWARD_TERMS: tuple[str, ...] = (
-    "centroid",
-    "drone_drone",
-    "drone_cattle",
-    "centring",
-    "terminal_centroid",
-    "terminal_herding",
-    "failure",
-)
+from herdctl.env.rewards import TERM_NAMES
+
+# The reward terms training logs, in the environment's order.
+REWARD_TERMS: tuple[str, ...] = TERM_NAMES
 # The panels of the learning-curve figure, in order.
 CURVE_METRICS: tuple[str, ...] = (
     *(f"reward/{term}" for term in REWARD_TERMS),

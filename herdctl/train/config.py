@@ -3,16 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
+from herdctl.config import require
 from herdctl.errors import ConfigError
 
 ACTIVATIONS = ("tanh", "relu")
-
-
-def _require(ok: bool, key: str, value: Any, allowed: str) -> None:
-    if not ok:
-        raise ConfigError(f"{key}={value!r} is out of range: allowed {allowed}")
 
 
 @dataclass(frozen=True)
@@ -41,19 +36,19 @@ class AlgoConfig:
     def validate(self, prefix: str = "algo") -> None:
         for name in ("n_worlds", "n_steps", "batch_size", "n_epochs", "torch_threads"):
             value = getattr(self, name)
-            _require(value >= 1, f"{prefix}.{name}", value, "an integer >= 1")
-        _require(self.learning_rate > 0, f"{prefix}.learning_rate", self.learning_rate, "> 0")
-        _require(0 < self.gamma <= 1, f"{prefix}.gamma", self.gamma, "(0, 1]")
-        _require(0 <= self.gae_lambda <= 1, f"{prefix}.gae_lambda", self.gae_lambda, "[0, 1]")
-        _require(self.clip_range > 0, f"{prefix}.clip_range", self.clip_range, "> 0")
-        _require(self.ent_coef >= 0, f"{prefix}.ent_coef", self.ent_coef, ">= 0")
-        _require(self.vf_coef >= 0, f"{prefix}.vf_coef", self.vf_coef, ">= 0")
-        _require(self.max_grad_norm > 0, f"{prefix}.max_grad_norm", self.max_grad_norm, "> 0")
+            require(value >= 1, f"{prefix}.{name}", value, "an integer >= 1")
+        require(self.learning_rate > 0, f"{prefix}.learning_rate", self.learning_rate, "> 0")
+        require(0 < self.gamma <= 1, f"{prefix}.gamma", self.gamma, "(0, 1]")
+        require(0 <= self.gae_lambda <= 1, f"{prefix}.gae_lambda", self.gae_lambda, "[0, 1]")
+        require(self.clip_range > 0, f"{prefix}.clip_range", self.clip_range, "> 0")
+        require(self.ent_coef >= 0, f"{prefix}.ent_coef", self.ent_coef, ">= 0")
+        require(self.vf_coef >= 0, f"{prefix}.vf_coef", self.vf_coef, ">= 0")
+        require(self.max_grad_norm > 0, f"{prefix}.max_grad_norm", self.max_grad_norm, "> 0")
         if self.target_kl is not None:
-            _require(self.target_kl > 0, f"{prefix}.target_kl", self.target_kl, "null or > 0")
+            require(self.target_kl > 0, f"{prefix}.target_kl", self.target_kl, "null or > 0")
         for name in ("actor_net", "critic_net"):
             sizes = getattr(self, name)
-            _require(all(s >= 1 for s in sizes), f"{prefix}.{name}", list(sizes), "positive layer sizes")
+            require(all(s >= 1 for s in sizes), f"{prefix}.{name}", list(sizes), "positive layer sizes")
         if self.activation not in ACTIVATIONS:
             raise ConfigError(
                 f"{prefix}.activation={self.activation!r} is unknown: allowed {', '.join(ACTIVATIONS)}"
@@ -72,11 +67,11 @@ class TrainConfig:
     display: str = "auto"  # live rich display on a terminal (auto), always (live) or plain log lines
 
     def validate(self, prefix: str = "train") -> None:
-        _require(self.checkpoint_every >= 0, f"{prefix}.checkpoint_every", self.checkpoint_every, ">= 0")
-        _require(self.keep_checkpoints >= 1, f"{prefix}.keep_checkpoints", self.keep_checkpoints, ">= 1")
-        _require(self.trajectory_every >= 0, f"{prefix}.trajectory_every", self.trajectory_every, ">= 0")
-        _require(self.trajectory_hz > 0, f"{prefix}.trajectory_hz", self.trajectory_hz, "> 0 Hz")
-        _require(self.log_every >= 1, f"{prefix}.log_every", self.log_every, ">= 1")
+        require(self.checkpoint_every >= 0, f"{prefix}.checkpoint_every", self.checkpoint_every, ">= 0")
+        require(self.keep_checkpoints >= 1, f"{prefix}.keep_checkpoints", self.keep_checkpoints, ">= 1")
+        require(self.trajectory_every >= 0, f"{prefix}.trajectory_every", self.trajectory_every, ">= 0")
+        require(self.trajectory_hz > 0, f"{prefix}.trajectory_hz", self.trajectory_hz, "> 0 Hz")
+        require(self.log_every >= 1, f"{prefix}.log_every", self.log_every, ">= 1")
         if self.display not in ("auto", "live", "plain"):
             raise ConfigError(f"{prefix}.display={self.display!r} is unknown: allowed auto, live, plain")
 

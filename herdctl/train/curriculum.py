@@ -18,15 +18,10 @@ from typing import Any
 import numpy as np
 
 from herdctl import metrics
-from herdctl.config import from_mapping
+from herdctl.config import from_mapping, require
 from herdctl.errors import ConfigError
 
 PHASES: tuple[str, ...] = ("formation", "approach", "herding")
-
-
-def _require(ok: bool, key: str, value: Any, allowed: str) -> None:
-    if not ok:
-        raise ConfigError(f"{key}={value!r} is out of range: allowed {allowed}")
 
 
 @dataclass(frozen=True)
@@ -41,13 +36,13 @@ class SuccessConfig:
 
     def validate(self, prefix: str) -> None:
         if self.spacing_tolerance is not None:
-            _require(self.spacing_tolerance > 0, f"{prefix}.spacing_tolerance", self.spacing_tolerance, "> 0")
+            require(self.spacing_tolerance > 0, f"{prefix}.spacing_tolerance", self.spacing_tolerance, "> 0")
         if self.approach_tolerance is not None:
-            _require(
+            require(
                 self.approach_tolerance > 0, f"{prefix}.approach_tolerance", self.approach_tolerance, "> 0 m"
             )
-        _require(self.standoff >= 0, f"{prefix}.standoff", self.standoff, ">= 0 m")
-        _require(
+        require(self.standoff >= 0, f"{prefix}.standoff", self.standoff, ">= 0 m")
+        require(
             0 <= self.min_effectiveness <= 100,
             f"{prefix}.min_effectiveness",
             self.min_effectiveness,
@@ -67,10 +62,10 @@ class PromotionConfig:
     max_timesteps: int = 5_000_000  # [agent-steps] budget cap: move on anyway once spent (logged as such)
 
     def validate(self, prefix: str) -> None:
-        _require(self.window >= 1, f"{prefix}.window", self.window, "an integer >= 1")
-        _require(0 < self.success_rate <= 1, f"{prefix}.success_rate", self.success_rate, "(0, 1]")
-        _require(self.min_successes >= 0, f"{prefix}.min_successes", self.min_successes, ">= 0")
-        _require(self.max_timesteps >= 1, f"{prefix}.max_timesteps", self.max_timesteps, "an integer >= 1")
+        require(self.window >= 1, f"{prefix}.window", self.window, "an integer >= 1")
+        require(0 < self.success_rate <= 1, f"{prefix}.success_rate", self.success_rate, "(0, 1]")
+        require(self.min_successes >= 0, f"{prefix}.min_successes", self.min_successes, ">= 0")
+        require(self.max_timesteps >= 1, f"{prefix}.max_timesteps", self.max_timesteps, "an integer >= 1")
 
 
 @dataclass(frozen=True)
@@ -111,8 +106,8 @@ class CurriculumConfig:
         names = [level.name for level in self.levels]
         if len(set(names)) != len(names):
             raise ConfigError(f"{prefix}.levels: names must be unique, got {names}")
-        _require(self.budget_scale > 0, f"{prefix}.budget_scale", self.budget_scale, "> 0")
-        _require(
+        require(self.budget_scale > 0, f"{prefix}.budget_scale", self.budget_scale, "> 0")
+        require(
             0 <= self.start_level < len(self.levels),
             f"{prefix}.start_level",
             self.start_level,
