@@ -1,0 +1,9 @@
+# The paper's evaluation protocol (section 4.2; herdctl.evaluate.config.EvalConfig).
+drone_counts: [4, 6, 8, 10, 12] # [drones] every count plays the same episodes (paper: 4, 6, 8, 10, 12)
+episodes: 100           # [episodes] per drone count (paper: 100)
+seed: 1000              # evaluation seed: scenarios 0..episodes-1 of it; apart from training's seeds
+episode_seconds: 80.0   # [s] episode length (authors' longest curriculum episodes: 80 s)
+batch_size: 100         # [worlds] stepped together
+series_hz: 10.0         # [Hz] per-episode series kept in eval.mcap and fragmentation sampling
+trajectory_episodes: 5  # [episodes] per drone count whose trajectories go to eval.mcap (Foxglove scenes)
+min_cow_distance: 0.5   # [m] a drone closer than this to a cow is an unsafe state (CBF safety distance)

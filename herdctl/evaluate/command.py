@@ -1,0 +1,323 @@
+"""``herdctl eval``: the protocol for one controller, written to an evaluation folder.
+
+An evaluation folder holds ``manifest.json`` (kind ``eval``), ``.hydra/config.yaml`` (the config used),
+``episodes.csv`` (one row per episode, :data:`herdctl.evaluate.episodes.COLUMNS`), ``summary.json``
+(per drone count: effectiveness mean, median, quartiles; collisions; timing) and ``logs/eval.mcap``:
+``/eval/episodes`` carries one message per episode with its series at ``eval.series_hz``, and
+``/eval/scenes/<controller>/<drones>/<episode>`` the first ``eval.trajectory_episodes`` episodes of each
+drone count as Foxglove scenes.
+
+A learned policy's evaluation goes into its run folder, ``<run>/evals/<time>-<controller>/``; a baseline's
+into a run folder of its own, ``runs/<date>/<time>-eval-<controller>/``. Every evaluation gets a new
+folder, so nothing already written is overwritten; ``out=<dir>`` names one, and only ``--force`` lets it
+replace an existing one.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import shutil
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from omegaconf import OmegaConf
+from rich.console import Console
+from rich.progress import Progress
+from rich.table import Table
+
+from herdctl.config import DronesConfig, from_mapping
+from herdctl.configuration import compose, to_container
+from herdctl.control import CBFConfig, CBFController, RandomController
+from herdctl.env import HerdingEnvCore
+from herdctl.env.config import HerdingEnvConfig, env_config
+from herdctl.errors import ConfigError, HerdctlError
+from herdctl.evaluate.config import CONTROLLERS, EvalConfig
+from herdctl.evaluate.episodes import COLUMNS, episode_rows, summarise
+from herdctl.evaluate.protocol import SERIES, BatchResult, run_protocol
+from herdctl.tracking import McapLogWriter, RunFolder
+
+# Groups taken from a trained run's own config (the policy was trained for them); overrides may change them.
+_RUN_GROUPS = ("env", "drones", "obs", "reward", "termination")
+
+
+# JSON schema of an /eval/episodes message.
+EPISODE_SCHEMA: dict[str, Any] = {
+    "title": "herdctl.eval.Episode",
+    "type": "object",
+    "properties": {
+        "controller": {"type": "string"},
+        "drone_count": {"type": "integer"},
+        "episode": {"type": "integer", "description": "scenario id of the evaluation seed"},
+        "dt": {"type": "number", "description": "seconds between series samples"},
+        "steps": {"type": "integer", "description": "control steps the episode lasted"},
+        "ending": {"type": "string"},
+        "series": {
+            "type": "object",
+            "properties": {name: {"type": "array", "items": {"type": ["number", "null"]}} for name in SERIES},
+        },
+    },
+}
+
+
+@dataclass(frozen=True)
+class EvalPlan:
+    """A validated evaluation: what to run and where its results go."""
+
+    controller: str
+    config: dict[str, Any]
+    env: HerdingEnvConfig
+    eval: EvalConfig
+    checkpoint: Path | None
+    run_dir: Path | None  # the trained run this evaluates, if any
+
+
+def _split(args: Sequence[str]) -> tuple[str | None, str | None, list[str]]:
+    run, out, rest = None, None, []
+    for arg in args:
+        if "=" not in arg:
+            raise ConfigError(f"argument {arg!r} is not of the form key=value")
+        if arg.startswith("run="):
+            run = arg.split("=", 1)[1]
+        elif arg.startswith("out="):
+            out = arg.split("=", 1)[1]
+        else:
+            rest.append(arg)
+    return run, out, rest
+
+
+def _find_checkpoint(target: Path) -> tuple[Path, Path | None]:
+    """(checkpoint, its run folder or None) for a run folder or a checkpoint file."""
+    from herdctl.train.checkpoint import CheckpointError, latest_checkpoint
+
+    if target.is_file():
+        run = target.parent.parent if target.parent.name == "checkpoints" else None
+        return target, run if run is not None and (run / "manifest.json").is_file() else None
+    RunFolder.open(target)  # a clear error for a missing or damaged run folder
+    final = target / "checkpoints" / "final.zip"
+    checkpoint = final if final.is_file() else latest_checkpoint(target / "checkpoints")
+    if checkpoint is None:
+        raise CheckpointError(f"run {target} has no checkpoint in {target / 'checkpoints'}: train it first")
+    return checkpoint, target
+
+
+def plan_evaluation(args: Sequence[str]) -> EvalPlan:
+    """Compose and validate ``herdctl eval ARGS``."""
+    from herdctl.train.checkpoint import read_state
+
+    run_arg, _, overrides = _split(args)
+    fresh = to_container(compose(overrides))
+    controller = str(fresh.get("controller", {}).get("name", "rl"))
+    if controller not in CONTROLLERS:
+        raise ConfigError(f"controller={controller!r} is unknown: allowed {', '.join(CONTROLLERS)}")
+    checkpoint = run_dir = None
+    config = fresh
+    if run_arg is not None:
+        checkpoint, run_dir = _find_checkpoint(Path(run_arg))
+        if controller == "rl":
+            trained = read_state(checkpoint)["config"]
+            config = _with_run_groups(fresh, trained, overrides)
+    elif controller == "rl":
+        raise ConfigError("controller=rl needs run=<run folder or checkpoint> to evaluate")
+    evaluation = from_mapping(EvalConfig, config.get("eval", {}), "eval")
+    evaluation.validate()
+    config = _for_protocol(config, evaluation)
+    return EvalPlan(controller, config, env_config(config), evaluation, checkpoint, run_dir)
+
+
+def _with_run_groups(
+    fresh: dict[str, Any], trained: dict[str, Any], overrides: Sequence[str]
+) -> dict[str, Any]:
+    """The trained run's env groups, with the user's overrides of them applied again on top."""
+    merged = dict(fresh)
+    for group in _RUN_GROUPS:
+        if group in trained:
+            merged[group] = trained[group]
+    conf = OmegaConf.create(merged)
+    for override in overrides:
+        key, _, value = override.partition("=")
+        if key.split(".")[0] in _RUN_GROUPS:
+            OmegaConf.update(conf, key, yaml.safe_load(value))
+    return to_container(conf)
+
+
+def _for_protocol(config: dict[str, Any], evaluation: EvalConfig) -> dict[str, Any]:
+    """Slots for the largest drone count and the protocol's episode length."""
+    config = json.loads(json.dumps(config))
+    config["drones"] = dataclasses.asdict(
+        DronesConfig(min=min(evaluation.drone_counts), max=max(evaluation.drone_counts))
+    )
+    config.setdefault("termination", {})["episode_seconds"] = evaluation.episode_seconds
+    return config
+
+
+def _factory(plan: EvalPlan):  # noqa: ANN202 - returns a ControllerFactory
+    if plan.controller == "cbf":
+        cbf = CBFConfig.from_mapping(plan.config.get("controller", {}))
+        return lambda core: CBFController(cbf)
+    if plan.controller == "random":
+        hold = float(plan.config.get("controller", {}).get("hold", 1.0))
+        return lambda core: RandomController(seed=plan.eval.seed, hold=hold)
+    from herdctl.control.learned import LearnedController
+
+    assert plan.checkpoint is not None
+    return lambda core: LearnedController.from_checkpoint(plan.checkpoint, core)
+
+
+def _output_folder(plan: EvalPlan, out: str | None, force: bool, argv: Sequence[str]) -> RunFolder:
+    name = f"eval-{plan.controller}"
+    extra = {
+        "controller": plan.controller,
+        "checkpoint": None if plan.checkpoint is None else str(plan.checkpoint),
+        "drone_counts": list(plan.eval.drone_counts),
+        "episodes": plan.eval.episodes,
+        "seed": plan.eval.seed,
+        "evaluates": None if plan.run_dir is None else str(plan.run_dir),
+    }
+    common = dict(seed=plan.eval.seed, argv=list(argv), kind="eval", extra=extra)
+    if out is not None:
+        target = Path(out)
+        if target.exists() and any(target.iterdir()):
+            if not force:
+                raise HerdctlError(f"{target} exists and is not empty: pass --force to replace it")
+            shutil.rmtree(target)
+        return RunFolder.create_at(target, name, plan.config, **common)
+    root = plan.run_dir / "evals" if plan.run_dir is not None else Path("runs")
+    return RunFolder.create(
+        root, plan.controller if plan.run_dir is not None else name, plan.config, **common
+    )
+
+
+def evaluate(args: Sequence[str], force: bool = False, console: Console | None = None) -> Path:
+    """Run ``herdctl eval ARGS``; returns the evaluation folder."""
+    import torch
+
+    # Inference on a few hundred rows a step: one thread, as OpenMP's barriers stall on a busy machine.
+    torch.set_num_threads(1)
+    console = console or Console(stderr=True)
+    _, out, _ = _split(args)
+    plan = plan_evaluation(args)
+    folder = _output_folder(plan, out, force, sys.argv if not args else ["herdctl", "eval", *args])
+    factory = _factory(plan)
+    if plan.controller == "rl":  # fail on a mismatching checkpoint before any episode is played
+        probe = HerdingEnvCore(plan.env, 1, plan.eval.seed)
+        factory(probe).close()
+        probe.close()
+    started = time.perf_counter()
+    rows: list[dict[str, Any]] = []
+    ev = plan.eval
+    task = plan.env.task.termination
+    with folder, McapLogWriter(folder.log_path("eval.mcap")) as mcap:
+        mcap.register_json_channel("/eval/episodes", EPISODE_SCHEMA, "herdctl.eval.Episode")
+        batches = len(ev.drone_counts) * -(-ev.episodes // ev.batch_size)
+        with Progress(console=console, transient=True) as progress:
+            bar = progress.add_task(f"eval {plan.controller}", total=batches)
+            for batch in run_protocol(
+                factory,
+                plan.env,
+                ev.drone_counts,
+                ev.episodes,
+                ev.seed,
+                batch_size=ev.batch_size,
+                series_hz=ev.series_hz,
+                trajectory_episodes=ev.trajectory_episodes,
+            ):
+                new = episode_rows(batch, plan.controller, task.collision_distance, ev.min_cow_distance)
+                rows.extend(new)
+                _log_batch(mcap, batch, plan.controller, ev)
+                progress.advance(bar)
+        summary = summarise(rows)
+        _write_table(folder.path / "episodes.csv", rows)
+        wall = time.perf_counter() - started
+        (folder.path / "summary.json").write_text(
+            json.dumps({"controller": plan.controller, "wall_s": wall, "rows": summary}, indent=2)
+        )
+        at8 = [r for r in summary if r["drone_count"] == 8]
+        folder.update(
+            extra={
+                "wall_s": wall,
+                "effectiveness_mean": float(np.mean([r["effectiveness_mean"] for r in summary])),
+                **({"effectiveness_8": at8[0]["effectiveness_mean"]} if at8 else {}),
+            }
+        )
+    if plan.run_dir is not None and plan.controller == "rl" and at8:
+        _note_best(plan.run_dir, at8[0]["effectiveness_mean"])
+    print_summary(summary, Console())
+    return folder.path
+
+
+def _note_best(run_dir: Path, effectiveness: float) -> None:
+    """Keep the best evaluated effectiveness (8 drones) in the trained run's manifest."""
+    try:
+        run = RunFolder.open(run_dir)
+        best = run.manifest.extra.get("best_effectiveness")
+        if best is None or effectiveness > best:
+            run.update(extra={"best_effectiveness": effectiveness})
+    except HerdctlError:
+        pass  # the run is still being written by its own process: the eval folder holds the figure
+
+
+def _write_table(path: Path, rows: list[dict[str, Any]]) -> None:
+    tmp = path.with_name(f".{path.name}.partial")
+    with open(tmp, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(COLUMNS))
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(path)
+
+
+def _log_batch(mcap: McapLogWriter, batch: BatchResult, controller: str, ev: EvalConfig) -> None:
+    stride = batch.fragmentation_stride
+    for j, episode in enumerate(batch.scenario_ids.tolist()):
+        last = int(batch.steps[j])
+        series = {name: _finite(batch.series[name][: last + 1 : stride, j]) for name in SERIES}
+        mcap.write(
+            "/eval/episodes",
+            {
+                "controller": controller,
+                "drone_count": batch.drone_count,
+                "episode": int(episode),
+                "dt": batch.dt * stride,
+                "steps": last,
+                "ending": str(batch.ending[j]),
+                "series": series,
+            },
+            mcap.elapsed_s(),
+        )
+        if batch.trajectories is not None and episode < ev.trajectory_episodes:
+            topic = f"/eval/scenes/{controller}/{batch.drone_count}/{episode}"
+            for t in range(0, last + 1, stride):
+                frame = batch.trajectories[t, j]
+                drones, cows = frame[: batch.n_slots], frame[batch.n_slots :]
+                mask = ~np.isnan(drones[:, 0])
+                mcap.write_scene(topic, t * batch.dt, np.nan_to_num(drones), cows, drone_mask=mask)
+
+
+def _finite(values: np.ndarray) -> list[float | None]:
+    return [None if not np.isfinite(v) else round(float(v), 4) for v in values]
+
+
+def print_summary(summary: list[dict[str, Any]], console: Console) -> None:
+    table = Table(title="herdctl eval: final effectiveness (%) per drone count")
+    for col in ("controller", "drones", "episodes", "mean", "median", "q1", "q3", "collisions", "unsafe"):
+        table.add_column(col, justify="right")
+    for r in summary:
+        table.add_row(
+            r["controller"],
+            str(r["drone_count"]),
+            str(r["episodes"]),
+            f"{r['effectiveness_mean']:.1f}",
+            f"{r['effectiveness_median']:.1f}",
+            f"{r['effectiveness_q1']:.1f}",
+            f"{r['effectiveness_q3']:.1f}",
+            str(r["collisions"]),
+            str(r["unsafe_episodes"]),
+        )
+    console.print(table)

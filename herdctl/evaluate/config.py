@@ -1,0 +1,50 @@
+"""Typed configuration of the evaluation protocol (``conf/eval/``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from herdctl.config import MAX_DRONES, MIN_DRONES, require
+
+CONTROLLERS = ("rl", "cbf", "random")
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """The paper's protocol: every drone count plays the same ``episodes`` scenarios of ``seed``."""
+
+    drone_counts: tuple[int, ...] = (4, 6, 8, 10, 12)
+    episodes: int = 100
+    seed: int = 1000
+    episode_seconds: float = 80.0
+    batch_size: int = 100
+    series_hz: float = 10.0
+    trajectory_episodes: int = 5
+    min_cow_distance: float = 0.5
+
+    def validate(self, prefix: str = "eval") -> None:
+        require(
+            len(self.drone_counts) > 0, f"{prefix}.drone_counts", list(self.drone_counts), "a non-empty list"
+        )
+        for count in self.drone_counts:
+            require(
+                MIN_DRONES <= count <= MAX_DRONES,
+                f"{prefix}.drone_counts",
+                list(self.drone_counts),
+                f"drone counts in [{MIN_DRONES}, {MAX_DRONES}]",
+            )
+        require(
+            len(set(self.drone_counts)) == len(self.drone_counts),
+            f"{prefix}.drone_counts",
+            list(self.drone_counts),
+            "distinct counts",
+        )
+        require(self.episodes >= 1, f"{prefix}.episodes", self.episodes, "an integer >= 1")
+        require(self.seed >= 0, f"{prefix}.seed", self.seed, "a non-negative integer")
+        require(self.episode_seconds > 0, f"{prefix}.episode_seconds", self.episode_seconds, "> 0 s")
+        require(self.batch_size >= 1, f"{prefix}.batch_size", self.batch_size, "an integer >= 1")
+        require(self.series_hz > 0, f"{prefix}.series_hz", self.series_hz, "> 0 Hz")
+        require(
+            self.trajectory_episodes >= 0, f"{prefix}.trajectory_episodes", self.trajectory_episodes, ">= 0"
+        )
+        require(self.min_cow_distance >= 0, f"{prefix}.min_cow_distance", self.min_cow_distance, ">= 0 m")

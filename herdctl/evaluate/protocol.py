@@ -1,0 +1,199 @@
+"""The paper's evaluation protocol (section 4.2): every controller, every drone count, the same episodes.
+
+For each drone count the episodes are scenarios ``0 .. episodes - 1`` of the evaluation seed, so every
+controller and every drone count meets the same herds and the results pair up episode by episode. Worlds
+run in batches; an episode ends as training's do (a collision, isolation or a lost herd terminates it, the
+time limit truncates it), and a world that ended is frozen at its last state while its batch finishes.
+
+Per step and episode the protocol records the effectiveness (winding number), centroid distance,
+distribution ranges, drone evenness, the closest drone-drone and drone-cow distances and, at
+``series_hz``, the herd's fragmentation; :mod:`herdctl.evaluate.episodes` turns the series into the
+per-episode table.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from herdctl import metrics
+from herdctl.control.base import Controller
+from herdctl.env import HerdingEnvCore
+from herdctl.env.config import HerdingEnvConfig
+
+# Per-step series recorded for every episode, in this order.
+SERIES: tuple[str, ...] = (
+    "effectiveness",
+    "centroid_distance",
+    "drone_range",
+    "cattle_range",
+    "evenness",
+    "min_drone_distance",
+    "min_cow_distance",
+)
+
+
+@dataclass
+class BatchResult:
+    """The episodes of one batch at one drone count.
+
+    Attributes:
+        drone_count: drones flying in every episode of the batch.
+        scenario_ids: ``(k,)``.
+        series: name -> ``(T, k)`` per-step values (NaN after an episode ended).
+        fragmentation: ``(T_f, k)`` groups of cows, sampled every ``fragmentation_stride`` steps.
+        steps: ``(k,)`` steps each episode lasted.
+        ending: ``(k,)`` the name of how each episode ended.
+        dt: seconds per step.
+        n_slots: drone slots ``D``.
+        trajectories: ``(T, k, D + n, 2)`` positions of drones (NaN where absent) then cows (only if
+            recorded).
+    """
+
+    drone_count: int
+    scenario_ids: np.ndarray
+    series: dict[str, np.ndarray]
+    fragmentation: np.ndarray
+    fragmentation_stride: int
+    steps: np.ndarray
+    ending: np.ndarray
+    dt: float
+    n_slots: int
+    trajectories: np.ndarray | None = None
+    extra: dict[str, float] = field(default_factory=dict)
+
+
+ControllerFactory = Callable[[HerdingEnvCore], Controller]
+
+
+def eval_env_config(env: HerdingEnvConfig, drone_count: int) -> HerdingEnvConfig:
+    """The environment of one drone count: that many drones always, success endings off (episodes run to
+    their end or a failure, as in the paper)."""
+    task = env.task
+    termination = dataclasses.replace(
+        task.termination, success_effectiveness=None, success_centroid_distance=None
+    )
+    drones = dataclasses.replace(
+        task.drones, min=min(drone_count, env.world.drones.max), max=env.world.drones.max
+    )
+    task = dataclasses.replace(task, termination=termination, drones=drones)
+    return dataclasses.replace(env, task=task)
+
+
+def run_batch(
+    make_controller: ControllerFactory,
+    env: HerdingEnvConfig,
+    drone_count: int,
+    scenario_ids: np.ndarray,
+    seed: int,
+    series_hz: float = 10.0,
+    record_trajectories: bool = False,
+) -> BatchResult:
+    """Play the scenarios ``scenario_ids`` with ``drone_count`` drones under one controller."""
+    ids = np.asarray(scenario_ids, dtype=np.int64)
+    k = len(ids)
+    core = HerdingEnvCore(eval_env_config(env, drone_count), k, seed)
+    core.reset(scenario_ids=ids, drone_counts=drone_count)
+    controller = make_controller(core)
+    controller.reset(core.world)
+    world = core.world
+    max_speed = env.world.env.drone.max_speed
+    horizon = core.max_steps
+    series = {name: np.full((horizon + 1, k), np.nan) for name in SERIES}
+    stride = max(1, int(round(env.world.env.control_hz / series_hz)))
+    fragmentation = np.full((horizon // stride + 1, k), np.nan)
+    trajectories = (
+        np.full((horizon + 1, k, world.n_slots + world.n_cows, 2), np.nan) if record_trajectories else None
+    )
+    alive = np.ones(k, dtype=bool)
+    steps = np.full(k, horizon, dtype=np.int64)
+    ending = np.full(k, "time_limit", dtype=object)
+
+    def record(t: int) -> None:
+        mask = world.drone_mask
+        drones, cows = world.drone_pos, world.cattle_pos
+        values = {
+            "effectiveness": metrics.effectiveness(drones, cows, mask),
+            "centroid_distance": metrics.centroid_distance(drones, cows, mask),
+            "drone_range": metrics.distribution_range(drones, mask),
+            "cattle_range": metrics.distribution_range(cows),
+            "evenness": metrics.drone_evenness(drones, cows, mask),
+            "min_drone_distance": metrics.min_drone_distance(drones, mask),
+            "min_cow_distance": _min_cow_distance(drones, cows, mask),
+        }
+        for name, value in values.items():
+            series[name][t, alive] = value[alive]
+        if t % stride == 0:
+            fragmentation[t // stride, alive] = metrics.herd_fragmentation(cows)[alive]
+        if trajectories is not None:
+            trajectories[t, alive, : world.n_slots] = np.where(mask[..., None], drones, np.nan)[alive]
+            trajectories[t, alive, world.n_slots :] = cows[alive]
+
+    record(0)
+    for t in range(1, horizon + 1):
+        command = controller.act(world)
+        result = core.step(command / max_speed)
+        record(t)
+        ended = (result.terminated | result.truncated) & alive
+        if ended.any():
+            for w in np.flatnonzero(ended):
+                steps[w] = t
+                ending[w] = next(name for name, fired in result.endings.items() if fired[w])
+            alive &= ~ended
+            if not alive.any():
+                break
+    extra = {}
+    stats = getattr(controller, "stats", None)
+    if stats is not None and dataclasses.is_dataclass(stats):
+        extra = {f"controller/{k}": float(v) for k, v in dataclasses.asdict(stats).items()}
+    controller.close()
+    core.close()
+    last = int(steps.max())
+    return BatchResult(
+        drone_count=drone_count,
+        scenario_ids=ids,
+        series={name: values[: last + 1] for name, values in series.items()},
+        fragmentation=fragmentation[: last // stride + 1],
+        fragmentation_stride=stride,
+        steps=steps,
+        ending=ending.astype(str),
+        dt=env.world.env.dt,
+        n_slots=world.n_slots,
+        trajectories=None if trajectories is None else trajectories[: last + 1],
+        extra=extra,
+    )
+
+
+def _min_cow_distance(drones: np.ndarray, cows: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``(W,)`` the closest any flying drone comes to any cow, m."""
+    diff = drones[:, :, None, :] - cows[:, None, :, :]
+    dist = np.sqrt((diff * diff).sum(-1)).min(-1)
+    return np.where(mask, dist, np.inf).min(-1)
+
+
+def run_protocol(
+    make_controller: ControllerFactory,
+    env: HerdingEnvConfig,
+    drone_counts: tuple[int, ...],
+    episodes: int,
+    seed: int,
+    batch_size: int = 100,
+    series_hz: float = 10.0,
+    trajectory_episodes: int = 0,
+) -> Iterator[BatchResult]:
+    """Every drone count x ``episodes`` scenarios, ``batch_size`` worlds at a time; yields each batch."""
+    for count in drone_counts:
+        for start in range(0, episodes, batch_size):
+            ids = np.arange(start, min(start + batch_size, episodes))
+            yield run_batch(
+                make_controller,
+                env,
+                count,
+                ids,
+                seed,
+                series_hz=series_hz,
+                record_trajectories=start < trajectory_episodes,
+            )

@@ -1,0 +1,112 @@
+"""herdctl eval: the protocol's folder, per-episode table, summary and MCAP; pairing; bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from herdctl.errors import ConfigError, HerdctlError
+from herdctl.evaluate.command import evaluate, plan_evaluation
+from herdctl.evaluate.episodes import COLUMNS, convergence_step
+from herdctl.tracking import McapLogReader, RunFolder, RunFolderError
+from herdctl.train.checkpoint import CheckpointError
+
+SMALL = ["eval.drone_counts=[4,8]", "eval.episodes=3", "eval.episode_seconds=8", "eval.trajectory_episodes=1"]
+
+
+def rows_of(folder: Path) -> list[dict[str, str]]:
+    with open(folder / "episodes.csv") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.fixture(scope="module")
+def cbf_eval(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("cbf") / "eval"
+    return evaluate(["controller=cbf", *SMALL, f"out={out}"])
+
+
+def test_eval_folder_holds_table_summary_and_log(cbf_eval: Path) -> None:
+    rows = rows_of(cbf_eval)
+    assert list(rows[0]) == list(COLUMNS)
+    assert len(rows) == 6
+    # Every drone count plays the same scenarios.
+    by_count = {c: sorted(int(r["episode"]) for r in rows if r["drone_count"] == c) for c in ("4", "8")}
+    assert by_count["4"] == by_count["8"] == [0, 1, 2]
+    summary = json.loads((cbf_eval / "summary.json").read_text())["rows"]
+    for row in summary:
+        finals = [
+            float(r["final_effectiveness"]) for r in rows if int(r["drone_count"]) == row["drone_count"]
+        ]
+        assert row["effectiveness_mean"] == pytest.approx(np.mean(finals))
+        assert row["effectiveness_median"] == pytest.approx(np.median(finals))
+    manifest = RunFolder.open(cbf_eval).manifest
+    assert manifest.kind == "eval" and manifest.status.value == "completed"
+    assert manifest.extra["controller"] == "cbf" and manifest.extra["drone_counts"] == [4, 8]
+    reader = McapLogReader(cbf_eval / "logs" / "eval.mcap")
+    episodes = [m.data for m in reader.iter_messages("/eval/episodes")]
+    assert reader.complete and len(episodes) == 6
+    e = episodes[0]
+    assert set(e["series"]) >= {"effectiveness", "centroid_distance", "drone_range", "evenness"}
+    assert len(e["series"]["effectiveness"]) == e["steps"] // 6 + 1  # 10 Hz of 60 Hz
+    scenes = [t for t in reader.topic_counts() if t.startswith("/eval/scenes/cbf/")]
+    assert sorted(scenes) == ["/eval/scenes/cbf/4/0", "/eval/scenes/cbf/8/0"]
+
+
+def test_cbf_is_safe_and_a_random_herder_is_worse(cbf_eval: Path, tmp_path: Path) -> None:
+    rows = rows_of(cbf_eval)
+    assert all(r["collided"] == "False" and int(r["unsafe_drone_steps"]) == 0 for r in rows)
+    random = rows_of(evaluate(["controller=random", *SMALL, f"out={tmp_path / 'random'}"]))
+    pairs = {(r["drone_count"], r["episode"]): float(r["final_effectiveness"]) for r in random}
+    cbf_mean = np.mean([float(r["peak_effectiveness"]) for r in rows])
+    random_mean = np.mean([float(r["peak_effectiveness"]) for r in random])
+    assert len(pairs) == len(rows)
+    assert cbf_mean > random_mean
+
+
+def test_learned_policy_eval_goes_into_its_run(tiny_run) -> None:
+    folder = evaluate([f"run={tiny_run.output_dir}", *SMALL])
+    assert folder.parent.parent == Path(tiny_run.output_dir) / "evals"
+    assert len(rows_of(folder)) == 6
+    assert RunFolder.open(folder).manifest.extra["evaluates"] == str(tiny_run.output_dir)
+    # A second evaluation gets its own folder.
+    again = evaluate([f"run={tiny_run.output_dir}", *SMALL])
+    assert again != folder and (folder / "episodes.csv").is_file()
+
+
+def test_a_checkpoint_for_another_observation_layout_is_refused(tiny_run) -> None:
+    with pytest.raises(CheckpointError, match="another observation layout"):
+        evaluate([f"run={tiny_run.output_dir}", *SMALL, "obs.nearby_cattle=8"])
+
+
+def test_bad_eval_input_is_named(tmp_path: Path, tiny_run) -> None:
+    with pytest.raises(ConfigError, match="controller=rl needs run="):
+        plan_evaluation(SMALL)
+    with pytest.raises(RunFolderError, match="does not exist"):
+        plan_evaluation(["run=" + str(tmp_path / "missing")])
+    with pytest.raises(ConfigError, match=r"eval.episodes=0 is out of range"):
+        plan_evaluation(["controller=cbf", "eval.episodes=0"])
+    with pytest.raises(ConfigError, match=r"eval.drone_counts"):
+        plan_evaluation(["controller=cbf", "eval.drone_counts=[2]"])
+    broken = tmp_path / "broken.zip"
+    broken.write_bytes(b"PK\x03\x04 not really")
+    with pytest.raises(CheckpointError, match="damaged"):
+        plan_evaluation([f"run={broken}"])
+
+
+def test_nothing_is_overwritten_without_force(cbf_eval: Path) -> None:
+    before = (cbf_eval / "episodes.csv").read_text()
+    with pytest.raises(HerdctlError, match="pass --force"):
+        evaluate(["controller=cbf", *SMALL, f"out={cbf_eval}"])
+    assert (cbf_eval / "episodes.csv").read_text() == before
+    replaced = evaluate(["controller=cbf", *SMALL, "eval.episodes=2", f"out={cbf_eval}"], force=True)
+    assert len(rows_of(replaced)) == 4
+
+
+def test_convergence_step_definition() -> None:
+    series = np.array([10.0, 8.0, 5.0, 2.2, 1.9, 2.1, 2.0])
+    assert convergence_step(series) == 3  # within 0.5 m (5 % of 10 m) of the final 2.0 from step 3 on
+    assert convergence_step(np.array([3.0, 3.0])) == 0
