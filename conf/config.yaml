@@ -9,6 +9,11 @@ defaults:
   - curriculum: paper
   - algo: ppo
   - train: default
+  - eval: paper
+  - controller: rl
+  # -m sweeps run their jobs in parallel on this machine, as many at once as there are cores
+  # (hydra.launcher.n_jobs=N to change). Clusters: hydra/launcher=submitit_slurm (conf/hydra/launcher/).
+  - override hydra/launcher: joblib
   - _self_
 
 seed: 0     # experiment seed: scenarios, drone counts and network initialisation all derive from it

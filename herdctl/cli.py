@@ -13,6 +13,7 @@ from typer.exceptions import TyperException
 
 from herdctl._version import __version__
 from herdctl.errors import HerdctlError
+from herdctl.registry.cli import runs_app
 
 app = typer.Typer(
     name="herdctl",
@@ -63,7 +64,7 @@ def config_command(overrides: OverridesArg = None) -> None:
     context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
 )
 def train_command(ctx: typer.Context) -> None:
-    """Train over the curriculum: herdctl train [key=value ...] [-m] [--cfg job] | resume=<run folder>.
+    """Train over the curriculum: herdctl train key=value... -m --cfg job, or resume=RUN_FOLDER.
 
     Overrides go to Hydra (e.g. +experiment=smoke seed=3 drones.max=8); -m sweeps comma lists, one run
     folder per job under runs/. resume=<run folder> continues an interrupted or killed run.
@@ -80,6 +81,7 @@ def train_command(ctx: typer.Context) -> None:
 
 env_app = typer.Typer(help="The herding environment: observation layout and spaces.", no_args_is_help=True)
 app.add_typer(env_app, name="env")
+app.add_typer(runs_app, name="runs")
 
 
 @env_app.command("describe")
@@ -93,6 +95,22 @@ def env_describe_command(overrides: OverridesArg = None) -> None:
     console = Console()
     for renderable in describe(env_config(compose(overrides or []))):
         console.print(renderable)
+
+
+@app.command("eval", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+def eval_command(
+    ctx: typer.Context,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing out= folder.")] = False,
+) -> None:
+    """Evaluate a controller with the paper's protocol: run=RUN controller=rl|cbf|random eval.episodes=N.
+
+    Every controller and drone count plays the same seeded episodes; results go to an evaluation folder
+    (episodes.csv, summary.json, logs/eval.mcap) inside the run, or runs/ for a baseline.
+    """
+    from herdctl.evaluate.command import evaluate
+
+    folder = evaluate(list(ctx.args), force=force)
+    typer.echo(f"evaluation written to {folder}")
 
 
 def _register_report_commands() -> None:

@@ -6,19 +6,28 @@ composed and validated once with the compose API, so that a bad key or value is 
 no half-made run folder behind. A task that still fails inside a job (a combination only a sweep makes) has
 its job folder removed unless the task wrote something worth keeping, and a sweep carries on with the
 other jobs; the outcomes come back as :class:`JobOutcome` records.
+
+Launchers such as joblib, submitit and Ray run each job in another process (or on another machine), so a
+sweep's jobs write their outcomes to ``<sweep folder>/.outcomes/<job number>.json``, which the launching
+process reads back once the launcher returns; :class:`SweepRecorder`, a Hydra callback that runs in the
+launching process, tells it where the sweep folder is.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import shutil
 import sys
+import uuid
+import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
 from herdctl.configuration import compose, conf_dir
@@ -27,6 +36,10 @@ from herdctl.errors import ConfigError, HerdctlError
 # Hydra options herdctl passes through; any other dash argument is refused by name.
 _FLAGS_WITH_VALUE = {"--cfg", "-c", "--package", "-p"}
 _FLAGS = {"-m", "--multirun", "--resolve"}
+# Where a sweep's jobs leave their outcomes, inside the sweep folder (hidden: not a run folder).
+OUTCOMES_DIR = ".outcomes"
+# Sweep folders of the multiruns this process launched, by run_hydra call (see SweepRecorder).
+_sweep_dirs: dict[str, str] = {}
 
 
 @dataclass
@@ -38,6 +51,19 @@ class JobOutcome:
     ok: bool
     error: str | None = None
     value: Any = None
+
+
+class SweepRecorder(Callback):
+    """Hydra callback that notes, in the launching process, the folder a multirun puts its jobs in.
+
+    :param token: the :func:`run_hydra` call it reports to.
+    """
+
+    def __init__(self, token: str) -> None:
+        self.token = token
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        _sweep_dirs[self.token] = str(config.hydra.sweep.dir)
 
 
 @dataclass(frozen=True)
@@ -141,30 +167,70 @@ def run_hydra(
         runtime = HydraConfig.get()
         output_dir = Path(runtime.runtime.output_dir)
         overrides = list(runtime.overrides.task)
+        hydra_argv, sys.argv = sys.argv, list(saved_argv)  # the task records the command line as typed
         try:
             validate(cfg)
             value = task(cfg, output_dir)
         except HerdctlError as exc:
             _discard_if_empty(output_dir)
-            outcomes.append(JobOutcome(overrides, str(output_dir), False, str(exc)))
-            return
+            outcome = JobOutcome(overrides, str(output_dir), False, str(exc))
         except Exception as exc:  # one job's bug must not end a sweep; the traceback goes to the job log
             logging.getLogger("herdctl").exception("job failed")
-            outcomes.append(JobOutcome(overrides, str(output_dir), False, f"{type(exc).__name__}: {exc}"))
-            return
-        outcomes.append(JobOutcome(overrides, str(output_dir), True, value=value))
+            outcome = JobOutcome(overrides, str(output_dir), False, f"{type(exc).__name__}: {exc}")
+        else:
+            outcome = JobOutcome(overrides, str(output_dir), True, value=value)
+        finally:
+            sys.argv = hydra_argv
+        if parsed.multirun:  # the job may run in another process: its outcome goes through a file
+            _write_outcome(Path(runtime.sweep.dir), int(runtime.job.num), outcome)
+        else:
+            outcomes.append(outcome)
 
+    saved_argv = list(sys.argv)
     entry = hydra.main(config_path=str(conf_dir()), config_name=config_name, version_base="1.3")(job)
     GlobalHydra.instance().clear()
     # Let errors Hydra itself raises reach herdctl's one-line handler instead of Hydra's printed report.
     os.environ.setdefault("HYDRA_FULL_ERROR", "1")
-    saved_argv = sys.argv
-    sys.argv = [saved_argv[0] if saved_argv else "herdctl", *parsed.overrides, *parsed.passthrough]
+    token = uuid.uuid4().hex
+    recorder = [
+        f"++hydra.callbacks.herdctl_sweep._target_={SweepRecorder.__module__}.{SweepRecorder.__qualname__}",
+        f"++hydra.callbacks.herdctl_sweep.token={token}",
+    ]
+    own = recorder if parsed.multirun and parsed.print_config is None else []
+    sys.argv = [saved_argv[0] if saved_argv else "herdctl", *parsed.overrides, *own, *parsed.passthrough]
     try:
-        entry()
+        with warnings.catch_warnings():
+            # conf/hydra/launcher/ documents the launcher plugins' own configs under their names, which
+            # Hydra merges onto the plugins' schemas, with a deprecation notice herdctl's users need not see.
+            warnings.filterwarnings("ignore", message=r"\s*'hydra/launcher/.*validated against ConfigStore")
+            entry()
     finally:
         sys.argv = saved_argv
         GlobalHydra.instance().clear()
+        sweep_dir = _sweep_dirs.pop(token, None)
+    if sweep_dir is not None:
+        outcomes = _read_outcomes(Path(sweep_dir))
+    return outcomes
+
+
+def _write_outcome(sweep_dir: Path, num: int, outcome: JobOutcome) -> None:
+    """``<sweep_dir>/.outcomes/<num>.json``, written whole or not at all."""
+    folder = sweep_dir / OUTCOMES_DIR
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{num}.json"
+    tmp = folder / f".{num}.json.{os.getpid()}.tmp"
+    tmp.write_text(json.dumps(asdict(outcome), default=str))
+    tmp.replace(path)
+
+
+def _read_outcomes(sweep_dir: Path) -> list[JobOutcome]:
+    """The outcomes the sweep's jobs left, in job order; the folder they were in is removed."""
+    folder = sweep_dir / OUTCOMES_DIR
+    if not folder.is_dir():
+        return []
+    files = sorted(folder.glob("*.json"), key=lambda p: int(p.stem))
+    outcomes = [JobOutcome(**json.loads(p.read_text())) for p in files]
+    shutil.rmtree(folder, ignore_errors=True)
     return outcomes
 
 
