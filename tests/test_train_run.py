@@ -22,7 +22,7 @@ from herdctl.tracking import McapLogReader, RunFolder, RunFolderError, flatten_m
 from herdctl.train.checkpoint import CheckpointError, read_state
 from herdctl.train.curriculum import PromotionTracker
 from herdctl.train.launch import train_from_args
-from herdctl.train.trainer import CurriculumCallback, plan_training, resume
+from herdctl.train.trainer import CurriculumCallback, Trainer, plan_training, resume
 
 LEVELS = ["formation-1", "formation-2", "formation-3", "approach-1", "approach-2", "herding-1", "herding-2"]
 
@@ -207,3 +207,22 @@ def test_tracker_state_is_saved_with_each_checkpoint(tiny_run) -> None:
     assert tracker.budget_spent or tracker.mastered
     assert np.isfinite(state["return_rms"]["var"])
     assert json.dumps(state["observation_layout"])
+
+
+def test_any_level_can_start_from_any_checkpoint(tmp_path: Path, monkeypatch, tiny_run) -> None:
+    monkeypatch.chdir(tmp_path)
+    start = Path(tiny_run.output_dir) / "checkpoints" / "level-2-formation-2.zip"
+    (outcome,) = train_from_args([*TINY_TRAIN, f"init_from={start}", "curriculum.start_level=5"])
+    run = RunFolder.open(outcome.output_dir)
+    names = sorted(p.name for p in run.checkpoints_dir.glob("level-*.zip"))
+    assert names == ["level-6-herding-1.zip", "level-7-herding-2.zip"]  # levels 1-5 skipped
+    reader = McapLogReader(run.log_path("train.mcap"))
+    assert {flatten_metrics(m.data)["level"] for m in reader.iter_messages("/train/metrics")} == {6, 7}
+    # The weights started from the checkpoint's, not from a fresh initialisation.
+    fresh = Trainer(plan_training(compose([*TINY_TRAIN, "curriculum.start_level=5"])), run)
+    warm = Trainer(plan_training(compose([*TINY_TRAIN, "curriculum.start_level=5"])), run, init_from=start)
+    given = PPO.load(start, device="cpu").policy.state_dict()
+    assert all(th.equal(given[k], v) for k, v in warm.model.policy.state_dict().items())
+    assert not all(th.equal(given[k], v) for k, v in fresh.model.policy.state_dict().items())
+    with pytest.raises(CheckpointError, match="does not exist"):
+        Trainer(plan_training(compose(list(TINY_TRAIN))), run, init_from=tmp_path / "missing.zip")
