@@ -110,3 +110,19 @@ def test_convergence_step_definition() -> None:
     series = np.array([10.0, 8.0, 5.0, 2.2, 1.9, 2.1, 2.0])
     assert convergence_step(series) == 3  # within 0.5 m (5 % of 10 m) of the final 2.0 from step 3 on
     assert convergence_step(np.array([3.0, 3.0])) == 0
+
+
+def test_a_policy_trained_on_the_kinematic_backend_evaluates_on_pybullet(tiny_run, tmp_path: Path) -> None:
+    folder = evaluate(
+        [
+            f"run={tiny_run.output_dir}",
+            "env.backend=pybullet",
+            "eval.drone_counts=[4]",
+            "eval.episodes=2",
+            "eval.episode_seconds=3",
+            f"out={tmp_path / 'pybullet'}",
+        ]
+    )
+    rows = rows_of(folder)
+    assert len(rows) == 2 and all(int(r["steps"]) > 0 for r in rows)
+    assert RunFolder.open(folder).load_config().env.backend == "pybullet"
