@@ -14,7 +14,8 @@ max_grad_norm: 0.5    # [-] gradient clipping (SB3 default)
 target_kl: null       # [-] stop an update's epochs past this KL (null: off)
 log_std_init: -0.5    # [-] initial log std of the Gaussian actions (herdctl)
 actor_net: [64, 64]   # hidden layers of the shared actor (local observation only)
-critic_net: [256, 256] # hidden layers of the centralised critic (local observation + global state)
+critic_net: [128, 128] # hidden layers of the centralised critic (local observation + global state);
+                       #     256x256 trained at 0.61x the agent-steps/s here (20.3k vs 33.3k, approach-1)
 activation: tanh      # tanh | relu
 normalize_returns: true # divide rewards by a running std of the discounted return (value normalisation)
 torch_threads: 1      # [threads] CPU threads for torch: 1 is 10x faster than 2 on a busy 2-core machine (OpenMP

@@ -28,7 +28,7 @@ class AlgoConfig:
     target_kl: float | None = None  # [-] early stop of an update's epochs (None: off)
     log_std_init: float = -0.5  # [-] initial log std of the Gaussian actions
     actor_net: tuple[int, ...] = (64, 64)  # hidden sizes of the shared actor (local observation only)
-    critic_net: tuple[int, ...] = (256, 256)  # hidden sizes of the centralised critic
+    critic_net: tuple[int, ...] = (128, 128)  # hidden sizes of the centralised critic
     activation: str = "tanh"
     normalize_returns: bool = True  # scale rewards by a running std of the returns (value normalisation)
     torch_threads: int = 1  # [threads] for the CPU (see conf/algo/ppo.yaml)
