@@ -6,23 +6,28 @@ start_level: 0    # [level index] start here, e.g. with init_from=<checkpoint>
 budget_scale: 1.0 # [-] every level's max_timesteps x this (the smoke experiment shrinks them)
 
 levels:
-  # -- formation: drones learn to hold their spacing (drone-drone term only), 4 drones, 40 s episodes
+  # -- formation: drones learn to hold their spacing (drone-drone term only), 40 s episodes. Nothing draws
+  #    them to the herd yet, so the lost-herd ending moves out to 50 m: at 15 m, every one of 50 episodes of a
+  #    quarter-budget run's formation-1 policy ended there, and no formation episode could succeed.
   - name: formation-1
     phase: formation
     overrides: [drones.min=4, drones.max=4, termination.episode_seconds=40,
-                reward.weights.centroid=0.0, reward.weights.drone_drone=1.0, reward.weights.drone_cattle=0.0]
+                reward.weights.centroid=0.0, reward.weights.drone_drone=1.0, reward.weights.drone_cattle=0.0,
+                termination.centroid_distance=50.0]
     success: {spacing_tolerance: 0.3}            # [fraction of d*] authors: 20-30 %
     promotion: {window: 100, success_rate: 0.8, min_successes: 100, max_timesteps: 4000000}
   - name: formation-2
     phase: formation
     overrides: [drones.min=4, drones.max=8, termination.episode_seconds=40,
-                reward.weights.centroid=0.0, reward.weights.drone_drone=1.0, reward.weights.drone_cattle=0.0]
+                reward.weights.centroid=0.0, reward.weights.drone_drone=1.0, reward.weights.drone_cattle=0.0,
+                termination.centroid_distance=50.0]
     success: {spacing_tolerance: 0.25}
     promotion: {window: 100, success_rate: 0.8, min_successes: 100, max_timesteps: 4000000}
   - name: formation-3
     phase: formation
     overrides: [drones.min=4, drones.max=12, termination.episode_seconds=40,
-                reward.weights.centroid=0.0, reward.weights.drone_drone=1.0, reward.weights.drone_cattle=0.0]
+                reward.weights.centroid=0.0, reward.weights.drone_drone=1.0, reward.weights.drone_cattle=0.0,
+                termination.centroid_distance=50.0]
     success: {spacing_tolerance: 0.2}
     promotion: {window: 100, success_rate: 0.8, min_successes: 100, max_timesteps: 6000000}
   # -- approach: fly to the herd and begin to surround it (all three terms, the paper's weights)
