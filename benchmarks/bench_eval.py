@@ -29,8 +29,9 @@ from herdctl.configuration import (
 )
 from herdctl.control import CBFConfig, CBFController  # noqa: E402
 from herdctl.control.learned import LearnedController  # noqa: E402
+from herdctl.env import HerdingEnvCore  # noqa: E402
 from herdctl.env.config import env_config  # noqa: E402
-from herdctl.evaluate.command import _for_protocol  # noqa: E402
+from herdctl.evaluate.command import protocol_config  # noqa: E402
 from herdctl.evaluate.config import EvalConfig  # noqa: E402
 from herdctl.evaluate.protocol import run_batch  # noqa: E402
 
@@ -52,10 +53,10 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv if argv is not None else [])
     th.set_num_threads(1)
     ev = EvalConfig()
-    env = env_config(_for_protocol(to_container(compose([])), ev))
+    env = env_config(protocol_config(to_container(compose([])), ev))
     actor_cache: dict[int, th.nn.Module] = {}
 
-    def learned(core):  # noqa: ANN001, ANN202
+    def learned(core: HerdingEnvCore) -> LearnedController:
         actor = actor_cache.setdefault(core.obs_size, hovering_actor(core.obs_size))
         return LearnedController(actor, core)
 

@@ -62,7 +62,10 @@ def test_train_mcap_has_metrics_per_update_and_trajectories(tiny_run) -> None:
     steps = [m["agent_steps"] for m in metrics]
     assert steps == sorted(steps) and steps[-1] > steps[0]
     topics = reader.topic_counts()
-    assert any(t.startswith("/train/episodes/") for t in topics)  # smoke logs every episode of world 0
+    episodes = [t for t in topics if t.startswith("/train/episodes/")]
+    assert episodes  # smoke logs every episode of world 0
+    times = [m.log_time_ns for m in reader.iter_messages(episodes[0])]
+    assert len(times) >= 2 and all(b > a for a, b in zip(times, times[1:], strict=False))  # played in order
 
 
 def test_a_curriculum_level_uses_its_overrides() -> None:

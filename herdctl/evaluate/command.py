@@ -19,7 +19,6 @@ import csv
 import dataclasses
 import json
 import shutil
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -41,7 +40,7 @@ from herdctl.env.config import HerdingEnvConfig, env_config
 from herdctl.errors import ConfigError, HerdctlError
 from herdctl.evaluate.config import CONTROLLERS, EvalConfig
 from herdctl.evaluate.episodes import COLUMNS, episode_rows, summarise
-from herdctl.evaluate.protocol import SERIES, BatchResult, run_protocol
+from herdctl.evaluate.protocol import SERIES, BatchResult, ControllerFactory, run_protocol
 from herdctl.tracking import McapLogWriter, RunFolder
 
 # Groups taken from a trained run's own config (the policy was trained for them); overrides may change them.
@@ -77,6 +76,7 @@ class EvalPlan:
     eval: EvalConfig
     checkpoint: Path | None
     run_dir: Path | None  # the trained run this evaluates, if any
+    out: str | None = None  # out=<dir>: the evaluation folder, instead of a new one
 
 
 def _split(args: Sequence[str]) -> tuple[str | None, str | None, list[str]]:
@@ -112,7 +112,7 @@ def plan_evaluation(args: Sequence[str]) -> EvalPlan:
     """Compose and validate ``herdctl eval ARGS``."""
     from herdctl.train.checkpoint import read_state
 
-    run_arg, _, overrides = _split(args)
+    run_arg, out, overrides = _split(args)
     fresh = to_container(compose(overrides))
     controller = str(fresh.get("controller", {}).get("name", "rl"))
     if controller not in CONTROLLERS:
@@ -128,8 +128,8 @@ def plan_evaluation(args: Sequence[str]) -> EvalPlan:
         raise ConfigError("controller=rl needs run=<run folder or checkpoint> to evaluate")
     evaluation = from_mapping(EvalConfig, config.get("eval", {}), "eval")
     evaluation.validate()
-    config = _for_protocol(config, evaluation)
-    return EvalPlan(controller, config, env_config(config), evaluation, checkpoint, run_dir)
+    config = protocol_config(config, evaluation)
+    return EvalPlan(controller, config, env_config(config), evaluation, checkpoint, run_dir, out)
 
 
 def _with_run_groups(
@@ -148,7 +148,7 @@ def _with_run_groups(
     return to_container(conf)
 
 
-def _for_protocol(config: dict[str, Any], evaluation: EvalConfig) -> dict[str, Any]:
+def protocol_config(config: dict[str, Any], evaluation: EvalConfig) -> dict[str, Any]:
     """Slots for the largest drone count and the protocol's episode length."""
     config = json.loads(json.dumps(config))
     config["drones"] = dataclasses.asdict(
@@ -158,7 +158,7 @@ def _for_protocol(config: dict[str, Any], evaluation: EvalConfig) -> dict[str, A
     return config
 
 
-def _factory(plan: EvalPlan):  # noqa: ANN202 - returns a ControllerFactory
+def _factory(plan: EvalPlan) -> ControllerFactory:
     if plan.controller == "cbf":
         cbf = CBFConfig.from_mapping(plan.config.get("controller", {}))
         return lambda core: CBFController(cbf)
@@ -171,7 +171,7 @@ def _factory(plan: EvalPlan):  # noqa: ANN202 - returns a ControllerFactory
     return lambda core: LearnedController.from_checkpoint(plan.checkpoint, core)
 
 
-def _output_folder(plan: EvalPlan, out: str | None, force: bool, argv: Sequence[str]) -> RunFolder:
+def _output_folder(plan: EvalPlan, force: bool, argv: Sequence[str]) -> RunFolder:
     name = f"eval-{plan.controller}"
     extra = {
         "controller": plan.controller,
@@ -182,8 +182,8 @@ def _output_folder(plan: EvalPlan, out: str | None, force: bool, argv: Sequence[
         "evaluates": None if plan.run_dir is None else str(plan.run_dir),
     }
     common = dict(seed=plan.eval.seed, argv=list(argv), kind="eval", extra=extra)
-    if out is not None:
-        target = Path(out)
+    if plan.out is not None:
+        target = Path(plan.out)
         if target.exists() and any(target.iterdir()):
             if not force:
                 raise HerdctlError(f"{target} exists and is not empty: pass --force to replace it")
@@ -202,9 +202,8 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
     # Inference on a few hundred rows a step: one thread, as OpenMP's barriers stall on a busy machine.
     torch.set_num_threads(1)
     console = console or Console(stderr=True)
-    _, out, _ = _split(args)
     plan = plan_evaluation(args)
-    folder = _output_folder(plan, out, force, sys.argv if not args else ["herdctl", "eval", *args])
+    folder = _output_folder(plan, force, ["herdctl", "eval", *args, *(["--force"] if force else [])])
     factory = _factory(plan)
     if plan.controller == "rl":  # fail on a mismatching checkpoint before any episode is played
         probe = HerdingEnvCore(plan.env, 1, plan.eval.seed)

@@ -433,32 +433,29 @@ class CurriculumCallback(BaseCallback):
             return
         world = self.trainer.herding.core.world
         terminal = self.trainer.herding.last_terminal
-        ended0 = terminal is not None and 0 in terminal.worlds.tolist()
+        ended = terminal is not None and bool((terminal.worlds == 0).any())
         if self.trajectory is not None:
-            stride = max(1, int(round(world.config.env.control_hz / cfg.trajectory_hz)))
-            if ended0:
-                i = terminal.worlds.tolist().index(0)
+            self.trajectory_step += 1
+            t = self.trajectory_step * world.dt
+            if ended:  # world 0 has been reset already: its last frame is in the snapshot
+                i = int(np.flatnonzero(terminal.worlds == 0)[0])
                 self.trajectory.append(
-                    (
-                        self.trajectory[-1][0] + world.dt,
-                        terminal.drone_xy[i],
-                        terminal.cattle_xy[i],
-                        terminal.drone_mask[i],
-                    )
+                    (t, terminal.drone_xy[i], terminal.cattle_xy[i], terminal.drone_mask[i])
                 )
                 self._write_trajectory()
-            elif world.steps[0] % stride == 0:
-                t = float(world.steps[0]) * world.dt
-                self.trajectory.append(
-                    (t, world.drone_pos[0].copy(), world.cattle_pos[0].copy(), world.drone_mask[0].copy())
-                )
-        if ended0:
+            elif self.trajectory_step % max(1, round(world.config.env.control_hz / cfg.trajectory_hz)) == 0:
+                self.trajectory.append((t, *self._frame(world)))
+        if ended:
             self.episode_count += 1
             if self.episode_count % cfg.trajectory_every == 0:
-                self.trajectory = [
-                    (0.0, world.drone_pos[0].copy(), world.cattle_pos[0].copy(), world.drone_mask[0].copy())
-                ]
+                self.trajectory = [(0.0, *self._frame(world))]
+                self.trajectory_step = 0
                 self.trajectory_start = self.mcap.elapsed_s()
+
+    @staticmethod
+    def _frame(world: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World 0's drones, cows and mask, copied."""
+        return world.drone_pos[0].copy(), world.cattle_pos[0].copy(), world.drone_mask[0].copy()
 
     def _write_trajectory(self) -> None:
         assert self.trajectory is not None
