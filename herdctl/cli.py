@@ -128,7 +128,13 @@ def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
     try:
-        app(args=args, prog_name="herdctl", standalone_mode=False)
+        code = app(args=args, prog_name="herdctl", standalone_mode=False)
+        # Typer turns Ctrl-C (and herdctl's SIGTERM) into Exit(130) and, outside standalone mode, returns
+        # that code instead of raising it.
+        if isinstance(code, int) and code != 0:
+            if code == 130:
+                typer.echo("aborted", err=True)
+            return code
     except typer.Exit as exc:
         return exc.exit_code
     except TyperException as exc:  # usage errors: unknown option, missing argument

@@ -72,6 +72,8 @@ def test_paper_values_in_the_composed_config():
         ("termination.episode_seconds=0", "termination.episode_seconds"),
         ("termination.success_effectiveness=150", "termination.success_effectiveness"),
         ("reward.weights.centroid=high", "reward.weights.centroid"),
+        ("reward.ring.spacing_neighbours=0", "reward.ring.spacing_neighbours"),
+        ("reward.ring.safety_distance=-1", "reward.ring.safety_distance"),
     ],
 )
 def test_bad_values_name_their_key(override, key):

@@ -181,3 +181,27 @@ def test_layout_follows_the_config():
     assert "action_buffer" not in core.layout
     assert core.layout["neighbour_xy"].length == 4
     assert core.obs.shape == (2, SLOTS, 10 + 4 + 2 + 32 + 1)
+
+
+def test_neighbour_velocity_is_relative_and_follows_the_neighbour_order():
+    core = _core(ObservationConfig(neighbour_velocity=True))
+    lay = core.layout
+    assert lay.names.index("neighbour_velocity") == lay.names.index("neighbour_flag") + 1
+    assert lay.size == observation_layout(ObservationConfig(), WorldConfig()).size + 2 * 4
+    drones = [(0.0, 0.0), (1.0, 0.0), (0.0, 3.0)]
+    core.reset_scene(*_scene(drones, _cows()), worlds=np.array([0]))
+    core.reset_scene(*_scene(drones, _cows()), worlds=np.array([1]))
+    action = np.zeros((2, SLOTS, 2))
+    action[:, 1] = [0.0, 1.0]  # drone 1 climbs in y, drone 2 flies in -x
+    action[:, 2] = [-1.0, 0.0]
+    for _ in range(10):
+        obs = core.step(action).obs[0]
+    vel = core.world.drone_vel[0]
+    assert np.abs(vel[1]).max() > 0.1 and np.abs(vel[0]).max() < 1e-12
+    # Drone 0's neighbours, nearest first: drone 1 (1 m), drone 2 (3 m); then two absent slots.
+    expected = np.concatenate([vel[1] - vel[0], vel[2] - vel[0], [0, 0, 0, 0]]) / (2 * 2.5)
+    np.testing.assert_allclose(lay["neighbour_velocity"].of(obs[0]), expected, atol=1e-6)
+    # Drone 2 sees drone 0 at 3 m ... and drone 1 at sqrt(10) m.
+    expected = np.concatenate([vel[0] - vel[2], vel[1] - vel[2], [0, 0, 0, 0]]) / (2 * 2.5)
+    np.testing.assert_allclose(lay["neighbour_velocity"].of(obs[2]), expected, atol=1e-6)
+    assert np.abs(lay["neighbour_velocity"].of(obs)).max() <= 1.0

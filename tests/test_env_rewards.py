@@ -197,3 +197,120 @@ def test_total_is_the_weighted_sum_of_the_terms_and_follows_the_weights():
         rtol=1e-6,
     )
     assert (result2.reward[0, 4:] == 0).all() and (result.reward[0, 4:] == 0).all()  # padded slots
+
+
+# -- the ring preset (herdctl, FACTS section 7) -------------------------------------------------------------
+def test_ring_radius_is_the_herd_edge_plus_the_standoff():
+    cows = np.array([[[0.0, 0.0], [3.0, 0.0], [0.0, -1.0]]])  # farthest cow 3 m from the origin
+    drones = np.array([[[5.0, 0.0], [0.0, 2.0]]])
+    radius, distance = env_rewards.ring_radius(drones, cows, np.zeros((1, 2)), standoff=1.5)
+    assert radius[0] == pytest.approx(4.5)
+    np.testing.assert_allclose(distance[0], [5.0, 2.0])
+
+
+def test_ring_spacing_is_the_polygon_side_and_tends_to_the_arc():
+    assert env_rewards.ring_spacing(1.0, 4) == pytest.approx(math.sqrt(2.0))
+    assert env_rewards.ring_spacing(2.0, 6) == pytest.approx(2.0)  # a hexagon's side is its radius
+    assert env_rewards.ring_spacing(3.0, 1) == 0.0
+    arc = 2 * math.pi * 5.0 / 100  # FACTS section 7's 2 pi R / N
+    assert env_rewards.ring_spacing(5.0, 100) == pytest.approx(arc, rel=1e-3)
+    np.testing.assert_allclose(
+        env_rewards.ring_spacing(np.array([1.0, 1.0]), np.array([3, 12])),
+        [math.sqrt(3.0), 2 * math.sin(math.pi / 12)],
+    )
+
+
+def test_ring_and_proximity_terms_peak_and_bound():
+    radius = np.array([4.0])
+    term = env_rewards.ring_term(np.array([[4.0, 5.5, 2.5, 10.0]]), radius, scale=1.5)
+    np.testing.assert_allclose(term[0], [1.0, math.exp(-1.0), math.exp(-1.0), math.exp(-4.0)])
+    prox = env_rewards.proximity_term(np.array([0.0, 0.5, 1.0, 3.0, np.inf]), safety_distance=1.0)
+    np.testing.assert_allclose(prox, [-1.0, -0.25, 0.0, 0.0, 0.0])
+
+
+def test_ring_spacing_term_scores_only_the_nearest_existing_neighbours():
+    d_star = np.array([2.0])
+    distance = np.array([[[2.0, 2.0, 0.5, 9.0], [2.0, np.inf, np.inf, np.inf]]])
+    valid = np.array([[[True, True, True, True], [True, False, False, False]]])
+    term = env_rewards.ring_spacing_term(distance, valid, d_star, sigma=0.25, neighbours=2)
+    np.testing.assert_allclose(term[0], [1.0, 1.0])  # the third-nearest, too close, is not scored
+    off = env_rewards.ring_spacing_term(distance * 1.25, valid, d_star, sigma=0.25, neighbours=2)
+    np.testing.assert_allclose(off[0], [math.exp(-0.5), math.exp(-0.5)])  # one sigma off
+
+
+def _ring_config(**weights: float) -> RewardConfig:
+    base = dict(centroid=0.0, drone_drone=0.0, drone_cattle=0.0, terminal=0.0)
+    return RewardConfig(weights=RewardWeightsConfig(**{**base, **weights}))
+
+
+def _polygon_core(config: RewardConfig, n: int, radius: float) -> HerdingEnvCore:
+    """One world: ``n`` drones on a regular polygon of ``radius`` around a 4 x 4 herd centred at 0."""
+    drones = DronesConfig(min=n, max=8)
+    env = HerdingEnvConfig(world=WorldConfig(drones=drones), task=TaskConfig(reward=config, drones=drones))
+    core = HerdingEnvCore(env, 1, seed=0)
+    angle = 2 * np.pi * np.arange(8) / n
+    xy = (radius * np.stack((np.cos(angle), np.sin(angle)), -1))[None]
+    mask = (np.arange(8) < n)[None]
+    cows = np.stack(np.meshgrid(np.arange(4.0), np.arange(4.0)), -1).reshape(1, 16, 2) - 1.5
+    core.reset_scene(xy, mask, cows)
+    return core
+
+
+def test_a_drone_ring_at_the_standoff_scores_the_ring_terms_fully():
+    herd_radius = math.hypot(1.5, 1.5)
+    config = _ring_config(ring=1.0, ring_spacing=0.5, enclosure=2.0, proximity=2.0)
+    core = _polygon_core(config, 6, herd_radius + config.ring.standoff)
+    result = core.step(np.zeros((1, 8, 2)))  # one step at rest: the herd barely moves
+    terms, m = result.terms, result.mask[0]
+    np.testing.assert_allclose(terms["ring"][0, m], 1.0, atol=2e-3)
+    np.testing.assert_allclose(terms["ring_spacing"][0, m], 1.0, atol=2e-3)
+    np.testing.assert_allclose(terms["enclosure"][0, m], 1.0)
+    np.testing.assert_array_equal(terms["proximity"][0, m], 0.0)
+    assert (terms["ring"][0, ~m] == 0).all() and (result.reward[0, ~m] == 0).all()
+    expected = terms["ring"] + 0.5 * terms["ring_spacing"] + 2.0 * terms["enclosure"]
+    np.testing.assert_allclose(result.reward, expected, rtol=1e-6)
+    w = core.world
+    d_star = core.reward_model.desired_spacing(w.drone_pos, w.cattle_pos, w.drone_mask)
+    assert d_star[0] == pytest.approx(herd_radius + config.ring.standoff, rel=1e-3)  # hexagon: side = R
+
+
+def test_a_one_sided_cluster_scores_worse_than_the_ring():
+    """FACTS section 7's failure: drones bunched on one side collect the paper's terms; not these."""
+    config = _ring_config(ring=1.0, ring_spacing=0.5, enclosure=2.0, proximity=2.0)
+    ring = _polygon_core(config, 6, 3.1).step(np.zeros((1, 8, 2)))
+    core = _polygon_core(config, 6, 3.1)
+    xy = np.zeros((1, 8, 2))
+    xy[0, :6] = [(3.1, -1.0), (3.1, 0.0), (3.1, 1.0), (4.1, -1.0), (4.1, 0.0), (4.1, 1.0)]
+    core.reset_scene(xy, core.world.drone_mask.copy(), core.world.cattle_pos.copy())
+    cluster = core.step(np.zeros((1, 8, 2)))
+    assert cluster.reward[cluster.mask].mean() < 0.5 * ring.reward[ring.mask].mean()
+    assert (cluster.terms["enclosure"][cluster.mask] == 0).all()
+
+
+def test_proximity_penalises_near_misses_before_they_collide():
+    config = _ring_config(proximity=1.0)
+    core = _polygon_core(config, 4, 3.0)
+    xy = core.world.drone_pos.copy()
+    xy[0, 1] = xy[0, 0] + [0.0, 0.5]  # 0.5 m apart: within the 1 m safety distance, beyond a collision
+    core.reset_scene(xy, core.world.drone_mask.copy(), core.world.cattle_pos.copy())
+    result = core.step(np.zeros((1, 8, 2)))
+    assert not result.terminated[0]
+    assert result.terms["proximity"][0, 0] == pytest.approx(-0.25, abs=0.02)
+    assert result.terms["proximity"][0, 2] == 0.0
+
+
+def test_paper_preset_leaves_the_ring_terms_out():
+    model = env_rewards.RewardModel(RewardConfig(), max_centroid_change=0.05)
+    assert not model.uses_ring and not model.needs_enclosure
+    d = model.desired_spacing(np.zeros((2, 4, 2)), np.ones((2, 16, 2)), np.ones((2, 4), bool))
+    np.testing.assert_array_equal(d, [0.8, 0.8])
+
+
+def test_ring_preset_composes_from_the_paper_preset():
+    from herdctl.configuration import compose
+    from herdctl.env.config import env_config
+
+    task = env_config(compose(["reward=ring"])).task
+    assert task.reward.weights.ring > 0 and task.reward.weights.enclosure > 0
+    assert task.reward.weights.drone_drone == 0.0 and task.reward.weights.failure > 0
+    assert task.reward.drone_cattle == env_config(compose()).task.reward.drone_cattle  # inherited

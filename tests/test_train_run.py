@@ -156,6 +156,34 @@ def test_kill_9_then_resume(tmp_path: Path) -> None:
     assert Path(outcome.value["checkpoint"]).name == "final.zip"
 
 
+def test_sigterm_stops_like_ctrl_c(tmp_path: Path) -> None:
+    """A scheduler's stop (SIGTERM) checkpoints, closes the log and marks the run interrupted."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    args = [sys.executable, "-m", "herdctl.cli", "train", *TINY_TRAIN, "curriculum.budget_scale=0.0008"]
+    proc = subprocess.Popen(args, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            found = list(tmp_path.glob("runs/*/*-smoke/checkpoints/level-1-*.zip"))
+            if found:
+                break
+            time.sleep(0.05)
+        else:
+            pytest.fail("the training process wrote no level checkpoint within 120 s")
+        os.kill(proc.pid, signal.SIGTERM)
+        code = proc.wait(timeout=60)
+    finally:
+        proc.kill()
+        proc.wait(timeout=30)
+    run_dir = found[0].parent.parent
+    assert code == 130
+    assert RunFolder.open(run_dir).manifest.status.value == "interrupted"
+    assert (run_dir / "checkpoints" / "interrupted.zip").is_file()
+    reader = McapLogReader(run_dir / "logs" / "train.mcap")
+    list(reader.iter_messages())
+    assert reader.complete  # closed properly
+
+
 @pytest.mark.parametrize(
     ("override", "message"),
     [

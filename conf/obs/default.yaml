@@ -2,6 +2,8 @@
 # `herdctl env describe` prints the resulting layout. Units in brackets; sources in parentheses.
 neighbour_drones: 4          # [drones] max_neighbour_drones of eq. (8): nearest drones observed (paper: 4)
 neighbour_flags: true        # [-] a 0/1 flag per neighbour slot, 0 where fewer drones exist (herdctl)
+neighbour_velocity: false    # [-] each observed neighbour's velocity relative to this drone, / (2 x drone top
+                             #     speed); not in eq. (8) (herdctl; obs=velocity turns it on)
 active_flag: true            # [-] a last value 1 for a flying drone, 0 in a padded slot, whose observation
                              #     is all zero (herdctl; what a trainer masks padded slots by)
 nearby_cattle: null          # [cows] max_nearby_cattle of eq. (8): nearest cows observed; null = the whole

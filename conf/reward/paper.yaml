@@ -7,6 +7,10 @@ weights:  # applied to the terms after each is normalised to [-1, 1]
   centring: 0.0       # [-] exp(-centroid distance / centring.scale) (herdctl, FACTS section 7; off here)
   terminal: 1.0       # [-] both parts of the terminal bonus (herdctl: the paper gives no weight)
   failure: 0.0        # [-] -1 when a failure ends the episode (herdctl: the paper names no such penalty)
+  ring: 0.0           # [-] ring preset terms (herdctl, FACTS section 7; off here, see reward/ring.yaml)
+  ring_spacing: 0.0   # [-]
+  enclosure: 0.0      # [-]
+  proximity: 0.0      # [-]
 
 drone_cattle:  # eq. (2)-(3), repulsion-attraction of a drone and a cow
   a: 1.5          # [-] A, positive amplification coefficient (paper 4.1)
@@ -30,6 +34,13 @@ drone_drone:  # eq. (4)-(7), R = G + C + L between two drones
 
 centring:
   scale: 2.0      # [m] decay length of the centring term (herdctl, FACTS section 7)
+
+ring:  # the ring preset's parameters (herdctl, FACTS section 7); unused while the ring weights are 0
+  standoff: 1.0         # [m] the ring's distance beyond the herd's edge (farthest cow from its centroid)
+  radius_scale: 1.5     # [m] decay length of the ring term exp(-|r - R| / scale)
+  spacing_sigma: 0.25   # [fraction of d*] width of the spacing Gaussian, d* = 2 R sin(pi / N)
+  spacing_neighbours: 2 # [drones] spacing scored over this many nearest drones (a ring's two neighbours)
+  safety_distance: 1.0  # [m] proximity penalty -(1 - r / this)^2 below it (collisions end at 0.2 m)
 
 terminal:  # bonus of an episode that ends without failure (paper 4.1)
   reach_distance: 1.0        # [m] the drones "reached the cattle centroid" within this (herdctl)

@@ -10,6 +10,7 @@ layout is fixed for the life of an environment, since a policy's input size depe
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -26,6 +27,7 @@ class ObservationConfig:
 
     neighbour_drones: int = 4  # max_neighbour_drones of eq. (8)
     neighbour_flags: bool = True  # a 0/1 flag per neighbour slot (0 where fewer drones exist)
+    neighbour_velocity: bool = False  # each neighbour's relative velocity (herdctl; not in eq. 8)
     active_flag: bool = True  # a last value 1 for a flying drone, 0 in a padded slot (all-zero observation)
     nearby_cattle: int | None = None  # max_nearby_cattle of eq. (8); None: the whole herd
     action_buffer_seconds: float = 0.15  # s of past actions; x control_hz = action_buffer_size
@@ -136,6 +138,34 @@ class CentringConfig:
 
 
 @dataclass(frozen=True)
+class RingConfig:
+    """herdctl's ring preset (FACTS section 7): the drones' ring follows the herd.
+
+    The ring's radius is the herd's radius (its farthest cow from its centroid) plus ``standoff``, so the
+    standoff is measured from the herd's edge; the desired spacing is the side of the regular polygon of the
+    active drones on that ring, ``d* = 2 R sin(pi / N)`` (about ``2 pi R / N`` for many drones).
+    """
+
+    standoff: float = 1.0  # m, the ring's distance beyond the herd's edge
+    radius_scale: float = 1.5  # m, decay length of the ring term exp(-|r - R| / scale)
+    spacing_sigma: float = 0.25  # fraction of d*, width of the spacing Gaussian
+    spacing_neighbours: int = 2  # a drone's spacing term is the mean over its this many nearest drones
+    safety_distance: float = 1.0  # m, the proximity penalty -(1 - r / this)^2 starts here
+
+    def validate(self, prefix: str) -> None:
+        require(self.standoff >= 0, f"{prefix}.standoff", self.standoff, ">= 0 m")
+        require(self.radius_scale > 0, f"{prefix}.radius_scale", self.radius_scale, "> 0 m")
+        require(self.spacing_sigma > 0, f"{prefix}.spacing_sigma", self.spacing_sigma, "> 0")
+        require(
+            1 <= self.spacing_neighbours <= MAX_DRONES - 1,
+            f"{prefix}.spacing_neighbours",
+            self.spacing_neighbours,
+            f"an integer in [1, {MAX_DRONES - 1}]",
+        )
+        require(self.safety_distance > 0, f"{prefix}.safety_distance", self.safety_distance, "> 0 m")
+
+
+@dataclass(frozen=True)
 class TerminalBonusConfig:
     """The bonus of an episode that ends without failure (paper section 4.1): a centroid part and a herding
     part. Only the 1.5 x distance penalty is the paper's number; the rest are herdctl's choice."""
@@ -162,16 +192,13 @@ class RewardWeightsConfig:
     centring: float = 0.0  # herdctl, off in the paper
     terminal: float = 1.0  # herdctl, the paper gives the bonus no weight
     failure: float = 0.0  # herdctl, the paper names no failure penalty
+    ring: float = 0.0  # herdctl ring preset: distance to the ring around the herd's edge
+    ring_spacing: float = 0.0  # herdctl ring preset: spacing to the ring's neighbours, d* from the herd
+    enclosure: float = 0.0  # herdctl ring preset: fraction of cows enclosed this step
+    proximity: float = 0.0  # herdctl ring preset: penalty for a drone nearer than the safety distance
 
     def as_dict(self) -> dict[str, float]:
-        return {
-            "centroid": self.centroid,
-            "drone_drone": self.drone_drone,
-            "drone_cattle": self.drone_cattle,
-            "centring": self.centring,
-            "terminal": self.terminal,
-            "failure": self.failure,
-        }
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
 
 @dataclass(frozen=True)
@@ -182,12 +209,14 @@ class RewardConfig:
     drone_cattle: DroneCattleSpacingConfig = field(default_factory=DroneCattleSpacingConfig)
     drone_drone: DroneDroneSpacingConfig = field(default_factory=DroneDroneSpacingConfig)
     centring: CentringConfig = field(default_factory=CentringConfig)
+    ring: RingConfig = field(default_factory=RingConfig)
     terminal: TerminalBonusConfig = field(default_factory=TerminalBonusConfig)
 
     def validate(self, world: WorldConfig, prefix: str = "reward") -> None:
         self.drone_cattle.validate(world, f"{prefix}.drone_cattle")
         self.drone_drone.validate(world, f"{prefix}.drone_drone")
         self.centring.validate(f"{prefix}.centring")
+        self.ring.validate(f"{prefix}.ring")
         self.terminal.validate(f"{prefix}.terminal")
 
 

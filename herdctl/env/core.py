@@ -118,12 +118,22 @@ class HerdingEnvCore:
         self._task = task
         self._reward = RewardModel(task.reward, self._max_centroid_change)
         self.max_steps = task.termination.episode_steps(self.config.world)
-        self._k_drones = max(self.config.obs.neighbour_drones, task.reward.drone_drone.neighbours, 1)
+        self._k_drones = max(
+            self.config.obs.neighbour_drones,
+            task.reward.drone_drone.neighbours,
+            task.reward.ring.spacing_neighbours if self._reward.uses_ring else 1,
+            1,
+        )
         self._k_cows = max(
             self.config.obs.cattle_slots(self.config.world), task.reward.drone_cattle.nearest_cows
         )
 
     # -- views -----------------------------------------------------------------------------------------------
+    @property
+    def reward_model(self) -> RewardModel:
+        """The current task's :class:`RewardModel`."""
+        return self._reward
+
     @property
     def active_mask(self) -> np.ndarray:
         """``(W, D)`` bool, the slots that fly in the current episodes (the last observations')."""
@@ -290,7 +300,7 @@ class HerdingEnvCore:
         )
         failed = np.logical_or.reduce([endings[name] for name in FAILURES])
         effectiveness = None
-        if success_enabled(task.termination):
+        if success_enabled(task.termination) or self._reward.needs_enclosure:
             effectiveness = metrics.effectiveness(w.drone_pos, w.cattle_pos, mask)
         endings["success"] = (
             success_condition(effectiveness, geo.centroid_distance, task.termination) & ~failed
@@ -321,6 +331,10 @@ class HerdingEnvCore:
             bonus_centroid=bonus_centroid,
             bonus_herding=bonus_herding,
             failed=failed,
+            drone_xy=w.drone_pos,
+            cattle_xy=w.cattle_pos,
+            herd_centroid=geo.herd_centroid,
+            enclosed_fraction=None if effectiveness is None else effectiveness / 100.0,
         )
         self._previous_centroid_distance = geo.centroid_distance.copy()
         self._builder.write(self._obs, own, geo, self._action_buffer, mask)

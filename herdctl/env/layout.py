@@ -1,8 +1,10 @@
 """Observation and global-state layouts: which slice of the vector holds what, and how it is normalised.
 
-The actor's observation is paper eq. (8), plus one 0/1 flag per neighbour slot::
+The actor's observation is paper eq. (8), plus one 0/1 flag per neighbour slot (and, optionally, the
+neighbours' relative velocities)::
 
     obs_length = own_state (10) + neighbour_drones x 2 [+ neighbour_drones flags]
+               [+ neighbour_drones x 2 relative velocities (obs.neighbour_velocity)]
                + nearby_cattle x 2 + action_buffer_size x 2 [+ 1 active flag]
 
 The environment writes its arrays through these slices, so the layout printed by ``herdctl env describe``
@@ -124,6 +126,12 @@ def observation_layout(obs: ObservationConfig, world: WorldConfig) -> Layout:
                 f"whether each of the {k} neighbour slots holds a drone",
             ),
             (
+                "neighbour_velocity" if obs.neighbour_velocity else "",
+                2 * k if obs.neighbour_velocity else 0,
+                f"(v_x, v_y) / {2 * vmax:g} m/s; 0 when absent",
+                f"the {k} nearest drones' velocities relative to this drone (herdctl, not in eq. 8)",
+            ),
+            (
                 "cattle_xy",
                 2 * m,
                 f"(x, y) / {obs.cattle_range:g} m, clipped to the unit disc",
@@ -222,11 +230,15 @@ def describe(config: HerdingEnvConfig) -> list:
     k = config.obs.neighbour_drones
     m = config.obs.cattle_slots(config.world)
     b = config.obs.action_buffer_steps(config.world)
-    flags = (k if config.obs.neighbour_flags else 0) + (1 if config.obs.active_flag else 0)
+    flags = (
+        (k if config.obs.neighbour_flags else 0)
+        + (2 * k if config.obs.neighbour_velocity else 0)
+        + (1 if config.obs.active_flag else 0)
+    )
     eq8 = len(OWN_STATE_FIELDS) + 2 * k + 2 * m + 2 * b
     summary = Text(
         f"paper eq. (8): {len(OWN_STATE_FIELDS)} + {k} x 2 + {m} x 2 + {b} x 2 = {eq8}"
-        + (f", + {flags} flags = {obs.size}" if flags else "")
+        + (f", + {flags} herdctl values = {obs.size}" if flags else "")
         + f"; action: 2 values in [-1, 1], x {config.world.env.drone.max_speed:g} m/s"
         + f"; drone slots: {config.world.drones.max}"
     )

@@ -25,6 +25,7 @@ class Geometry(NamedTuple):
             relative to each drone (``p_j - p_i``), m; 0 where fewer exist.
         neighbour_distance: ``(W, D, K)`` their distances, m; inf where absent.
         neighbour_valid: ``(W, D, K)`` bool, False where absent.
+        neighbour_index: ``(W, D, K)`` the neighbours' drone slots; 0 where absent.
         cow_dx, cow_dy: ``(W, D, M)`` the ``M`` nearest cows, nearest first, relative to each drone, m.
         cow_distance: ``(W, D, M)`` their distances, m.
         drone_centroid: ``(W, 2)`` centroid of the active drones, m.
@@ -36,6 +37,7 @@ class Geometry(NamedTuple):
     neighbour_dy: np.ndarray
     neighbour_distance: np.ndarray
     neighbour_valid: np.ndarray
+    neighbour_index: np.ndarray
     cow_dx: np.ndarray
     cow_dy: np.ndarray
     cow_distance: np.ndarray
@@ -110,7 +112,8 @@ def geometry(
         dy = np.pad(dy.reshape(worlds, slots, slots), pad).reshape(-1)
         cols = slots + extra
     d2 = d2.reshape(worlds, slots, cols)
-    flat = nearest_first(d2, k_drones) + _flat_rows(worlds, slots, cols)
+    columns = nearest_first(d2, k_drones)
+    flat = columns + _flat_rows(worlds, slots, cols)
     nd2 = d2.reshape(-1)[flat]
     valid = nd2 < np.inf
     ndx = np.where(valid, dx[flat], 0.0)
@@ -130,6 +133,7 @@ def geometry(
         neighbour_dy=ndy,
         neighbour_distance=np.sqrt(nd2),
         neighbour_valid=valid,
+        neighbour_index=np.where(valid, columns, 0),
         cow_dx=cdx[cflat],
         cow_dy=cdy[cflat],
         cow_distance=np.sqrt(cd2.reshape(-1)[cflat]),
@@ -161,6 +165,9 @@ class ObservationBuilder:
     - ``neighbour_xy`` / ``cattle_xy``: the relative vector over ``obs.drone_range`` / ``obs.cattle_range``,
       scaled down onto the unit disc when longer, so that far objects still give their direction.
     - ``neighbour_flag``: 1 where the neighbour slot holds a drone.
+    - ``neighbour_velocity`` (herdctl, off in the paper's eq. 8): each neighbour's velocity relative to this
+      drone over twice the drone top speed, so in [-1, 1]; 0 when absent. Positions alone do not say
+      whether a neighbour closes in, and a memoryless policy cannot difference them.
     - ``action_buffer``: the drone's own past actions, as taken (already in [-1, 1]).
     - ``active``: 1 (a flying drone's observation; padded slots are all zero, this flag included).
 
@@ -184,6 +191,10 @@ class ObservationBuilder:
         self._own = layout["own_state"].index
         self._neighbours = layout["neighbour_xy"].index if "neighbour_xy" in layout else None
         self._flags = layout["neighbour_flag"].index if "neighbour_flag" in layout else None
+        self._neighbour_velocity = (
+            layout["neighbour_velocity"].index if "neighbour_velocity" in layout else None
+        )
+        self._relative_speed_scale = 1.0 / (2.0 * drone.max_speed)
         self._cattle = layout["cattle_xy"].index
         self._buffer = layout["action_buffer"].index if "action_buffer" in layout else None
         self._active = layout["active"].offset if "active" in layout else None
@@ -223,6 +234,12 @@ class ObservationBuilder:
             )
             if self._flags is not None:
                 out[..., self._flags] = geo.neighbour_valid[..., :k]
+            if self._neighbour_velocity is not None:
+                vel = own_state[..., 4:6]  # (W, D, 2) m/s, OWN_STATE_FIELDS' vel_x, vel_y
+                rows = np.arange(worlds)[:, None, None]
+                rel = vel[rows, geo.neighbour_index[..., :k]] - vel[:, :, None, :]
+                rel *= (geo.neighbour_valid[..., :k] * self._relative_speed_scale)[..., None]
+                out[..., self._neighbour_velocity] = rel.reshape(worlds, slots, 2 * k)
         view = out[..., self._cattle].reshape(worlds, slots, m, 2)
         _write_disc(
             view,

@@ -21,6 +21,20 @@ How a drone's reward is formed each step (all terms are per drone, ``(W, D)``, a
 - ``failure``: -1 on the last step of an episode ended by a failure (collision, isolation, centroid
   distance, altitude), the same for every drone; weight 0 in the paper preset, which names no such penalty.
 
+The ring preset's terms (herdctl, FACTS section 7; weight 0 in the paper preset, and not computed then).
+The paper's fixed spacing (0.8 m) and standoff from the nearest cow are collected as well by drones bunched
+on one side of the herd as by a ring; these terms follow the herd's size instead:
+
+- ``ring``: ``exp(-|r - R| / ring.radius_scale)``, ``r`` the drone's distance from the herd's centroid and
+  ``R = herd radius + ring.standoff`` the ring's radius (:func:`ring_radius`), in (0, 1].
+- ``ring_spacing``: the mean over the drone's ``ring.spacing_neighbours`` nearest drones of
+  ``exp(-((r - d*) / (sigma d*))^2 / 2)``, ``d* = 2 R sin(pi / N)`` for ``N`` active drones
+  (:func:`ring_spacing`), in [0, 1].
+- ``enclosure``: the fraction of cows inside the drones' polygon this step (the evaluation's score, dense),
+  the same for every drone, in [0, 1].
+- ``proximity``: ``-(1 - r / ring.safety_distance)^2`` of the drone's nearest drone below the safety
+  distance, 0 beyond, in [-1, 0]: shaping against the collisions that end an episode.
+
 Normalisation (section 3.3, "normalised to [-1, 1]"): the two spacing terms are divided by their peak
 value over ``r >= 0`` (so that the ideal spacing scores exactly +1) and clipped to [-1, 1]; the centroid
 term is normalised by construction; the terminal bonus and failure are not normalised. Then
@@ -52,7 +66,13 @@ TERM_NAMES: tuple[str, ...] = (
     "terminal_centroid",
     "terminal_herding",
     "failure",
+    "ring",
+    "ring_spacing",
+    "enclosure",
+    "proximity",
 )
+# The ring preset's terms, computed only when weighted.
+RING_TERMS: tuple[str, ...] = ("ring", "ring_spacing", "enclosure", "proximity")
 # The weight (a key of reward.weights) that multiplies each term.
 TERM_WEIGHT: dict[str, str] = {
     "centroid": "centroid",
@@ -62,6 +82,10 @@ TERM_WEIGHT: dict[str, str] = {
     "terminal_centroid": "terminal",
     "terminal_herding": "terminal",
     "failure": "failure",
+    "ring": "ring",
+    "ring_spacing": "ring_spacing",
+    "enclosure": "enclosure",
+    "proximity": "proximity",
 }
 
 
@@ -276,6 +300,66 @@ def terminal_bonus(
     return _out(centroid_part), _out(herding_part)
 
 
+# -- the ring preset (herdctl, FACTS section 7) --------------------------------------------------------------
+def ring_radius(drone_xy: np.ndarray, cattle_xy: np.ndarray, herd_centroid: np.ndarray, standoff: float):
+    """The ring's radius ``(W,)`` and each drone's distance from the herd's centroid ``(W, D)``, m.
+
+    The ring's radius is the herd's radius, its farthest cow from its centroid, plus ``standoff``: the
+    standoff is measured from the herd's edge, so the ring grows when the herd spreads.
+
+    Args:
+        drone_xy: ``(W, D, 2)`` drone positions, m.
+        cattle_xy: ``(W, n, 2)`` cow positions, m.
+        herd_centroid: ``(W, 2)`` the herd's centroid, m.
+        standoff: m beyond the herd's edge.
+    """
+    c = herd_centroid[:, None, :]
+    cows = cattle_xy - c
+    herd = np.sqrt((cows * cows).sum(-1).max(-1))
+    drones = drone_xy - c
+    return herd + standoff, np.sqrt((drones * drones).sum(-1))
+
+
+def ring_spacing(radius: ArrayLike, active: ArrayLike) -> np.ndarray:
+    """Desired spacing ``d* = 2 R sin(pi / N)``: the side of the regular N-gon on the ring of radius ``R``.
+
+    For one drone (no neighbour) it is 0. For many drones it tends to FACTS section 7's ``2 pi R / N``.
+    """
+    n = np.maximum(np.asarray(active, dtype=float), 1.0)
+    return _out(np.where(n >= 2, 2.0 * np.asarray(radius, dtype=float) * np.sin(np.pi / n), 0.0))
+
+
+def ring_term(distance: np.ndarray, radius: np.ndarray, scale: float) -> np.ndarray:
+    """``exp(-|r - R| / scale)`` ``(W, D)`` of each drone's distance ``r`` from the ring of radius ``R``."""
+    return np.exp(-np.abs(distance - radius[:, None]) / scale)
+
+
+def ring_spacing_term(
+    distance: np.ndarray, valid: np.ndarray, d_star: np.ndarray, sigma: float, neighbours: int
+) -> np.ndarray:
+    """Mean over the ``neighbours`` nearest valid drones of ``exp(-((r - d*) / (sigma d*))^2 / 2)``.
+
+    Args:
+        distance: ``(W, D, K)`` distances to the nearest other drones, nearest first, m.
+        valid: ``(W, D, K)`` bool, which of those exist.
+        d_star: ``(W,)`` desired spacing per world, m.
+        sigma: width as a fraction of ``d*``.
+        neighbours: how many nearest drones count.
+    """
+    r = np.where(valid[..., :neighbours], distance[..., :neighbours], 0.0)
+    ok = valid[..., :neighbours]
+    ds = d_star[:, None, None]
+    z = (r - ds) / np.maximum(sigma * ds, 1e-9)
+    value = np.exp(-0.5 * z * z) * ok
+    return value.sum(-1) / np.maximum(ok.sum(-1), 1)
+
+
+def proximity_term(nearest: np.ndarray, safety_distance: float) -> np.ndarray:
+    """``-(max(0, 1 - r / safety))^2`` ``(W, D)`` of each drone's nearest-drone distance ``r``, m."""
+    gap = np.maximum(1.0 - np.asarray(nearest, dtype=float) / safety_distance, 0.0)
+    return -(gap * gap)
+
+
 class RewardTerms(NamedTuple):
     """Every reward term of one step, unweighted, ``(W, D)`` each (0 in padded slots), and the total."""
 
@@ -298,6 +382,22 @@ class RewardModel:
         self.drone_cattle_peak = drone_cattle_peak(config.drone_cattle)
         weights = config.weights.as_dict()
         self.weights = {name: weights[TERM_WEIGHT[name]] for name in TERM_NAMES}
+        self.uses_ring = any(self.weights[name] != 0.0 for name in RING_TERMS)
+
+    @property
+    def needs_enclosure(self) -> bool:
+        """Whether :meth:`compute` needs the step's enclosed fraction (a winding-number test per world)."""
+        return self.weights["enclosure"] != 0.0
+
+    def desired_spacing(self, drone_xy: np.ndarray, cattle_xy: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """The desired drone spacing ``(k,)`` of each world, m: the ring's ``d*`` when the ring preset's
+        spacing is weighted, else ``drone_drone.d_star`` (what a formation level's success is judged on)."""
+        k = len(mask)
+        if self.weights["ring_spacing"] == 0.0:
+            return np.full(k, self.config.drone_drone.d_star)
+        herd = cattle_xy.mean(1)
+        radius, _ = ring_radius(drone_xy, cattle_xy, herd, self.config.ring.standoff)
+        return np.asarray(ring_spacing(radius, mask.sum(1)), dtype=float).reshape(k)
 
     def compute(
         self,
@@ -311,6 +411,10 @@ class RewardModel:
         bonus_centroid: np.ndarray,
         bonus_herding: np.ndarray,
         failed: np.ndarray,
+        drone_xy: np.ndarray | None = None,
+        cattle_xy: np.ndarray | None = None,
+        herd_centroid: np.ndarray | None = None,
+        enclosed_fraction: np.ndarray | None = None,
     ) -> RewardTerms:
         """All terms and the weighted total of one step.
 
@@ -325,6 +429,9 @@ class RewardModel:
             bonus_centroid: ``(W,)`` terminal bonus centroid part (0 where no bonus is due).
             bonus_herding: ``(W,)`` terminal bonus herding part (0 where no bonus is due).
             failed: ``(W,)`` bool, the episode ended in a failure this step.
+            drone_xy, cattle_xy, herd_centroid: ``(W, D, 2)``, ``(W, n, 2)``, ``(W, 2)`` positions, m; needed
+                only when a ring term is weighted.
+            enclosed_fraction: ``(W,)`` fraction of cows enclosed; needed only when ``enclosure`` is weighted.
         """
         cfg = self.config
         kd = cfg.drone_drone.neighbours
@@ -355,6 +462,57 @@ class RewardModel:
         }
         for name in ("centring", "terminal_centroid", "terminal_herding", "failure"):
             terms[name] = np.asarray(world[name], dtype=float).reshape(-1)[:, None] * maskf
+        zeros = np.zeros_like(maskf)
+        for name in RING_TERMS:
+            terms[name] = zeros
+        if self.uses_ring:
+            terms.update(
+                self._ring_terms(
+                    maskf,
+                    neighbour_distance,
+                    neighbour_valid,
+                    drone_xy,
+                    cattle_xy,
+                    herd_centroid,
+                    enclosed_fraction,
+                )
+            )
         terms = {name: terms[name] for name in TERM_NAMES}
-        total = sum(self.weights[name] * terms[name] for name in TERM_NAMES)
-        return RewardTerms(terms=terms, total=np.asarray(total))
+        total = sum(self.weights[name] * terms[name] for name in TERM_NAMES if self.weights[name] != 0.0)
+        return RewardTerms(terms=terms, total=np.asarray(total) + np.zeros_like(maskf))
+
+    def _ring_terms(
+        self,
+        maskf: np.ndarray,
+        neighbour_distance: np.ndarray,
+        neighbour_valid: np.ndarray,
+        drone_xy: np.ndarray | None,
+        cattle_xy: np.ndarray | None,
+        herd_centroid: np.ndarray | None,
+        enclosed_fraction: np.ndarray | None,
+    ) -> dict[str, np.ndarray]:
+        """The ring preset's terms ``(W, D)`` (0 in padded slots)."""
+        if drone_xy is None or cattle_xy is None or herd_centroid is None:
+            raise ValueError("the ring terms need drone_xy, cattle_xy and herd_centroid")
+        ring = self.config.ring
+        radius, distance = ring_radius(drone_xy, cattle_xy, herd_centroid, ring.standoff)
+        terms = {
+            "ring": ring_term(distance, radius, ring.radius_scale) * maskf,
+            "ring_spacing": ring_spacing_term(
+                neighbour_distance,
+                neighbour_valid,
+                np.asarray(ring_spacing(radius, maskf.sum(1)), dtype=float).reshape(-1),
+                ring.spacing_sigma,
+                ring.spacing_neighbours,
+            )
+            * maskf,
+            "proximity": proximity_term(
+                np.where(neighbour_valid[..., 0], neighbour_distance[..., 0], np.inf), ring.safety_distance
+            )
+            * maskf,
+        }
+        if self.needs_enclosure:
+            if enclosed_fraction is None:
+                raise ValueError("the enclosure term needs enclosed_fraction")
+            terms["enclosure"] = np.asarray(enclosed_fraction, dtype=float).reshape(-1)[:, None] * maskf
+        return terms

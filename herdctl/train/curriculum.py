@@ -144,7 +144,7 @@ def episode_success(
     drones_xy: np.ndarray,
     cattle_xy: np.ndarray,
     drone_mask: np.ndarray,
-    d_star: float,
+    d_star: float | np.ndarray,
 ) -> np.ndarray:
     """Which finished episodes count as successes of a level, ``(k,)`` bool.
 
@@ -154,7 +154,8 @@ def episode_success(
         drones_xy: final drone positions ``(k, D, 2)``, m.
         cattle_xy: final cow positions ``(k, n, 2)``, m.
         drone_mask: ``(k, D)`` bool, the drones that flew.
-        d_star: the desired drone spacing of the level, m.
+        d_star: the desired drone spacing of the level, m: one value, or ``(k,)`` one per episode (the
+            ring preset's spacing follows each herd).
     """
     ok = np.ones(len(failed), dtype=bool)
     if success.require_no_failure:
@@ -164,7 +165,8 @@ def episode_success(
         dist = np.hypot(diff[..., 0], diff[..., 1])
         pair = drone_mask[:, :, None] & drone_mask[:, None, :] & ~np.eye(drone_mask.shape[1], dtype=bool)
         nearest = np.where(pair, dist, np.inf).min(-1)
-        within = np.abs(nearest - d_star) <= success.spacing_tolerance * d_star
+        ds = np.broadcast_to(np.asarray(d_star, dtype=float), (len(failed),))[:, None]
+        within = np.abs(nearest - ds) <= success.spacing_tolerance * ds
         ok &= np.where(drone_mask, within, True).all(-1)
     if success.approach_tolerance is not None:
         diff = drones_xy[:, :, None, :] - cattle_xy[:, None, :, :]

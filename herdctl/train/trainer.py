@@ -6,9 +6,12 @@ level set the task, learn until the level is mastered or its budget spent, and c
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
+import signal
 import sys
+import threading
 import time
 import warnings
 from collections.abc import Sequence
@@ -297,6 +300,12 @@ class Trainer:
 
     # -- the curriculum loop -----------------------------------------------------------------------------
     def run(self) -> TrainResult:
+        """Train through the curriculum; SIGTERM (a scheduler's stop, a plain ``kill``) ends the run like
+        Ctrl-C: an ``interrupted.zip`` checkpoint, the MCAP log closed, the run marked interrupted."""
+        with _interrupt_on_terminate():
+            return self._run()
+
+    def _run(self) -> TrainResult:
         plan, run = self.plan, self.run_folder
         started = time.perf_counter()
         steps_at_start = self.state["agent_steps"]
@@ -356,6 +365,28 @@ class Trainer:
         return TrainResult(run.path, self.state["level"], self.state["agent_steps"], wall, last)
 
 
+@contextlib.contextmanager
+def _interrupt_on_terminate():
+    """Raise ``KeyboardInterrupt`` on SIGTERM, and on SIGINT where a shell started the process with it
+    ignored (``nohup ... &``), for the duration; the previous handlers are restored after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
+    signal.signal(signal.SIGTERM, interrupt)
+    if previous[signal.SIGINT] is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, interrupt)
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 class CurriculumCallback(BaseCallback):
     """Per step: count agent-steps, judge finished episodes, checkpoint; per update: log; stop a level
     when its promotion rule says so."""
@@ -405,7 +436,9 @@ class CurriculumCallback(BaseCallback):
         terminal = herding.last_terminal
         if terminal is not None and terminal.worlds.size:
             level = trainer.plan.curriculum.levels[self.level]
-            d_star = trainer.plan.tasks[self.level].reward.drone_drone.d_star
+            d_star = herding.core.reward_model.desired_spacing(
+                terminal.drone_xy, terminal.cattle_xy, terminal.drone_mask
+            )
             ok = episode_success(
                 level.success,
                 terminal.failed,
