@@ -252,6 +252,32 @@ class ScenarioConfig:
 
 
 @dataclass(frozen=True)
+class AvoidanceConfig:
+    """Onboard collision avoidance: a velocity-level barrier on each drone's command (herdctl; the paper
+    has none). Each drone limits its commanded closing speed towards every drone within
+    ``sensing_range`` to ``gain x (distance - safe_distance)``, from what the drone can sense itself
+    (neighbours' positions and velocities), as the Crazyflie firmware's collision avoidance filters
+    setpoints. Off in the paper's world."""
+
+    enabled: bool = False
+    safe_distance: float = 0.6  # m, the barrier's zero: no closing at all below this
+    gain: float = 2.0  # 1/s, allowed closing speed per metre of margin
+    sensing_range: float = 3.0  # m, drones farther away are ignored
+    passes: int = 6  # corrections of all constraints at once (more: closer to the exact projection)
+
+    def validate(self, prefix: str) -> None:
+        require(self.safe_distance > 0, f"{prefix}.safe_distance", self.safe_distance, "> 0 m")
+        require(self.gain > 0, f"{prefix}.gain", self.gain, "> 0 1/s")
+        require(
+            self.sensing_range > self.safe_distance,
+            f"{prefix}.sensing_range",
+            self.sensing_range,
+            f"> safe_distance ({self.safe_distance} m)",
+        )
+        require(1 <= self.passes <= 20, f"{prefix}.passes", self.passes, "an integer in [1, 20]")
+
+
+@dataclass(frozen=True)
 class EnvConfig:
     """The simulated world: backend, timing, cattle, drones and spawn distribution."""
 
@@ -260,6 +286,7 @@ class EnvConfig:
     physics_hz: float = 240.0  # Hz, rigid-body step of the pybullet backend; a whole multiple of control_hz
     cattle: CattleConfig = field(default_factory=CattleConfig)
     drone: DroneConfig = field(default_factory=DroneConfig)
+    avoidance: AvoidanceConfig = field(default_factory=AvoidanceConfig)
     pybullet: PybulletConfig = field(default_factory=PybulletConfig)
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
 
@@ -280,6 +307,7 @@ class EnvConfig:
         require(0 < self.physics_hz <= 10000, f"{prefix}.physics_hz", self.physics_hz, "(0, 10000] Hz")
         self.cattle.validate(f"{prefix}.cattle")
         self.drone.validate(f"{prefix}.drone")
+        self.avoidance.validate(f"{prefix}.avoidance")
         self.pybullet.validate(f"{prefix}.pybullet")
         if self.backend == "pybullet":
             # Commands and rotor speeds are held over whole physics steps; a fractional ratio of the rates

@@ -13,8 +13,12 @@ weights:
   drone_cattle: 0.0   # [-] the paper's nearest-cow standoff: replaced by ring (standoff from the herd's edge)
   centring: 1.0       # [-] exp(-centroid distance / 2 m): drones' centroid on the herd's (FACTS section 7)
   terminal: 1.0       # [-] the paper's terminal bonus
-  failure: 10.0       # [-] -10 when a failure (collision, isolation, lost herd) ends the episode (herdctl)
+  failure: 30.0       # [-] -30 when a failure (collision, isolation, lost herd) ends the episode (herdctl)
   ring: 1.0           # [-] exp(-|r - R| / 1.5 m), R = herd radius + standoff (herdctl)
   ring_spacing: 0.5   # [-] spacing d* = 2 R sin(pi / N) to the two nearest drones (herdctl)
   enclosure: 2.0      # [-] fraction of cows inside the drones' polygon this step (herdctl)
-  proximity: 2.0      # [-] -(1 - r / 1 m)^2 for the nearest drone within 1 m (herdctl)
+  proximity: 4.0      # [-] -(1 - r / 1.5 m)^2 for the nearest drone within 1.5 m (herdctl)
+
+ring:
+  safety_distance: 1.5  # [m] proximity penalty below this; at weight 2 and 1 m, and failure 10, 10 M
+                        #     agent-steps left 15 of 17 herding episodes ending in a collision

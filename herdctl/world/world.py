@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from herdctl.config import WorldConfig
+from herdctl.world.avoidance import avoid_collisions
 from herdctl.world.backends import make_backend
 from herdctl.world.cattle import FlockingModel, integrate
 from herdctl.world.drones import DroneBackend
@@ -97,8 +98,19 @@ class HerdingWorld:
         """Advance all worlds one control period.
 
         Args:
-            velocity_command: planar drone velocity commands ``(W, D, 2)``, m/s (clipped to the top speed).
+            velocity_command: planar drone velocity commands ``(W, D, 2)``, m/s (clipped to the top speed);
+                with ``env.avoidance.enabled``, filtered by the onboard collision avoidance first.
         """
+        avoidance = self.config.env.avoidance
+        if avoidance.enabled:
+            velocity_command = avoid_collisions(
+                np.asarray(velocity_command, dtype=float),
+                self.drone_pos,
+                self.drone_vel,
+                self.drone_mask,
+                avoidance,
+                self.config.env.drone.max_speed,
+            )
         acc = self.flocking.acceleration(self.cattle_pos, self.cattle_vel, self.drone_pos, self.drone_mask)
         self.drones.step(velocity_command)
         self.cattle_pos, self.cattle_vel = integrate(
