@@ -83,18 +83,29 @@ def enclosed(
     ap = p - a
     cross = ab[..., 0] * ap[..., 1] - ab[..., 1] * ap[..., 0]  # > 0: p left of a->b
     ay, by, py = a[..., 1], b[..., 1], p[..., 1]
-    up = (ay <= py) & (by > py) & (cross > 0)
-    down = (ay > py) & (by <= py) & (cross < 0)
-    winding = (up.astype(np.int64) - down.astype(np.int64)) * edge_valid[:, None, :]
-    length = np.hypot(ab[..., 0], ab[..., 1])
-    dot = (ap * ab).sum(-1)
-    on_segment = (
-        (np.abs(cross) <= EDGE_TOLERANCE * np.maximum(length, 1.0))
-        & (dot >= -EDGE_TOLERANCE)
-        & (dot <= length * length + EDGE_TOLERANCE)
-    )
-    on_edge = (on_segment & edge_valid[:, None, :]).any(-1)
-    inside = (winding.sum(-1) != 0) | on_edge
+    valid = edge_valid[:, None, :]
+    up = (ay <= py) & (by > py) & (cross > 0) & valid
+    down = (ay > py) & (by <= py) & (cross < 0) & valid
+    winding = up.sum(-1) - down.sum(-1)
+    # A cow on an edge counts as inside. |cross| <= tol max(|ab|, 1) implies
+    # |cross| <= tol (|ab_x| + |ab_y| + 1):
+    # the cheap bound picks the few candidates, the exact test runs on those alone.
+    abs_ab = np.abs(ab[..., 0]) + np.abs(ab[..., 1]) + 1.0
+    candidate = (np.abs(cross) <= EDGE_TOLERANCE * abs_ab) & valid
+    on_edge = np.zeros(winding.shape, dtype=bool)
+    if candidate.any():
+        w, c, e = np.nonzero(candidate)
+        abw = ab[w, 0, e]
+        apw = ap[w, c, e]
+        length = np.hypot(abw[:, 0], abw[:, 1])
+        dot = (apw * abw).sum(-1)
+        hit = (
+            (np.abs(cross[w, c, e]) <= EDGE_TOLERANCE * np.maximum(length, 1.0))
+            & (dot >= -EDGE_TOLERANCE)
+            & (dot <= length * length + EDGE_TOLERANCE)
+        )
+        on_edge[w[hit], c[hit]] = True
+    inside = (winding != 0) | on_edge
     return inside & (count >= 3)[:, None]
 
 

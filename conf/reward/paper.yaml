@@ -11,6 +11,7 @@ weights:  # applied to the terms after each is normalised to [-1, 1]
   ring_spacing: 0.0   # [-]
   enclosure: 0.0      # [-]
   proximity: 0.0      # [-]
+  alive: 0.0          # [-]
 
 drone_cattle:  # eq. (2)-(3), repulsion-attraction of a drone and a cow
   a: 1.5          # [-] A, positive amplification coefficient (paper 4.1)

@@ -17,7 +17,9 @@ weights:
   ring: 1.0           # [-] exp(-|r - R| / 1.5 m), R = herd radius + standoff (herdctl)
   ring_spacing: 0.5   # [-] spacing d* = 2 R sin(pi / N) to the two nearest drones (herdctl)
   enclosure: 2.0      # [-] fraction of cows inside the drones' polygon this step (herdctl)
-  proximity: 4.0      # [-] -(1 - r / 1.5 m)^2 for the nearest drone within 1.5 m (herdctl)
+  proximity: 1.0      # [-] -(1 - r / 1.5 m)^2 for the nearest drone within 1.5 m (herdctl); at 4.0 a
+                      #     cluster of drones at spawn earned less than ending the episode: they fled the herd
+  alive: 1.0          # [-] +1 per flying drone and step: a failure forfeits the rest of the episode (herdctl)
 
 ring:
   safety_distance: 1.5  # [m] proximity penalty below this; at weight 2 and 1 m, and failure 10, 10 M

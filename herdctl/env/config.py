@@ -196,6 +196,7 @@ class RewardWeightsConfig:
     ring_spacing: float = 0.0  # herdctl ring preset: spacing to the ring's neighbours, d* from the herd
     enclosure: float = 0.0  # herdctl ring preset: fraction of cows enclosed this step
     proximity: float = 0.0  # herdctl ring preset: penalty for a drone nearer than the safety distance
+    alive: float = 0.0  # herdctl ring preset: 1 per flying drone and step
 
     def as_dict(self) -> dict[str, float]:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}

@@ -32,6 +32,10 @@ on one side of the herd as by a ring; these terms follow the herd's size instead
   (:func:`ring_spacing`), in [0, 1].
 - ``enclosure``: the fraction of cows inside the drones' polygon this step (the evaluation's score, dense),
   the same for every drone, in [0, 1].
+- ``alive``: 1 for every drone that flies, each step. Without it, while the drones are still bunched at
+  their spawn, the sum of the other terms is negative, and a policy learns to end episodes early (by
+  losing the herd, or by colliding) rather than herd; with it, every failure forfeits the rest of an
+  episode's reward.
 - ``proximity``: ``-(1 - r / ring.safety_distance)^2`` of the drone's nearest drone below the safety
   distance, 0 beyond, in [-1, 0]: shaping against the collisions that end an episode.
 
@@ -70,9 +74,10 @@ TERM_NAMES: tuple[str, ...] = (
     "ring_spacing",
     "enclosure",
     "proximity",
+    "alive",
 )
 # The ring preset's terms, computed only when weighted.
-RING_TERMS: tuple[str, ...] = ("ring", "ring_spacing", "enclosure", "proximity")
+RING_TERMS: tuple[str, ...] = ("ring", "ring_spacing", "enclosure", "proximity", "alive")
 # The weight (a key of reward.weights) that multiplies each term.
 TERM_WEIGHT: dict[str, str] = {
     "centroid": "centroid",
@@ -86,6 +91,7 @@ TERM_WEIGHT: dict[str, str] = {
     "ring_spacing": "ring_spacing",
     "enclosure": "enclosure",
     "proximity": "proximity",
+    "alive": "alive",
 }
 
 
@@ -510,6 +516,7 @@ class RewardModel:
                 np.where(neighbour_valid[..., 0], neighbour_distance[..., 0], np.inf), ring.safety_distance
             )
             * maskf,
+            "alive": maskf,
         }
         if self.needs_enclosure:
             if enclosed_fraction is None:

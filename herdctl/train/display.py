@@ -48,11 +48,14 @@ class TrainingDisplay:
             f"{k.split('/', 1)[1]}={v:+.3f}" for k, v in metrics.items() if k.startswith("reward/")
         )
         eff = metrics.get("effectiveness")
+        endings = ",".join(
+            f"{k.split('/', 1)[1]}:{v}" for k, v in metrics.items() if k.startswith("endings/") and v
+        )
         line = (
             f"level {metrics.get('level')}/{self.levels} {metrics.get('level_name')} "
             f"steps {metrics.get('agent_steps', 0):,} ({metrics.get('agent_steps_per_s', 0):,.0f}/s) "
             f"success {metrics.get('success_rate', 0):.2f} episodes {metrics.get('episodes', 0)} "
-            f"collisions {metrics.get('collisions', 0)} "
+            f"collisions {metrics.get('collisions', 0)} endings [{endings}] "
             f"effectiveness {'-' if eff is None else f'{eff:.1f}%'} {rewards}"
         )
         log.info(line)
@@ -69,6 +72,9 @@ class TrainingDisplay:
             ("success rate (window)", f"{metrics.get('success_rate', 0):.2f}"),
             ("episodes / collisions", f"{metrics.get('episodes', 0)} / {metrics.get('collisions', 0)}"),
             ("final effectiveness", "-" if eff is None else f"{eff:.1f} %"),
+        ]
+        rows += [
+            (f"ended by {k.split('/', 1)[1]}", str(v)) for k, v in metrics.items() if k.startswith("endings/")
         ]
         rows += [(k, f"{v:+.4f}") for k, v in metrics.items() if k.startswith("reward/")]
         for name, value in rows:

@@ -33,7 +33,7 @@ from herdctl.config import DronesConfig, from_mapping
 from herdctl.configuration import to_container
 from herdctl.env import HerdingVecEnv
 from herdctl.env.config import HerdingEnvConfig, TaskConfig, env_config
-from herdctl.env.terminations import FAILURES
+from herdctl.env.terminations import ENDINGS, FAILURES
 from herdctl.errors import ConfigError
 from herdctl.tracking import McapLogWriter, RunFolder
 from herdctl.tracking.sb3 import McapKVWriter
@@ -534,6 +534,8 @@ class CurriculumCallback(BaseCallback):
             "collisions": self.endings.get("collision", 0),
             "failures": sum(self.endings.get(name, 0) for name in FAILURES),
         }
+        for name in ENDINGS:  # how the window's episodes ended, by reason
+            metrics[f"endings/{name}"] = self.endings.get(name, 0)
         for name, total in self.term_sums.items():
             metrics[f"reward/{name}"] = total / n
         for key in (

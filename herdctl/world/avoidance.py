@@ -36,24 +36,33 @@ def avoid_collisions(
         config: the barrier's parameters.
         max_speed: the drones' top speed, m/s (the result is clipped to it).
     """
-    slots = mask.shape[1]
-    rel = position[:, None, :, :] - position[:, :, None, :]  # (W, D, D, 2): [w, i, j] = p_j - p_i
-    dist = np.sqrt((rel * rel).sum(-1))
-    near = (
-        mask[:, :, None] & mask[:, None, :] & ~np.eye(slots, dtype=bool)[None] & (dist < config.sensing_range)
-    )
-    if not near.any():
-        return command * mask[..., None]
-    n = rel / np.maximum(dist, 1e-9)[..., None]
-    # Allowed closing speed of u_i along n, plus the neighbour's own speed along n.
-    bound = config.gain * (dist - config.safe_distance) + (velocity[:, None, :, :] * n).sum(-1)
-    u = command.copy()
+    worlds, slots = mask.shape
+    x, y = position[..., 0], position[..., 1]
+    dx = x[:, None, :] - x[:, :, None]  # (W, D, D): [w, i, j] = p_j - p_i
+    dy = y[:, None, :] - y[:, :, None]
+    d2 = dx * dx + dy * dy
+    near = mask[:, :, None] & mask[:, None, :] & (d2 < config.sensing_range**2)
+    near &= ~np.eye(slots, dtype=bool)[None]
+    w, i, j = np.nonzero(near)  # the sensed pairs only: a few per drone once the drones are apart
+    u = (command * mask[..., None]).reshape(-1, 2)
+    if w.size == 0:
+        return u.reshape(command.shape)
+    dist = np.sqrt(d2[w, i, j])
+    inv = 1.0 / np.maximum(dist, 1e-9)
+    nx, ny = dx[w, i, j] * inv, dy[w, i, j] * inv
+    # Allowed speed of u_i along n: the margin's allowance plus the neighbour's own speed along n.
+    bound = config.gain * (dist - config.safe_distance) + velocity[w, j, 0] * nx + velocity[w, j, 1] * ny
+    row = w * slots + i
+    rows = worlds * slots
     for _ in range(config.passes):
-        excess = np.maximum((u[:, :, None, :] * n).sum(-1) - bound, 0.0) * near  # (W, D, D)
-        count = (excess > 0).sum(-1)
-        if not count.any():
+        excess = u[row, 0] * nx + u[row, 1] * ny - bound
+        violated = excess > 0
+        if not violated.any():
             break
-        u -= (excess[..., None] * n).sum(2) / np.maximum(count, 1)[..., None]
+        r, e = row[violated], excess[violated]
+        share = 1.0 / np.maximum(np.bincount(r, minlength=rows), 1)
+        u[:, 0] -= np.bincount(r, weights=e * nx[violated], minlength=rows) * share
+        u[:, 1] -= np.bincount(r, weights=e * ny[violated], minlength=rows) * share
     speed = np.sqrt((u * u).sum(-1, keepdims=True))
     u *= np.minimum(1.0, max_speed / np.maximum(speed, 1e-12))
-    return u * mask[..., None]
+    return u.reshape(command.shape)
