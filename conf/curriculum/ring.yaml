@@ -1,7 +1,8 @@
 # herdctl's curriculum for reward=ring: the paper's 7 levels in its three phases (section 3.5), judged on
 # the ring the drones should form around the herd (FACTS.md section 7) instead of a fixed 0.8 m spacing.
-# Every level keeps the ring preset's weights; the levels grow the drone count range and the episode length
-# and tighten what counts as a success. Budgets are in agent-steps (one drone, one control step) and sum to
+# Every level keeps the ring preset's weights and the whole drone count range (4-12): a ring has to close
+# for every count from the start, and a warm-started policy (train.pretrain) lost its 8-drone skill
+# training on 4 drones only. The levels lengthen the episodes and tighten what counts as a success. Budgets are in agent-steps (one drone, one control step) and sum to
 # what `make train` can spend in 60 minutes here (see the README's figures).
 start_level: 0    # [level index] start here, e.g. with init_from=<checkpoint>
 budget_scale: 1.0 # [-] every level's max_timesteps x this (the smoke experiment shrinks them)
@@ -10,12 +11,12 @@ levels:
   # -- formation: reach the ring and hold its spacing, d* = 2 R sin(pi / N) with R = herd radius + standoff
   - name: formation-1
     phase: formation
-    overrides: [drones.min=4, drones.max=4, termination.episode_seconds=30]
+    overrides: [drones.min=4, drones.max=12, termination.episode_seconds=30]
     success: {spacing_tolerance: 0.3}            # [fraction of d*] authors: 20-30 %
     promotion: {window: 100, success_rate: 0.6, min_successes: 100, max_timesteps: 3000000}
   - name: formation-2
     phase: formation
-    overrides: [drones.min=4, drones.max=8, termination.episode_seconds=30]
+    overrides: [drones.min=4, drones.max=12, termination.episode_seconds=30]
     success: {spacing_tolerance: 0.25}
     promotion: {window: 100, success_rate: 0.6, min_successes: 100, max_timesteps: 4000000}
   - name: formation-3

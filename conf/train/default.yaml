@@ -5,3 +5,13 @@ trajectory_every: 100      # [episodes] world 0's every n-th episode goes to log
 trajectory_hz: 10.0        # [Hz] steps per simulated second in a logged trajectory
 log_every: 1               # [updates] metrics written every n-th PPO update
 display: auto              # auto (live panel on a terminal, else log lines) | live | plain
+pretrain:                  # imitation warm start before the curriculum (herdctl.train.imitation; herdctl)
+  teacher: null            # null: off (the paper trains from scratch) | cbf: imitate the rule-based CBF herder
+  worlds: 64               # [worlds] flown by the teacher at once, drone counts drawn from the drones group
+  seconds: 60.0            # [s] of teacher flight per world: the approach, the ring closing and holding
+  every: 3                 # [control steps] keep every n-th step (consecutive steps are near copies)
+  epochs: 10               # [-] passes over the demonstrations
+  batch_size: 4096         # [drone-steps] per gradient step
+  learning_rate: 1.0e-3    # [-] Adam step size
+  log_std: -1.0            # [-] the actor's log std after imitation (from scratch: algo.log_std_init)
+  critic_updates: 10       # [updates] first PPO updates with the actor held, so the critic learns its values

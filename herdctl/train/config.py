@@ -55,6 +55,36 @@ class AlgoConfig:
             )
 
 
+PRETRAIN_TEACHERS: tuple[str, ...] = ("cbf",)
+
+
+@dataclass(frozen=True)
+class PretrainConfig:
+    """Imitation warm start before the curriculum (:mod:`herdctl.train.imitation`); off unless a teacher."""
+
+    teacher: str | None = None  # None: off; "cbf": the rule-based CBF herder (conf/controller/cbf.yaml)
+    worlds: int = 64  # [worlds] flown by the teacher at once
+    seconds: float = 60.0  # [s] of teacher flight per world
+    every: int = 3  # [control steps] keep every n-th step (consecutive steps are near copies)
+    epochs: int = 10  # [-] passes over the demonstrations
+    batch_size: int = 4096  # [drone-steps]
+    learning_rate: float = 1.0e-3  # [-] Adam step size
+    log_std: float = -1.0  # [-] the actor's log std once it imitates (less noise than from scratch)
+    critic_updates: int = 10  # [updates] PPO updates with the actor held, so the critic learns its values
+
+    def validate(self, prefix: str) -> None:
+        if self.teacher is not None and self.teacher not in PRETRAIN_TEACHERS:
+            allowed = ", ".join(PRETRAIN_TEACHERS)
+            raise ConfigError(f"{prefix}.teacher={self.teacher!r} is unknown: allowed null (off), {allowed}")
+        require(self.worlds >= 1, f"{prefix}.worlds", self.worlds, "an integer >= 1")
+        require(self.seconds > 0, f"{prefix}.seconds", self.seconds, "> 0 s")
+        require(self.every >= 1, f"{prefix}.every", self.every, "an integer >= 1")
+        require(self.epochs >= 1, f"{prefix}.epochs", self.epochs, "an integer >= 1")
+        require(self.batch_size >= 1, f"{prefix}.batch_size", self.batch_size, "an integer >= 1")
+        require(self.learning_rate > 0, f"{prefix}.learning_rate", self.learning_rate, "> 0")
+        require(self.critic_updates >= 0, f"{prefix}.critic_updates", self.critic_updates, ">= 0")
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """The training run's own settings (``conf/train/``): checkpoints, logs, display."""
@@ -65,6 +95,7 @@ class TrainConfig:
     trajectory_hz: float = 10.0  # [Hz] steps of a logged trajectory per simulated second
     log_every: int = 1  # [updates] metrics written every n-th PPO update
     display: str = "auto"  # live rich display on a terminal (auto), always (live) or plain log lines
+    pretrain: PretrainConfig = field(default_factory=PretrainConfig)
 
     def validate(self, prefix: str = "train") -> None:
         require(self.checkpoint_every >= 0, f"{prefix}.checkpoint_every", self.checkpoint_every, ">= 0")
@@ -74,6 +105,7 @@ class TrainConfig:
         require(self.log_every >= 1, f"{prefix}.log_every", self.log_every, ">= 1")
         if self.display not in ("auto", "live", "plain"):
             raise ConfigError(f"{prefix}.display={self.display!r} is unknown: allowed auto, live, plain")
+        self.pretrain.validate(f"{prefix}.pretrain")
 
 
 @dataclass(frozen=True)

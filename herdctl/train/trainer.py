@@ -202,13 +202,23 @@ class Trainer:
             if plan.algo.normalize_returns
             else self.herding
         )
-        self.state: dict[str, Any] = {"level": plan.curriculum.start_level, "agent_steps": 0, "tracker": None}
+        self.state: dict[str, Any] = {
+            "level": plan.curriculum.start_level,
+            "agent_steps": 0,
+            "tracker": None,
+            # Weights from a checkpoint need no imitation warm start; a fresh run with a teacher gets one.
+            "pretrained": init_from is not None or plan.train.pretrain.teacher is None,
+        }
+        self.actor_frozen_updates = 0  # PPO updates left with the actor held (after the warm start)
         source = resume_from or init_from
         if source is not None:
             self.model, saved = self._load(source)
             if resume_from is not None:
                 self.state.update(
-                    level=int(saved["level"]), agent_steps=int(saved["agent_steps"]), tracker=saved["tracker"]
+                    level=int(saved["level"]),
+                    agent_steps=int(saved["agent_steps"]),
+                    tracker=saved["tracker"],
+                    pretrained=bool(saved.get("pretrained", True)),
                 )
                 self.herding.core.world.episodes_started[:] = saved.get("episodes_started", 0)
         else:
@@ -281,6 +291,7 @@ class Trainer:
             "level_name": self.plan.curriculum.levels[self.state["level"]].name,
             "agent_steps": self.state["agent_steps"],
             "tracker": self.state["tracker"],
+            "pretrained": self.state["pretrained"],
             "episodes_started": self.herding.core.world.episodes_started.tolist(),
             "observation_layout": [
                 {"name": s.name, "offset": s.offset, "length": s.length} for s in self.herding.layout
@@ -297,6 +308,63 @@ class Trainer:
             ),
         }
         return save_checkpoint(self.model, self.run_folder.checkpoints_dir / name, state)
+
+    # -- imitation warm start ------------------------------------------------------------------------------
+    def pretrain(self, mcap: McapLogWriter | None = None) -> list[float]:
+        """Behaviour-clone the actor on the teacher (``train.pretrain``), then hold it for the first
+        ``critic_updates`` PPO updates so the critic learns the imitated policy's values before the actor
+        moves. Returns the per-epoch losses (also logged to ``/train/pretrain``)."""
+        from herdctl.control import CBFController
+        from herdctl.train.imitation import clone_actor, collect_demonstrations
+
+        cfg = self.plan.train.pretrain
+        started = time.perf_counter()
+        task = self.plan.env.task  # the run's own drone range and terminations, not the first level's
+        steps = max(1, int(round(cfg.seconds * self.plan.env.world.env.control_hz)))
+        demos = collect_demonstrations(
+            self.plan.env, task, CBFController(), cfg.worlds, steps, cfg.every, seed=self.plan.seed + 7919
+        )
+        policy = self.model.policy
+        actor = _LocalActor(policy, self.herding.actor_obs_dim)
+        losses = clone_actor(actor, demos, cfg.epochs, cfg.batch_size, cfg.learning_rate, self.plan.seed)
+        with th.no_grad():
+            policy.log_std.fill_(cfg.log_std)
+        self.actor_frozen_updates = cfg.critic_updates
+        self._hold_actor(self.actor_frozen_updates > 0)
+        self.state["pretrained"] = True
+        wall = time.perf_counter() - started
+        log.info(
+            "imitation warm start: %s, %d drone-steps from %d episodes, mse %.4f -> %.4f in %.0f s",
+            cfg.teacher,
+            len(demos.obs),
+            demos.episodes,
+            losses[0],
+            losses[-1],
+            wall,
+        )
+        if mcap is not None:
+            mcap.write_metrics(
+                "/train/pretrain",
+                {
+                    "teacher": cfg.teacher,
+                    "samples": len(demos.obs),
+                    "episodes": demos.episodes,
+                    "loss_first": losses[0],
+                    "loss_last": losses[-1],
+                    "losses": losses,
+                    "wall_s": wall,
+                },
+                mcap.elapsed_s(),
+            )
+        return losses
+
+    def _hold_actor(self, hold: bool) -> None:
+        """Freeze (or free) the actor's weights and log std; the critic trains either way."""
+        policy = self.model.policy
+        for module in (policy.mlp_extractor.policy_net, policy.action_net):
+            for p in module.parameters():
+                p.requires_grad_(not hold)
+        policy.log_std.requires_grad_(not hold)
 
     # -- the curriculum loop -----------------------------------------------------------------------------
     def run(self) -> TrainResult:
@@ -318,6 +386,9 @@ class Trainer:
             self.model.set_logger(Logger(folder=None, output_formats=[McapKVWriter(mcap, "/train/sb3")]))
             callback = CurriculumCallback(self, mcap, ui)
             try:
+                if not self.state["pretrained"]:
+                    self.pretrain(mcap)
+                    last = self.save("pretrained.zip")
                 for k in range(self.state["level"], len(plan.curriculum.levels)):
                     level = plan.curriculum.levels[k]
                     self.state["level"] = k
@@ -363,6 +434,19 @@ class Trainer:
                     extra={"agent_steps_per_s": done / wall if wall > 0 else 0.0, "wall_s": wall},
                 )
         return TrainResult(run.path, self.state["level"], self.state["agent_steps"], wall, last)
+
+
+class _LocalActor(th.nn.Module):
+    """The policy's actor as a module from the local observation to the action mean (what imitation fits)."""
+
+    def __init__(self, policy: SharedActorCentralCriticPolicy, actor_obs_dim: int) -> None:
+        super().__init__()
+        self.body = policy.mlp_extractor.policy_net
+        self.head = policy.action_net
+        self.actor_obs_dim = actor_obs_dim
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        return self.head(self.body(obs[..., : self.actor_obs_dim]))
 
 
 @contextlib.contextmanager
@@ -514,6 +598,11 @@ class CurriculumCallback(BaseCallback):
         trainer.run_folder.update(timesteps=steps)
 
     def _on_rollout_end(self) -> None:
+        trainer = self.trainer
+        if trainer.actor_frozen_updates > 0:  # the update about to run is one with the actor held
+            trainer.actor_frozen_updates -= 1
+        else:
+            trainer._hold_actor(False)
         self.updates += 1
         if self.updates % self.trainer.plan.train.log_every:
             return

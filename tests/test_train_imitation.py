@@ -1,0 +1,132 @@
+"""Imitation warm start (train.pretrain): demonstrations, behaviour cloning, and the held actor."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch as th
+from conftest import TINY_TRAIN
+
+from herdctl.configuration import compose
+from herdctl.control import CBFController
+from herdctl.env.config import env_config
+from herdctl.errors import ConfigError
+from herdctl.tracking import McapLogReader, RunFolder
+from herdctl.train.checkpoint import read_state
+from herdctl.train.imitation import Demonstrations, clone_actor, collect_demonstrations
+from herdctl.train.trainer import CurriculumCallback, Trainer, plan_training
+
+
+def test_demonstrations_are_the_teachers_commands_on_local_observations():
+    env = env_config(compose(["drones.min=4", "drones.max=6"]))
+    demos = collect_demonstrations(env, env.task, CBFController(), n_worlds=3, steps=30, every=3, seed=0)
+    assert demos.obs.shape[1] == 73 and demos.actions.shape[1] == 2  # the actor's observation only
+    assert len(demos.obs) == len(demos.actions) == sum(10 * n for n in _counts(env, 3))
+    assert (demos.obs[:, -1] == 1.0).all()  # only drones that fly: the active flag is set
+    assert (np.hypot(demos.actions[:, 0], demos.actions[:, 1]) <= 1.0 + 1e-6).all()
+    assert np.abs(demos.actions).max() > 0.1  # the teacher moves
+    again = collect_demonstrations(env, env.task, CBFController(), n_worlds=3, steps=30, every=3, seed=0)
+    np.testing.assert_array_equal(demos.actions, again.actions)
+
+
+def _counts(env, worlds: int) -> list[int]:
+    from herdctl.env import HerdingEnvCore
+
+    core = HerdingEnvCore(env, worlds, seed=0)
+    return core.draw_drone_counts(np.arange(worlds)).tolist()
+
+
+def test_cloning_fits_the_teacher():
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(2048, 5)).astype(np.float32)
+    target = np.tanh(obs[:, :2] @ np.array([[0.5, -0.3], [0.2, 0.4]], dtype=np.float32))
+    actor = th.nn.Sequential(th.nn.Linear(5, 32), th.nn.Tanh(), th.nn.Linear(32, 2))
+    losses = clone_actor(
+        actor, Demonstrations(obs, target, 1), epochs=30, batch_size=256, learning_rate=3e-3, seed=0
+    )
+    assert losses[-1] < 0.05 * losses[0] and losses[-1] < 2e-3
+
+
+def _plan(tmp_path: Path, *extra: str):
+    cfg = compose(
+        [
+            *TINY_TRAIN,
+            "train.pretrain.teacher=cbf",
+            "train.pretrain.worlds=2",
+            "train.pretrain.seconds=1",
+            "train.pretrain.epochs=3",
+            "train.pretrain.critic_updates=2",
+            *extra,
+        ]
+    )
+    plan = plan_training(cfg)
+    return plan, RunFolder.create(tmp_path, "imitation", plan.config, seed=0)
+
+
+def _actor(trainer: Trainer) -> list[th.Tensor]:
+    policy = trainer.model.policy
+    return [p.detach().clone() for p in (*policy.mlp_extractor.policy_net.parameters(), policy.log_std)]
+
+
+def _critic(trainer: Trainer) -> list[th.Tensor]:
+    return [p.detach().clone() for p in trainer.model.policy.mlp_extractor.value_net.parameters()]
+
+
+def test_warm_start_holds_the_actor_while_the_critic_learns(tmp_path: Path, monkeypatch):
+    plan, run = _plan(tmp_path)
+    trainer = Trainer(plan, run)
+    fresh = _actor(trainer)
+    seen: list[tuple[list[th.Tensor], list[th.Tensor]]] = []
+    cloned: list[list[th.Tensor]] = []
+    pretrain, on_rollout_end = Trainer.pretrain, CurriculumCallback._on_rollout_end
+
+    def record_pretrain(self: Trainer, mcap=None) -> list[float]:
+        losses = pretrain(self, mcap)
+        assert losses[-1] < losses[0]
+        cloned.append(_actor(self))
+        return losses
+
+    def record(self: CurriculumCallback) -> None:
+        seen.append((_actor(self.trainer), _critic(self.trainer)))
+        on_rollout_end(self)
+
+    monkeypatch.setattr(Trainer, "pretrain", record_pretrain)
+    monkeypatch.setattr(CurriculumCallback, "_on_rollout_end", record)
+    with run:
+        trainer.run()
+    (cloned,) = cloned
+    assert not all(th.equal(a, b) for a, b in zip(fresh, cloned, strict=True))
+    assert th.allclose(cloned[-1], th.tensor(plan.train.pretrain.log_std))
+    # Updates 1 and 2 ran with the actor held: it is unchanged before the third, the critic is not.
+    assert len(seen) >= 4
+    assert all(th.equal(a, b) for a, b in zip(seen[0][0], cloned, strict=True))
+    assert all(th.equal(a, b) for a, b in zip(seen[2][0], cloned, strict=True))
+    assert not all(th.equal(a, b) for a, b in zip(seen[2][1], seen[0][1], strict=True))
+    assert not all(th.equal(a, b) for a, b in zip(seen[3][0], cloned, strict=True))  # then it moves
+    assert read_state(run.checkpoints_dir / "pretrained.zip")["pretrained"] is True
+    assert read_state(run.checkpoints_dir / "final.zip")["pretrained"] is True
+    (message,) = McapLogReader(run.log_path("train.mcap")).read("/train/pretrain")
+    assert message.data["teacher"] == "cbf" and message.data["samples"] > 0
+
+
+def test_weights_from_a_checkpoint_skip_the_warm_start(tmp_path: Path, tiny_run):
+    plan, run = _plan(tmp_path)
+    trainer = Trainer(plan, run, init_from=Path(tiny_run.output_dir) / "checkpoints" / "final.zip")
+    assert trainer.state["pretrained"] is True
+
+
+def test_bad_pretrain_values_name_their_key():
+    with pytest.raises(
+        ConfigError, match=r"train\.pretrain\.teacher='ppo' is unknown: allowed null \(off\), cbf"
+    ):
+        plan_training(compose([*TINY_TRAIN, "train.pretrain.teacher=ppo"]))
+    with pytest.raises(ConfigError, match=r"train\.pretrain\.every=0 is out of range"):
+        plan_training(compose([*TINY_TRAIN, "train.pretrain.every=0"]))
+
+
+def test_the_paper_trains_from_scratch():
+    assert plan_training(compose(list(TINY_TRAIN))).train.pretrain.teacher is None
+    assert dataclasses.fields(type(plan_training(compose(list(TINY_TRAIN))).train.pretrain))
