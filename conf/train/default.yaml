@@ -10,7 +10,8 @@ pretrain:                  # imitation warm start before the curriculum (herdctl
   worlds: 64               # [worlds] flown by the teacher at once, drone counts drawn from the drones group
   seconds: 60.0            # [s] of teacher flight per world: the approach, the ring closing and holding
   every: 3                 # [control steps] keep every n-th step (consecutive steps are near copies)
-  epochs: 10               # [-] passes over the demonstrations
+  epochs: 10               # [-] passes over the demonstrations, each round
+  dagger_rounds: 2         # [-] rounds where the student flies and the teacher labels its states (DAgger); 0: off
   batch_size: 4096         # [drone-steps] per gradient step
   learning_rate: 1.0e-3    # [-] Adam step size
   log_std: -1.0            # [-] the actor's log std after imitation (from scratch: algo.log_std_init)

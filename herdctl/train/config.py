@@ -67,6 +67,7 @@ class PretrainConfig:
     seconds: float = 60.0  # [s] of teacher flight per world
     every: int = 3  # [control steps] keep every n-th step (consecutive steps are near copies)
     epochs: int = 10  # [-] passes over the demonstrations
+    dagger_rounds: int = 2  # [-] rounds where the student flies and the teacher labels (DAgger); 0: off
     batch_size: int = 4096  # [drone-steps]
     learning_rate: float = 1.0e-3  # [-] Adam step size
     log_std: float = -1.0  # [-] the actor's log std once it imitates (less noise than from scratch)
@@ -80,6 +81,7 @@ class PretrainConfig:
         require(self.seconds > 0, f"{prefix}.seconds", self.seconds, "> 0 s")
         require(self.every >= 1, f"{prefix}.every", self.every, "an integer >= 1")
         require(self.epochs >= 1, f"{prefix}.epochs", self.epochs, "an integer >= 1")
+        require(self.dagger_rounds >= 0, f"{prefix}.dagger_rounds", self.dagger_rounds, "an integer >= 0")
         require(self.batch_size >= 1, f"{prefix}.batch_size", self.batch_size, "an integer >= 1")
         require(self.learning_rate > 0, f"{prefix}.learning_rate", self.learning_rate, "> 0")
         require(self.critic_updates >= 0, f"{prefix}.critic_updates", self.critic_updates, ">= 0")

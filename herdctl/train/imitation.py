@@ -41,8 +41,14 @@ def collect_demonstrations(
     steps: int,
     every: int,
     seed: int,
+    student: th.nn.Module | None = None,
 ) -> Demonstrations:
-    """Fly ``teacher`` for ``steps`` control steps in ``n_worlds`` worlds and keep every ``every``-th step.
+    """Fly ``n_worlds`` worlds for ``steps`` control steps and keep every ``every``-th step's observations
+    with the teacher's actions.
+
+    Without ``student`` the teacher flies (behaviour cloning's data). With one, the student flies (its
+    action means) and the teacher only labels the states the student reaches: DAgger (Ross et al. 2011),
+    which teaches the student to recover from its own mistakes, where cloning alone drifts.
 
     Episodes follow ``task`` (drone counts, terminations) and restart when they end, as in training. The
     actions are the teacher's velocity commands over the top speed (what the environment's action mapping
@@ -60,6 +66,10 @@ def collect_demonstrations(
             mask = core.active_mask
             obs.append(core.obs[mask].copy())
             actions.append(command[mask].astype(np.float32))
+        if student is not None:
+            with th.no_grad():
+                flat = th.as_tensor(core.obs.reshape(-1, core.obs_size))
+                command = np.clip(student(flat).numpy(), -1.0, 1.0).reshape(command.shape)
         result = core.step(command)
         done = np.flatnonzero(result.terminated | result.truncated)
         if done.size:
@@ -68,6 +78,13 @@ def collect_demonstrations(
             teacher.reset(core.world, done)
     core.close()
     return Demonstrations(np.concatenate(obs), np.concatenate(actions), episodes)
+
+
+def merge(a: Demonstrations, b: Demonstrations) -> Demonstrations:
+    """DAgger's aggregate: both data sets."""
+    return Demonstrations(
+        np.concatenate((a.obs, b.obs)), np.concatenate((a.actions, b.actions)), a.episodes + b.episodes
+    )
 
 
 def clone_actor(

@@ -315,18 +315,32 @@ class Trainer:
         ``critic_updates`` PPO updates so the critic learns the imitated policy's values before the actor
         moves. Returns the per-epoch losses (also logged to ``/train/pretrain``)."""
         from herdctl.control import CBFController
-        from herdctl.train.imitation import clone_actor, collect_demonstrations
+        from herdctl.train.imitation import clone_actor, collect_demonstrations, merge
 
         cfg = self.plan.train.pretrain
         started = time.perf_counter()
         task = self.plan.env.task  # the run's own drone range and terminations, not the first level's
         steps = max(1, int(round(cfg.seconds * self.plan.env.world.env.control_hz)))
-        demos = collect_demonstrations(
-            self.plan.env, task, CBFController(), cfg.worlds, steps, cfg.every, seed=self.plan.seed + 7919
-        )
         policy = self.model.policy
         actor = _LocalActor(policy, self.herding.actor_obs_dim)
-        losses = clone_actor(actor, demos, cfg.epochs, cfg.batch_size, cfg.learning_rate, self.plan.seed)
+        losses: list[float] = []
+        demos = None
+        for round_ in range(cfg.dagger_rounds + 1):
+            fresh = collect_demonstrations(
+                self.plan.env,
+                task,
+                CBFController(),
+                cfg.worlds,
+                steps,
+                cfg.every,
+                seed=self.plan.seed + 7919 * (round_ + 1),
+                student=actor if round_ else None,
+            )
+            demos = fresh if demos is None else merge(demos, fresh)
+            losses += clone_actor(
+                actor, demos, cfg.epochs, cfg.batch_size, cfg.learning_rate, self.plan.seed + round_
+            )
+        assert demos is not None
         with th.no_grad():
             policy.log_std.fill_(cfg.log_std)
         self.actor_frozen_updates = cfg.critic_updates
