@@ -49,7 +49,7 @@ lint: $(STAMP) ## ruff check and format check
 bench: $(STAMP) ## run every benchmark and print its table
 	$(BIN)/python benchmarks/run_all.py
 
-train: $(STAMP) ## train on the default config (the paper's curriculum)
+train: $(STAMP) ## train on the default config (herdctl's ring setup, the whole curriculum; +experiment=paper: the paper's)
 	$(HERDCTL) train $(ARGS)
 
 train-smoke: $(STAMP) ## train the smoke experiment: the whole curriculum in about a minute

@@ -24,7 +24,7 @@ from common import print_table  # noqa: E402
 
 from herdctl.configuration import compose  # noqa: E402
 from herdctl.tracking import RunFolder  # noqa: E402
-from herdctl.train.trainer import Trainer, plan_training  # noqa: E402
+from herdctl.train.trainer import CurriculumCallback, Trainer, plan_training  # noqa: E402
 
 TARGET = 60_000  # agent-steps/s
 STEPS = 3_000_000  # agent-steps per repeat
@@ -43,26 +43,39 @@ def train_once(level: str, overrides: list[str], steps: int, seed: int) -> dict[
         lv, promotion=dataclasses.replace(lv.promotion, max_timesteps=steps, success_rate=1.0, window=10**6)
     )
     plan = dataclasses.replace(
-        plan, curriculum=dataclasses.replace(plan.curriculum, levels=(lv,), start_level=0), tasks=(plan.tasks[k],)
+        plan,
+        curriculum=dataclasses.replace(plan.curriculum, levels=(lv,), start_level=0),
+        tasks=(plan.tasks[k],),
     )
     with tempfile.TemporaryDirectory() as tmp:
         run = RunFolder.create(tmp, "bench", plan.config, seed=seed)
         trainer = Trainer(plan, run)
-        timers = {"collect_rollouts": 0.0, "train": 0.0}
-        for name in timers:
-            original = getattr(trainer.model, name)
+        # Rollout time: from a rollout's start to its end; the PPO update runs between one's end and the
+        # next one's start (patched on the callback's class, so that checkpoints stay picklable).
+        timers = {"collect_rollouts": 0.0, "train": 0.0, "mark": None}
+        on_start, on_end = CurriculumCallback._on_rollout_start, CurriculumCallback._on_rollout_end
 
-            def timed(*args, _original=original, _name=name, **kwargs):
-                start = time.perf_counter()
-                try:
-                    return _original(*args, **kwargs)
-                finally:
-                    timers[_name] += time.perf_counter() - start
+        def rollout_start(self):
+            now = time.perf_counter()
+            if timers["mark"] is not None:
+                timers["train"] += now - timers["mark"]
+            timers["mark"] = now
+            on_start(self)
 
-            setattr(trainer.model, name, timed)
+        def rollout_end(self):
+            now = time.perf_counter()
+            timers["collect_rollouts"] += now - timers["mark"]
+            on_end(self)
+            timers["mark"] = time.perf_counter()
+
+        CurriculumCallback._on_rollout_start = rollout_start
+        CurriculumCallback._on_rollout_end = rollout_end
         start = time.perf_counter()
-        with run:
-            result = trainer.run()
+        try:
+            with run:
+                result = trainer.run()
+        finally:
+            CurriculumCallback._on_rollout_start, CurriculumCallback._on_rollout_end = on_start, on_end
         wall = time.perf_counter() - start
     return {
         "rate": result.agent_steps / wall,

@@ -1,12 +1,16 @@
 # herdctl's root config. Each group below is one concern; pick a preset with `group=name`, change a value
 # with `group.key=value` (e.g. `env.cattle.count=32 drones.max=8`).
+#
+# The default is herdctl's own training setup, which did better on the paper's evaluation protocol than the
+# paper's (see README, "Results"): the ring reward, neighbour velocities in the observation, onboard collision
+# avoidance and the ring curriculum. `+experiment=paper` trains the paper's setup exactly.
 defaults:
   - env: default
   - drones: paper
-  - obs: default
-  - reward: paper
+  - obs: velocity
+  - reward: ring
   - termination: default
-  - curriculum: paper
+  - curriculum: ring
   - algo: ppo
   - train: default
   - eval: paper
@@ -17,7 +21,11 @@ defaults:
   - _self_
 
 seed: 0     # experiment seed: scenarios, drone counts and network initialisation all derive from it
-name: paper # run name: the run folder is runs/<date>/<time>-<name>
+name: ring  # run name: the run folder is runs/<date>/<time>-<name>
+
+env:
+  avoidance:
+    enabled: true  # onboard collision avoidance (conf/env/default.yaml; off in +experiment=paper)
 resume: null    # herdctl train resume=<run folder>: continue that run from its newest checkpoint
 init_from: null # a checkpoint whose weights start this run (with curriculum.start_level: any level)
 

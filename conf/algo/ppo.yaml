@@ -1,9 +1,10 @@
 # PPO with one actor shared by all drones and a centralised critic (herdctl.train.config.AlgoConfig).
 # MAPPO practice (Yu et al., FACTS.md section 5): parameter sharing, few epochs, large minibatches.
-n_worlds: 64          # [worlds] stepped together; SB3 sees n_worlds x drones.max slots
-n_steps: 64           # [control steps] per rollout and slot
+n_worlds: 128         # [worlds] stepped together; SB3 sees n_worlds x drones.max slots
+n_steps: 32           # [control steps] per rollout and slot (128 x 32: the rollout of 64 x 64, fresher)
 batch_size: 8192      # [drone-steps] minibatch of active rows (padded slots are never trained on)
-n_epochs: 5           # [-] passes over each rollout (MAPPO: 5-15)
+n_epochs: 3           # [-] passes over each rollout (MAPPO: 5-15; 3 trained the ring setup to 97 % at 8
+                      #     drones in 30 M agent-steps, and the PPO update is half the training time)
 learning_rate: 3.0e-4 # [-] Adam step size (SB3 default)
 gamma: 0.995          # [-] discount per control step (60 Hz: horizon ~3.3 s) (herdctl)
 gae_lambda: 0.95      # [-] GAE lambda (SB3 default)
@@ -18,5 +19,6 @@ critic_net: [128, 128] # hidden layers of the centralised critic (local observat
                        #     256x256 trained at 0.61x the agent-steps/s here (20.3k vs 33.3k, approach-1)
 activation: tanh      # tanh | relu
 normalize_returns: true # divide rewards by a running std of the discounted return (value normalisation)
-torch_threads: 1      # [threads] CPU threads for torch: 1 is 10x faster than 2 on a busy 2-core machine (OpenMP
-                      #     barriers stall when the other core is taken) and loses little when it is idle
+torch_threads: 2      # [threads] CPU threads for torch. Alone on this 2-core machine, 2 trains at 50.1k agent-steps/s
+                      #     against 40.0k for 1 (ring setup, herding-1); but when the other core is taken (a sweep,
+                      #     a second run) OpenMP barriers stall and 1 is up to 10x faster: sweeps pass 1

@@ -45,4 +45,4 @@ levels:
     phase: herding
     overrides: [drones.min=4, drones.max=12, termination.episode_seconds=80]
     success: {min_effectiveness: 90}
-    promotion: {window: 300, success_rate: 0.9, min_successes: 600, max_timesteps: 40000000}
+    promotion: {window: 300, success_rate: 0.9, min_successes: 600, max_timesteps: 50000000}
