@@ -27,7 +27,7 @@ def assert_close(actual: Any, expected: Any, path: str = "") -> None:
 
 
 def test_yaml_defaults_match_the_schema_defaults() -> None:
-    data = to_container(compose())
+    data = to_container(compose(["+experiment=paper"]))  # the schema defaults are the paper's world
     expected = to_dict(WorldConfig())
     assert_close(data["env"], expected["env"], "env")
     assert_close(data["drones"], expected["drones"], "drones")

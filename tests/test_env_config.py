@@ -27,7 +27,7 @@ def _flat(obj, prefix=""):
     [("obs", ObservationConfig), ("reward", RewardConfig), ("termination", TerminationConfig)],
 )
 def test_yaml_names_every_key_with_the_schema_default(group, schema):
-    data = to_container(compose())[group]
+    data = to_container(compose(["+experiment=paper"]))[group]  # the schema defaults are the paper's
     loaded = _flat(from_mapping(schema, data, group))
     defaults = _flat(schema())
     assert loaded.keys() == defaults.keys()
@@ -45,7 +45,7 @@ def _flat_yaml(data, prefix=""):
 
 
 def test_paper_values_in_the_composed_config():
-    cfg = env_config(compose())
+    cfg = env_config(compose(["+experiment=paper"]))
     r = cfg.task.reward
     assert (r.weights.centroid, r.weights.drone_drone, r.weights.drone_cattle) == (1.0, 0.8, 0.6)
     assert (r.drone_cattle.a, r.drone_cattle.b, r.drone_cattle.c, r.drone_cattle.k) == (1.5, 2.1, 3.3, 0.3)
@@ -79,6 +79,16 @@ def test_paper_values_in_the_composed_config():
 def test_bad_values_name_their_key(override, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         env_config(compose([override]))
+
+
+def test_the_default_is_the_ring_setup_and_the_paper_one_override_away():
+    ring = env_config(compose())
+    assert ring.obs.neighbour_velocity and ring.world.env.avoidance.enabled
+    assert ring.task.reward.weights.ring > 0 and ring.task.reward.weights.alive > 0
+    paper = env_config(compose(["+experiment=paper"]))
+    assert not paper.obs.neighbour_velocity and not paper.world.env.avoidance.enabled
+    assert paper.task.reward.weights.ring == 0 and paper.task.reward.weights.drone_drone == 0.8
+    assert to_container(compose(["+experiment=paper"]))["name"] == "paper"
 
 
 def test_unknown_key_is_named():

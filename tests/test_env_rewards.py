@@ -314,3 +314,14 @@ def test_ring_preset_composes_from_the_paper_preset():
     assert task.reward.weights.ring > 0 and task.reward.weights.enclosure > 0
     assert task.reward.weights.drone_drone == 0.0 and task.reward.weights.failure > 0
     assert task.reward.drone_cattle == env_config(compose()).task.reward.drone_cattle  # inherited
+
+
+def test_alive_pays_every_flying_drone_so_a_failure_forfeits_the_rest():
+    config = _ring_config(alive=1.0)
+    core = _polygon_core(config, 5, 3.0)
+    result = core.step(np.zeros((1, 8, 2)))
+    np.testing.assert_array_equal(result.terms["alive"][0], [1, 1, 1, 1, 1, 0, 0, 0])
+    np.testing.assert_allclose(result.reward[0], result.terms["alive"][0])
+    assert "alive" in env_rewards.TERM_NAMES and env_rewards.RewardModel(
+        RewardConfig(), max_centroid_change=0.05
+    ).weights["alive"] == 0.0  # the paper has none

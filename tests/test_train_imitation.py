@@ -23,7 +23,10 @@ from herdctl.train.trainer import CurriculumCallback, Trainer, plan_training
 def test_demonstrations_are_the_teachers_commands_on_local_observations():
     env = env_config(compose(["drones.min=4", "drones.max=6"]))
     demos = collect_demonstrations(env, env.task, CBFController(), n_worlds=3, steps=30, every=3, seed=0)
-    assert demos.obs.shape[1] == 73 and demos.actions.shape[1] == 2  # the actor's observation only
+    from herdctl.env.layout import observation_layout
+
+    assert demos.obs.shape[1] == observation_layout(env.obs, env.world).size  # the actor's observation only
+    assert demos.actions.shape[1] == 2
     assert len(demos.obs) == len(demos.actions) == sum(10 * n for n in _counts(env, 3))
     assert (demos.obs[:, -1] == 1.0).all()  # only drones that fly: the active flag is set
     assert (np.hypot(demos.actions[:, 0], demos.actions[:, 1]) <= 1.0 + 1e-6).all()

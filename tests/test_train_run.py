@@ -69,11 +69,15 @@ def test_train_mcap_has_metrics_per_update_and_trajectories(tiny_run) -> None:
 
 
 def test_a_curriculum_level_uses_its_overrides() -> None:
-    plan = plan_training(compose(list(TINY_TRAIN)))
+    plan = plan_training(compose([*TINY_TRAIN, "+experiment=paper"]))
     formation, herding = plan.tasks[0], plan.tasks[-1]
     assert (formation.drones.min, formation.drones.max) == (4, 4)
     assert formation.reward.weights.centroid == 0.0 and formation.termination.episode_seconds == 40
     assert herding.drones.max == 12 and herding.termination.episode_seconds == 80
+    ring = plan_training(compose(list(TINY_TRAIN)))  # the default, the ring curriculum
+    assert [t.termination.episode_seconds for t in ring.tasks] == [30, 30, 30, 40, 40, 80, 80]
+    assert all((t.drones.min, t.drones.max) == (4, 12) for t in ring.tasks)
+    assert [lv.success.min_effectiveness for lv in ring.curriculum.levels][-2:] == [70, 90]
     # The run's own drone range caps every level's (so a sweep over drones.max is honoured).
     capped = plan_training(compose([*TINY_TRAIN, "drones.max=8"]))
     assert max(t.drones.max for t in capped.tasks) == 8
