@@ -322,6 +322,7 @@ def test_alive_pays_every_flying_drone_so_a_failure_forfeits_the_rest():
     result = core.step(np.zeros((1, 8, 2)))
     np.testing.assert_array_equal(result.terms["alive"][0], [1, 1, 1, 1, 1, 0, 0, 0])
     np.testing.assert_allclose(result.reward[0], result.terms["alive"][0])
-    assert "alive" in env_rewards.TERM_NAMES and env_rewards.RewardModel(
-        RewardConfig(), max_centroid_change=0.05
-    ).weights["alive"] == 0.0  # the paper has none
+    assert (
+        "alive" in env_rewards.TERM_NAMES
+        and env_rewards.RewardModel(RewardConfig(), max_centroid_change=0.05).weights["alive"] == 0.0
+    )  # the paper has none
