@@ -47,7 +47,7 @@ def test_a_joblib_sweep_runs_jobs_apart_and_a_failing_job_loses_none(
     assert (ok["status"], failed["status"]) == ("completed", "failed")
     assert ok["run_dir"] == str(sweep / "0") and failed["run_dir"] == str(sweep / "1")
     assert "init_from=null" in ok["overrides"] and ok["error"] is None
-    assert ok["result"]["level"] == 7 and ok["result"]["agent_steps"] > 30_000
+    assert ok["result"]["level"] == 7 and ok["result"]["agent_steps"] > 20_000
     assert Path(ok["result"]["checkpoint"]).is_file()
     assert f"no checkpoint at {missing}" in failed["error"]
 

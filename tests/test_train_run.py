@@ -69,13 +69,17 @@ def test_train_mcap_has_metrics_per_update_and_trajectories(tiny_run) -> None:
 
 
 def test_a_curriculum_level_uses_its_overrides() -> None:
-    plan = plan_training(compose([*TINY_TRAIN, "+experiment=paper"]))
+    plan = plan_training(
+        compose([*TINY_TRAIN, "curriculum=paper", "reward=paper", "curriculum.episode_scale=1"])
+    )
     formation, herding = plan.tasks[0], plan.tasks[-1]
     assert (formation.drones.min, formation.drones.max) == (4, 4)
     assert formation.reward.weights.centroid == 0.0 and formation.termination.episode_seconds == 40
     assert herding.drones.max == 12 and herding.termination.episode_seconds == 80
-    ring = plan_training(compose(list(TINY_TRAIN)))  # the default, the ring curriculum
+    ring = plan_training(compose([*TINY_TRAIN, "curriculum.episode_scale=1.0"]))  # the default: ring
     assert [t.termination.episode_seconds for t in ring.tasks] == [30, 30, 30, 40, 40, 80, 80]
+    smoke = plan_training(compose(list(TINY_TRAIN)))  # the smoke experiment shortens every episode
+    assert [t.termination.episode_seconds for t in smoke.tasks] == pytest.approx([3, 3, 3, 4, 4, 8, 8])
     assert all((t.drones.min, t.drones.max) == (4, 12) for t in ring.tasks)
     assert [lv.success.min_effectiveness for lv in ring.curriculum.levels][-2:] == [70, 90]
     # The run's own drone range caps every level's (so a sweep over drones.max is honoured).

@@ -4,6 +4,7 @@
 # Budgets are in agent-steps (one drone, one control step); the sum bounds `make train` (~60 min here).
 start_level: 0    # [level index] start here, e.g. with init_from=<checkpoint>
 budget_scale: 1.0 # [-] every level's max_timesteps x this (the smoke experiment shrinks them)
+episode_scale: 1.0 # [-] every level's episode length x this, in (0, 1] (the smoke experiment shortens them)
 
 levels:
   # -- formation: drones learn to hold their spacing (drone-drone term only), 40 s episodes. Nothing draws

@@ -6,6 +6,7 @@
 # what `make train` can spend in 60 minutes here (see the README's figures).
 start_level: 0    # [level index] start here, e.g. with init_from=<checkpoint>
 budget_scale: 1.0 # [-] every level's max_timesteps x this (the smoke experiment shrinks them)
+episode_scale: 1.0 # [-] every level's episode length x this, in (0, 1] (the smoke experiment shortens them)
 
 levels:
   # -- formation: reach the ring and hold its spacing, d* = 2 R sin(pi / N) with R = herd radius + standoff

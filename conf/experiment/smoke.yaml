@@ -13,4 +13,5 @@ train:
   trajectory_every: 1
   display: plain
 curriculum:
-  budget_scale: 0.002  # every level's step budget x this: 8k-140k agent-steps a level
+  budget_scale: 0.002  # every level's step budget x this: 6k-100k agent-steps a level
+  episode_scale: 0.1   # 3-8 s episodes: with collision avoidance few end early, and the log needs ends

@@ -97,6 +97,7 @@ class CurriculumConfig:
     levels: tuple[LevelConfig, ...] = ()
     start_level: int = 0  # [level index] e.g. to resume a later level from a checkpoint
     budget_scale: float = 1.0  # [-] every level's max_timesteps x this (smoke runs, quick studies)
+    episode_scale: float = 1.0  # [-] every level's episode length x this (smoke runs: episodes that end)
 
     def validate(self, prefix: str = "curriculum") -> None:
         if not self.levels:
@@ -107,6 +108,7 @@ class CurriculumConfig:
         if len(set(names)) != len(names):
             raise ConfigError(f"{prefix}.levels: names must be unique, got {names}")
         require(self.budget_scale > 0, f"{prefix}.budget_scale", self.budget_scale, "> 0")
+        require(0 < self.episode_scale <= 1, f"{prefix}.episode_scale", self.episode_scale, "(0, 1]")
         require(
             0 <= self.start_level < len(self.levels),
             f"{prefix}.start_level",

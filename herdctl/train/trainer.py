@@ -85,18 +85,21 @@ def plan_training(cfg: DictConfig | dict[str, Any]) -> TrainingPlan:
     train.validate()
     curriculum = curriculum_config(data["curriculum"])
     env = env_config(data)
-    tasks = tuple(level_task(data, level, env) for level in curriculum.levels)
+    tasks = tuple(level_task(data, level, env, curriculum.episode_scale) for level in curriculum.levels)
     seed = data.get("seed")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"seed={seed!r} is out of range: allowed a non-negative integer")
     return TrainingPlan(data, env, curriculum, algo, train, tasks)
 
 
-def level_task(data: dict[str, Any], level: LevelConfig, env: HerdingEnvConfig) -> TaskConfig:
+def level_task(
+    data: dict[str, Any], level: LevelConfig, env: HerdingEnvConfig, episode_scale: float = 1.0
+) -> TaskConfig:
     """The task of a curriculum level: the run's config with the level's overrides applied.
 
     The level's drone range is clipped to the run's (``drones.min``/``drones.max``), so a sweep over
-    ``drones.max`` is honoured in every level.
+    ``drones.max`` is honoured in every level; its episode length is scaled by ``episode_scale``
+    (``curriculum.episode_scale``).
     """
     merged = OmegaConf.create(data)
     OmegaConf.set_struct(merged, True)
@@ -114,6 +117,11 @@ def level_task(data: dict[str, Any], level: LevelConfig, env: HerdingEnvConfig) 
     hi = min(task.drones.max, run.max)
     lo = min(max(task.drones.min, run.min), hi)
     task = dataclasses.replace(task, drones=DronesConfig(min=lo, max=hi))
+    if episode_scale != 1.0:
+        seconds = task.termination.episode_seconds * episode_scale
+        task = dataclasses.replace(
+            task, termination=dataclasses.replace(task.termination, episode_seconds=seconds)
+        )
     task.validate(env.world)
     return task
 
