@@ -27,7 +27,6 @@ from omegaconf.errors import OmegaConfBaseException
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
-from stable_baselines3.common.vec_env import VecNormalize
 
 from herdctl.config import DronesConfig, from_mapping
 from herdctl.configuration import to_container
@@ -48,6 +47,7 @@ from herdctl.train.curriculum import (
     episode_success,
 )
 from herdctl.train.display import TrainingDisplay
+from herdctl.train.normalize import ReturnNormalizer
 from herdctl.train.policy import SharedActorCentralCriticPolicy
 
 log = logging.getLogger("herdctl.train")
@@ -198,7 +198,7 @@ class Trainer:
         if self.herding.active_flag_index is None:
             raise ConfigError("obs.active_flag=false: training needs the active flag to mask padded slots")
         self.vec = (
-            VecNormalize(self.herding, norm_obs=False, norm_reward=True, gamma=plan.algo.gamma)
+            ReturnNormalizer(self.herding, gamma=plan.algo.gamma)
             if plan.algo.normalize_returns
             else self.herding
         )
@@ -235,7 +235,7 @@ class Trainer:
             return self._ppo(a, rows)
 
     def _ppo(self, a: AlgoConfig, rows: int) -> PPO:
-        return PPO(
+        return HerdingPPO(
             SharedActorCentralCriticPolicy,
             self.vec,
             learning_rate=a.learning_rate,
@@ -255,6 +255,7 @@ class Trainer:
             rollout_buffer_kwargs={"active_flag_index": self.herding.active_flag_index},
             policy_kwargs={
                 "actor_obs_dim": self.herding.actor_obs_dim,
+                "active_flag_index": self.herding.active_flag_index,
                 "net_arch": {"pi": list(a.actor_net), "vf": list(a.critic_net)},
                 "activation_fn": th.nn.Tanh if a.activation == "tanh" else th.nn.ReLU,
                 "log_std_init": a.log_std_init,
@@ -277,7 +278,7 @@ class Trainer:
             )
         model.policy.load_state_dict(loaded.policy.state_dict())
         model.num_timesteps = loaded.num_timesteps
-        if isinstance(self.vec, VecNormalize) and saved.get("return_rms"):
+        if isinstance(self.vec, ReturnNormalizer) and saved.get("return_rms"):
             rms = saved["return_rms"]
             self.vec.ret_rms.mean = np.asarray(rms["mean"], dtype=np.float64)
             self.vec.ret_rms.var = np.asarray(rms["var"], dtype=np.float64)
@@ -303,7 +304,7 @@ class Trainer:
                     "var": float(self.vec.ret_rms.var),
                     "count": float(self.vec.ret_rms.count),
                 }
-                if isinstance(self.vec, VecNormalize)
+                if isinstance(self.vec, ReturnNormalizer)
                 else None
             ),
         }
@@ -448,6 +449,15 @@ class Trainer:
                     extra={"agent_steps_per_s": done / wall if wall > 0 else 0.0, "wall_s": wall},
                 )
         return TrainResult(run.path, self.state["level"], self.state["agent_steps"], wall, last)
+
+
+class HerdingPPO(PPO):
+    """SB3's PPO, less its per-slot episode-info bookkeeping: herdctl's environment reports episodes through
+    the curriculum callback, and SB3 otherwise scans every slot's info dict every step for a Monitor's
+    ``episode`` entry that never comes. Checkpoints load with plain ``PPO.load``."""
+
+    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
+        return
 
 
 class _LocalActor(th.nn.Module):
