@@ -54,7 +54,7 @@ def test_return_normaliser_scales_rewards_exactly_as_vecnormalize():
     ours = ReturnNormalizer(_Scripted(rewards, dones), gamma=0.99)
     sb3 = VecNormalize(_Scripted(rewards, dones), norm_obs=False, norm_reward=True, gamma=0.99)
     ours.reset(), sb3.reset()
-    for t in range(200):
+    for _ in range(200):
         ours.step_async(None), sb3.step_async(None)
         o1, r1, d1, _ = ours.step_wait()
         o2, r2, d2, _ = sb3.step_wait()
@@ -65,12 +65,16 @@ def test_return_normaliser_scales_rewards_exactly_as_vecnormalize():
     assert np.abs(r1).max() > 0  # not all zero
 
 
+def _lr(_progress: float) -> float:
+    return 1e-3
+
+
 def test_rollout_forward_runs_the_networks_on_flying_slots_only():
     obs_space = spaces.Box(-np.inf, np.inf, (6,), np.float32)
     act_space = spaces.Box(-1, 1, (2,), np.float32)
     kwargs = dict(actor_obs_dim=4, net_arch={"pi": [8], "vf": [8]})
-    masked = SharedActorCentralCriticPolicy(obs_space, act_space, lambda _: 1e-3, active_flag_index=3, **kwargs)
-    plain = SharedActorCentralCriticPolicy(obs_space, act_space, lambda _: 1e-3, **kwargs)
+    masked = SharedActorCentralCriticPolicy(obs_space, act_space, _lr, active_flag_index=3, **kwargs)
+    plain = SharedActorCentralCriticPolicy(obs_space, act_space, _lr, **kwargs)
     plain.load_state_dict(masked.state_dict())
     obs = th.randn(5, 6)
     obs[:, 3] = th.tensor([1.0, 0.0, 1.0, 1.0, 0.0])
