@@ -27,7 +27,7 @@ from herdctl.tracking import RunFolder  # noqa: E402
 from herdctl.train.trainer import CurriculumCallback, Trainer, plan_training  # noqa: E402
 
 TARGET = 60_000  # agent-steps/s
-STEPS = 3_000_000  # agent-steps per repeat
+STEPS = 2_000_000  # agent-steps per repeat
 
 
 def train_once(level: str, overrides: list[str], steps: int, seed: int) -> dict[str, float]:
