@@ -3,8 +3,9 @@
 n_worlds: 128         # [worlds] stepped together; SB3 sees n_worlds x drones.max slots
 n_steps: 32           # [control steps] per rollout and slot (128 x 32: the rollout of 64 x 64, fresher)
 batch_size: 8192      # [drone-steps] minibatch of active rows (padded slots are never trained on)
-n_epochs: 2           # [-] passes over each rollout (MAPPO: 5-15). The PPO update is half the training time:
-                      #     2 trains at 61.1k agent-steps/s against 57.1k for 3 (bench_train.py, herding-1)
+n_epochs: 3           # [-] passes over each rollout (MAPPO: 5-15). 2 trains at 61.1k agent-steps/s against
+                      #     57.1k for 3 (bench_train.py, herding-1), but a make train with 2 never learned to
+                      #     surround (0 % at 8 drones after 79 M agent-steps); with 3 it did by 36 M
 learning_rate: 3.0e-4 # [-] Adam step size (SB3 default)
 gamma: 0.995          # [-] discount per control step (60 Hz: horizon ~3.3 s) (herdctl)
 gae_lambda: 0.95      # [-] GAE lambda (SB3 default)
