@@ -1,14 +1,12 @@
-"""The return normaliser against SB3's VecNormalize, and the policy's forward pass on flying slots only."""
+"""The return normaliser against SB3's VecNormalize."""
 
 from __future__ import annotations
 
 import numpy as np
-import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from herdctl.train.normalize import ReturnNormalizer
-from herdctl.train.policy import SharedActorCentralCriticPolicy
 
 
 class _Scripted(VecEnv):
@@ -63,27 +61,3 @@ def test_return_normaliser_scales_rewards_exactly_as_vecnormalize():
         assert r1.dtype == np.float32
     assert ours.ret_rms.var == sb3.ret_rms.var and ours.ret_rms.count == sb3.ret_rms.count
     assert np.abs(r1).max() > 0  # not all zero
-
-
-def _lr(_progress: float) -> float:
-    return 1e-3
-
-
-def test_rollout_forward_runs_the_networks_on_flying_slots_only():
-    obs_space = spaces.Box(-np.inf, np.inf, (6,), np.float32)
-    act_space = spaces.Box(-1, 1, (2,), np.float32)
-    kwargs = dict(actor_obs_dim=4, net_arch={"pi": [8], "vf": [8]})
-    masked = SharedActorCentralCriticPolicy(obs_space, act_space, _lr, active_flag_index=3, **kwargs)
-    plain = SharedActorCentralCriticPolicy(obs_space, act_space, _lr, **kwargs)
-    plain.load_state_dict(masked.state_dict())
-    obs = th.randn(5, 6)
-    obs[:, 3] = th.tensor([1.0, 0.0, 1.0, 1.0, 0.0])
-    obs[obs[:, 3] == 0] = 0.0  # a padded slot's observation is all zero
-    a1, v1, lp1 = masked(obs, deterministic=True)
-    a2, v2, lp2 = plain(obs, deterministic=True)
-    active = obs[:, 3] > 0.5
-    assert th.allclose(a1[active], a2[active]) and th.allclose(v1[active], v2[active])
-    assert th.allclose(lp1[active], lp2[active])
-    assert (a1[~active] == 0).all() and (v1[~active] == 0).all() and (lp1[~active] == 0).all()
-    assert a1.shape == a2.shape and v1.shape == v2.shape and lp1.shape == lp2.shape
-    assert masked._get_constructor_parameters()["active_flag_index"] == 3

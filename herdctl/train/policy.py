@@ -66,10 +66,6 @@ class SharedActorCentralCriticPolicy(ActorCriticPolicy):
 
     Args:
         actor_obs_dim: length of the local observation at the front of each slot's observation.
-        active_flag_index: index of the slot's active flag in the observation, or None. When given, a
-            rollout's forward pass runs the networks on the slots that fly only: a padded slot gets action,
-            value and log-probability 0, which nothing reads (the masked buffer leaves those rows out), and
-            levels with 4-12 drones in 12 slots skip a third of the work.
         *args, **kwargs: as for SB3's ``ActorCriticPolicy`` (``net_arch``, ``activation_fn``, ...).
     """
 
@@ -80,28 +76,10 @@ class SharedActorCentralCriticPolicy(ActorCriticPolicy):
         lr_schedule: Any,
         *args: Any,
         actor_obs_dim: int,
-        active_flag_index: int | None = None,
         **kwargs: Any,
     ) -> None:
         self.actor_obs_dim = actor_obs_dim
-        self.active_flag_index = active_flag_index
         super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
-
-    def forward(self, obs: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        if self.active_flag_index is None or obs.ndim != 2:
-            return super().forward(obs, deterministic)
-        active = obs[:, self.active_flag_index] > 0.5
-        if bool(active.all()):
-            return super().forward(obs, deterministic)
-        actions, values, log_prob = super().forward(obs[active], deterministic)
-        n = obs.shape[0]
-        all_actions = actions.new_zeros((n, *actions.shape[1:]))
-        all_actions[active] = actions
-        all_values = values.new_zeros((n, *values.shape[1:]))
-        all_values[active] = values
-        all_log_prob = log_prob.new_zeros(n)
-        all_log_prob[active] = log_prob
-        return all_actions, all_values, all_log_prob
 
     def _build_mlp_extractor(self) -> None:
         self.mlp_extractor = CentralisedMlpExtractor(
@@ -111,5 +89,4 @@ class SharedActorCentralCriticPolicy(ActorCriticPolicy):
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data["actor_obs_dim"] = self.actor_obs_dim
-        data["active_flag_index"] = self.active_flag_index
         return data

@@ -263,7 +263,6 @@ class Trainer:
             rollout_buffer_kwargs={"active_flag_index": self.herding.active_flag_index},
             policy_kwargs={
                 "actor_obs_dim": self.herding.actor_obs_dim,
-                "active_flag_index": self.herding.active_flag_index,
                 "net_arch": {"pi": list(a.actor_net), "vf": list(a.critic_net)},
                 "activation_fn": th.nn.Tanh if a.activation == "tanh" else th.nn.ReLU,
                 "log_std_init": a.log_std_init,
