@@ -140,7 +140,9 @@ def test_ctrl_c_checkpoints_closes_the_log_and_resume_finishes(tmp_path: Path, m
     assert (run.checkpoints_dir / f"level-{saved['level'] + 1}-{saved['level_name']}.zip").is_file()
 
 
-def test_kill_9_then_resume(tmp_path: Path) -> None:
+def _signal_after_first_level(tmp_path: Path, sig: signal.Signals) -> tuple[Path, int]:
+    """Train the tiny config in a subprocess, send ``sig`` once level 1's checkpoint exists; the run
+    folder and the exit code."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     args = [sys.executable, "-m", "herdctl.cli", "train", *TINY_TRAIN, "curriculum.budget_scale=0.0008"]
     proc = subprocess.Popen(args, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -153,10 +155,16 @@ def test_kill_9_then_resume(tmp_path: Path) -> None:
             time.sleep(0.05)
         else:
             pytest.fail("the training process wrote no level checkpoint within 120 s")
-        os.kill(proc.pid, signal.SIGKILL)
+        os.kill(proc.pid, sig)
+        code = proc.wait(timeout=60)
     finally:
+        proc.kill()
         proc.wait(timeout=30)
-    run_dir = found[0].parent.parent
+    return found[0].parent.parent, code
+
+
+def test_kill_9_then_resume(tmp_path: Path) -> None:
+    run_dir, _ = _signal_after_first_level(tmp_path, signal.SIGKILL)
     assert RunFolder.open(run_dir).effective_status == "dead"
     (outcome,) = train_from_args([f"resume={run_dir}"])
     manifest = RunFolder.open(run_dir).manifest
@@ -166,24 +174,7 @@ def test_kill_9_then_resume(tmp_path: Path) -> None:
 
 def test_sigterm_stops_like_ctrl_c(tmp_path: Path) -> None:
     """A scheduler's stop (SIGTERM) checkpoints, closes the log and marks the run interrupted."""
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    args = [sys.executable, "-m", "herdctl.cli", "train", *TINY_TRAIN, "curriculum.budget_scale=0.0008"]
-    proc = subprocess.Popen(args, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            found = list(tmp_path.glob("runs/*/*-smoke/checkpoints/level-1-*.zip"))
-            if found:
-                break
-            time.sleep(0.05)
-        else:
-            pytest.fail("the training process wrote no level checkpoint within 120 s")
-        os.kill(proc.pid, signal.SIGTERM)
-        code = proc.wait(timeout=60)
-    finally:
-        proc.kill()
-        proc.wait(timeout=30)
-    run_dir = found[0].parent.parent
+    run_dir, code = _signal_after_first_level(tmp_path, signal.SIGTERM)
     assert code == 130
     assert RunFolder.open(run_dir).manifest.status.value == "interrupted"
     assert (run_dir / "checkpoints" / "interrupted.zip").is_file()
