@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -132,4 +131,3 @@ def test_bad_pretrain_values_name_their_key():
 
 def test_the_paper_trains_from_scratch():
     assert plan_training(compose(list(TINY_TRAIN))).train.pretrain.teacher is None
-    assert dataclasses.fields(type(plan_training(compose(list(TINY_TRAIN))).train.pretrain))

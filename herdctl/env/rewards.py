@@ -484,8 +484,8 @@ class RewardModel:
                 )
             )
         terms = {name: terms[name] for name in TERM_NAMES}
-        total = sum(self.weights[name] * terms[name] for name in TERM_NAMES if self.weights[name] != 0.0)
-        return RewardTerms(terms=terms, total=np.asarray(total) + np.zeros_like(maskf))
+        weighted = (self.weights[name] * terms[name] for name in TERM_NAMES if self.weights[name] != 0.0)
+        return RewardTerms(terms=terms, total=sum(weighted, np.zeros_like(maskf)))
 
     def _ring_terms(
         self,
@@ -512,10 +512,8 @@ class RewardModel:
                 ring.spacing_neighbours,
             )
             * maskf,
-            "proximity": proximity_term(
-                np.where(neighbour_valid[..., 0], neighbour_distance[..., 0], np.inf), ring.safety_distance
-            )
-            * maskf,
+            "proximity": proximity_term(neighbour_distance[..., 0], ring.safety_distance)
+            * maskf,  # inf: none
             "alive": maskf,
         }
         if self.needs_enclosure:

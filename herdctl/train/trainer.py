@@ -218,6 +218,7 @@ class Trainer:
             "pretrained": init_from is not None or plan.train.pretrain.teacher is None,
         }
         self.actor_frozen_updates = 0  # PPO updates left with the actor held (after the warm start)
+        self.actor_held = False
         source = resume_from or init_from
         if source is not None:
             self.model, saved = self._load(source)
@@ -387,6 +388,7 @@ class Trainer:
             for p in module.parameters():
                 p.requires_grad_(not hold)
         policy.log_std.requires_grad_(not hold)
+        self.actor_held = hold
 
     # -- the curriculum loop -----------------------------------------------------------------------------
     def run(self) -> TrainResult:
@@ -632,7 +634,7 @@ class CurriculumCallback(BaseCallback):
         trainer = self.trainer
         if trainer.actor_frozen_updates > 0:  # the update about to run is one with the actor held
             trainer.actor_frozen_updates -= 1
-        else:
+        elif trainer.actor_held:
             trainer._hold_actor(False)
         self.updates += 1
         if self.updates % self.trainer.plan.train.log_every:
