@@ -163,14 +163,16 @@ def test_the_slurm_launcher_config_reaches_sbatch(tmp_path: Path, monkeypatch: p
         assert f"#SBATCH {line}\n" in sbatch, sbatch
 
 
-def test_sweep_jobs_get_one_torch_thread_unless_told(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_sweep_jobs_get_one_torch_thread_and_one_env_process_unless_told(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     import herdctl.train.launch as launch
 
     seen: list[list[str]] = []
     monkeypatch.setattr(launch, "run_hydra", lambda task, args, validate: seen.append(list(args)) or [])
     launch.train_from_args(["-m", "seed=0,1"])
-    launch.train_from_args(["-m", "seed=0,1", "algo.torch_threads=2"])
+    launch.train_from_args(["-m", "seed=0,1", "algo.torch_threads=2", "algo.env_processes=2"])
     launch.train_from_args(["seed=0"])
-    assert seen[0] == ["-m", "seed=0,1", "algo.torch_threads=1"]
-    assert seen[1] == ["-m", "seed=0,1", "algo.torch_threads=2"]
-    assert seen[2] == ["seed=0"]  # a single run keeps the config's threads
+    assert seen[0] == ["-m", "seed=0,1", "algo.torch_threads=1", "algo.env_processes=1"]
+    assert seen[1] == ["-m", "seed=0,1", "algo.torch_threads=2", "algo.env_processes=2"]
+    assert seen[2] == ["seed=0"]  # a single run keeps the config's threads and processes

@@ -87,10 +87,12 @@ def test_a_curriculum_level_uses_its_overrides() -> None:
     assert max(t.drones.max for t in capped.tasks) == 8
 
 
-def _final_weights(folder: Path, seed: int, monkeypatch: pytest.MonkeyPatch) -> list[th.Tensor]:
+def _final_weights(
+    folder: Path, seed: int, monkeypatch: pytest.MonkeyPatch, *overrides: str
+) -> list[th.Tensor]:
     folder.mkdir()
     monkeypatch.chdir(folder)
-    (outcome,) = train_from_args([*TINY_TRAIN, f"seed={seed}", "curriculum.budget_scale=0.00005"])
+    (outcome,) = train_from_args([*TINY_TRAIN, f"seed={seed}", "curriculum.budget_scale=0.00005", *overrides])
     model = PPO.load(Path(outcome.output_dir) / "checkpoints" / "final.zip", device="cpu")
     return [p.detach().clone() for p in model.policy.parameters()]
 
@@ -101,6 +103,15 @@ def test_same_seed_same_weights_and_another_seed_differs(tmp_path: Path, monkeyp
     c = _final_weights(tmp_path / "c", 4, monkeypatch)
     assert all(th.equal(x, y) for x, y in zip(a, b, strict=True))
     assert not all(th.equal(x, y) for x, y in zip(a, c, strict=True))
+
+
+def test_env_worker_processes_train_the_same_weights_bit_for_bit(tmp_path: Path, monkeypatch) -> None:
+    """Sharding the worlds over processes is a speed setting only (herdctl.env.shards)."""
+    one = _final_weights(tmp_path / "one", 3, monkeypatch, "algo.env_processes=1", "algo.n_worlds=3")
+    two = _final_weights(tmp_path / "two", 3, monkeypatch, "algo.env_processes=2", "algo.n_worlds=3")
+    three = _final_weights(tmp_path / "three", 3, monkeypatch, "algo.env_processes=3", "algo.n_worlds=3")
+    assert all(th.equal(x, y) for x, y in zip(one, two, strict=True))
+    assert all(th.equal(x, y) for x, y in zip(one, three, strict=True))
 
 
 def test_ctrl_c_checkpoints_closes_the_log_and_resume_finishes(tmp_path: Path, monkeypatch) -> None:

@@ -23,3 +23,11 @@ normalize_returns: true # divide rewards by a running std of the discounted retu
 torch_threads: 2      # [threads] CPU threads for torch. Alone on this 2-core machine, 2 trains at 50.1k agent-steps/s
                       #     against 40.0k for 1 (ring setup, herding-1); but when the other core is taken (a sweep,
                       #     a second run) OpenMP barriers stall and 1 is up to 10x faster: sweeps pass 1
+env_processes: 2      # [processes] stepping the worlds at once, one shard each (the first in this process,
+                      #     herdctl.env.shards): the same episodes bit for bit as 1, with the rollout's env step
+                      #     on both cores. Sweeps pass 1, as for torch_threads
+env_main_share: 0.33  # [-] share of the worlds the training process steps itself when env_processes > 1; it
+                      #     also runs the policy each step, so it takes fewer (the workers split the rest)
+rollout_threads: 1    # [threads] torch threads while collecting rollouts (null: torch_threads). 1 leaves the
+                      #     other core to the env worker: with 2, OpenMP's spinning threads slowed the workers'
+                      #     env step (54.1k against 65.4k agent-steps/s, herding-1, one run each)

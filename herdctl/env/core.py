@@ -75,6 +75,10 @@ class HerdingEnvCore:
         config: the environment config (validated here).
         n_worlds: number of worlds ``W``.
         seed: experiment seed; world ``w``'s ``e``-th episode is scenario ``e * W + w`` of this seed.
+        world_offset: global index of world 0, for a core that steps a shard of a bigger environment
+            (:mod:`herdctl.env.shards`): its world ``w`` plays scenario
+            ``e * total_worlds + world_offset + w``.
+        total_worlds: worlds of the whole environment (default ``n_worlds``).
 
     Attributes:
         layout: the observation :class:`Layout`; ``obs_size = layout.size``.
@@ -82,11 +86,24 @@ class HerdingEnvCore:
         world: the :class:`HerdingWorld` underneath.
     """
 
-    def __init__(self, config: HerdingEnvConfig, n_worlds: int, seed: int = 0) -> None:
+    def __init__(
+        self,
+        config: HerdingEnvConfig,
+        n_worlds: int,
+        seed: int = 0,
+        world_offset: int = 0,
+        total_worlds: int | None = None,
+    ) -> None:
         config.validate()
+        total = n_worlds if total_worlds is None else total_worlds
+        if not 0 <= world_offset <= total - n_worlds:
+            last = world_offset + n_worlds - 1
+            raise ValueError(f"worlds {world_offset}..{last} are not in 0..{total - 1}")
         self.config = config
         self.world = HerdingWorld(config.world, n_worlds, seed)
         self.n_worlds = n_worlds
+        self.world_offset = world_offset
+        self.total_worlds = total
         self.n_slots = self.world.n_slots
         self.layout: Layout = observation_layout(config.obs, config.world)
         self.state_layout: Layout = state_layout(config.world, config.obs)
@@ -183,7 +200,8 @@ class HerdingEnvCore:
 
         Args:
             worlds: ``(k,)`` world indices, default all.
-            scenario_ids: ``(k,)`` scenarios to play; default world ``w``'s next one, ``e * W + w``.
+            scenario_ids: ``(k,)`` scenarios to play; default world ``w``'s next one, ``e * W + w`` (with
+                ``W`` the total worlds and ``w`` the global index, for a shard).
             drone_counts: force the drone count (int or ``(k,)``), e.g. for evaluation; default drawn from
                 the task's range per scenario (:meth:`draw_drone_counts`).
 
@@ -195,7 +213,7 @@ class HerdingEnvCore:
         if idx.size == 0:
             return self._obs
         if scenario_ids is None:
-            ids = w.episodes_started[idx] * self.n_worlds + idx
+            ids = w.episodes_started[idx] * self.total_worlds + self.world_offset + idx
         else:
             ids = np.asarray(scenario_ids, dtype=np.int64).reshape(-1)
         counts = self.draw_drone_counts(ids) if drone_counts is None else drone_counts

@@ -26,43 +26,31 @@ For a trainer, beyond SB3's contract (all reachable through SB3's VecEnv wrapper
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from herdctl import metrics
 from herdctl.env.config import HerdingEnvConfig, TaskConfig
 from herdctl.env.core import HerdingEnvCore
-from herdctl.env.layout import Layout, concatenate
-from herdctl.env.terminations import FAILURES, end_reason
+from herdctl.env.layout import Layout, concatenate, observation_layout, state_layout
+from herdctl.env.rewards import RewardModel
+from herdctl.env.shards import (
+    EnvShard,
+    RemoteShard,
+    ShardStep,
+    TerminalSnapshot,
+    call_all,
+    make_shards,
+    scatter,
+)
 
-
-class TerminalSnapshot(NamedTuple):
-    """The last state of the episodes that ended in a step, taken before their worlds reset.
-
-    Attributes:
-        worlds: ``(k,)`` indices of the worlds whose episode ended.
-        reasons: ``(k,)`` how each ended (a name of :data:`herdctl.env.terminations.ENDINGS`).
-        failed: ``(k,)`` True where a failure (not the time limit or a success) ended it.
-        drone_xy: ``(k, D, 2)`` final drone positions, m.
-        cattle_xy: ``(k, n, 2)`` final cow positions, m.
-        drone_mask: ``(k, D)`` the drones that flew.
-        effectiveness: ``(k,)`` final effectiveness, % (0 where a collision ended the episode).
-    """
-
-    worlds: np.ndarray
-    reasons: tuple[str, ...]
-    failed: np.ndarray
-    drone_xy: np.ndarray
-    cattle_xy: np.ndarray
-    drone_mask: np.ndarray
-    effectiveness: np.ndarray
+__all__ = ["HerdingVecEnv", "TerminalSnapshot"]
 
 
 class HerdingVecEnv(VecEnv):
-    """SB3 ``VecEnv`` over a :class:`HerdingEnvCore` of ``n_worlds`` worlds.
+    """SB3 ``VecEnv`` over ``n_worlds`` herding worlds (:class:`HerdingEnvCore`), optionally in shards.
 
     Args:
         config: the environment config.
@@ -70,67 +58,130 @@ class HerdingVecEnv(VecEnv):
         seed: experiment seed (``seed(s)`` then ``reset()`` restarts the scenario sequence from ``s``).
         global_state_in_obs: append each slot's world's global state to its observation (for a policy
             whose actor reads only the first :attr:`actor_obs_dim` values).
+        processes: step the worlds in this many shards at once, all but the first in worker processes
+            (:mod:`herdctl.env.shards`; the same episodes bit for bit). Call :meth:`close` to end them.
+        local_share: the share of the worlds this process steps itself when ``processes > 1`` (default an
+            even share; less when this process has other work, such as a policy's forward pass, per step).
     """
 
     render_mode = None
 
     def __init__(
-        self, config: HerdingEnvConfig, n_worlds: int, seed: int = 0, global_state_in_obs: bool = False
+        self,
+        config: HerdingEnvConfig,
+        n_worlds: int,
+        seed: int = 0,
+        global_state_in_obs: bool = False,
+        processes: int = 1,
+        local_share: float | None = None,
     ) -> None:
-        self.core = HerdingEnvCore(config, n_worlds, seed)
+        if processes < 1:
+            raise ValueError(f"processes={processes} must be >= 1")
+        config.validate()
+        self.config = config
         self.n_worlds = n_worlds
-        self.n_slots = self.core.n_slots
+        self.n_slots = config.world.drones.max
         self.global_state_in_obs = global_state_in_obs
-        self.actor_obs_dim = self.core.obs_size
-        lay = self.core.layout
+        lay = observation_layout(config.obs, config.world)
+        self._layout = lay
+        self._state_layout = state_layout(config.world, config.obs)
+        self.actor_obs_dim = lay.size
         self.active_flag_index: int | None = lay["active"].offset if "active" in lay else None
         self.slot_layout: Layout = (
-            concatenate("slot observation", lay, self.core.state_layout, "state/")
-            if global_state_in_obs
-            else lay
+            concatenate("slot observation", lay, self._state_layout, "state/") if global_state_in_obs else lay
         )
-        self._slot_obs = np.zeros((n_worlds, self.n_slots, self.slot_layout.size), dtype=np.float32)
+        self._slot_obs, self._shards = make_shards(
+            config, n_worlds, seed, self.slot_layout.size, global_state_in_obs, processes, local_share
+        )
+        self._local: EnvShard = self._shards[0]  # type: ignore[assignment]
+        self._spans = [(shard.first, shard.first + shard.count) for shard in self._shards]
+        self._seed = seed
+        self._episodes_started = np.zeros(n_worlds, dtype=np.int64)
+        self._task = config.task
         observation_space = spaces.Box(-1.0, 1.0, (self.slot_layout.size,), dtype=np.float32)
         action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         super().__init__(n_worlds * self.n_slots, observation_space, action_space)
-        self.state_space = spaces.Box(-1.0, 1.0, (self.core.state_size,), dtype=np.float32)
+        self.state_space = spaces.Box(-1.0, 1.0, (self._state_layout.size,), dtype=np.float32)
         self._actions: np.ndarray | None = None
         self._pending_seed: int | None = None
+        self._closed = False
         self.reward_terms: dict[str, np.ndarray] = {}
         self.last_endings: dict[str, np.ndarray] = {}
         self.last_terminal: TerminalSnapshot | None = None
 
     # -- herdctl extras --------------------------------------------------------------------------------------
     @property
+    def processes(self) -> int:
+        """Shards stepping at once (1: every world in this process)."""
+        return len(self._shards)
+
+    @property
+    def core(self) -> HerdingEnvCore:
+        """The :class:`HerdingEnvCore` of every world; only an unsharded environment has one."""
+        if len(self._shards) > 1:
+            raise AttributeError(
+                f"this HerdingVecEnv steps its worlds in {len(self._shards)} processes and has no single core"
+            )
+        return self._local.core
+
+    @property
     def layout(self) -> Layout:
         """The actor observation's layout (paper eq. 8), the first :attr:`actor_obs_dim` values of a slot."""
-        return self.core.layout
+        return self._layout
 
     @property
     def state_layout(self) -> Layout:
         """The global-state layout."""
-        return self.core.state_layout
+        return self._state_layout
+
+    @property
+    def reward_model(self) -> RewardModel:
+        """The current task's :class:`RewardModel` (the same in every shard)."""
+        return self._local.core.reward_model
 
     @property
     def active_mask(self) -> np.ndarray:
         """``(W*D,)`` bool, the slots with a flying drone in the last returned observations."""
-        return self.core.active_mask.reshape(-1).copy()
+        return np.concatenate(call_all(self._shards, "active_mask")).reshape(-1)
+
+    @property
+    def episodes_started(self) -> np.ndarray:
+        """``(W,)`` episodes each world has started, as of the last whole step (the scenario counter a
+        checkpoint saves). Counted here, as the shards count theirs, so that it can be read without asking
+        the workers: after Ctrl-C a worker may be mid-step."""
+        return self._episodes_started.copy()
+
+    def set_episodes_started(self, counts: np.ndarray | Sequence[int] | int) -> None:
+        """Restore :attr:`episodes_started` (resume), before the next :meth:`reset`."""
+        counts = np.broadcast_to(np.asarray(counts, dtype=np.int64), (self.n_worlds,)).copy()
+        scatter(self._shards, "set_episodes_started", [(counts[a:b],) for a, b in self._spans])
+        self._episodes_started = counts
+
+    def frame(self, world: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World ``world``'s drone positions ``(D, 2)``, cow positions ``(n, 2)`` and drone mask, copied."""
+        for shard, (a, b) in zip(self._shards, self._spans, strict=True):
+            if a <= world < b:
+                if isinstance(shard, RemoteShard):
+                    return shard.call("frame", world - a)
+                return shard.frame(world - a)
+        raise IndexError(f"world {world} is not in 0..{self.n_worlds - 1}")
 
     def global_state(self) -> np.ndarray:
         """``(W*D, state_size)`` float32: every slot gets its world's global state (critic input)."""
-        return np.repeat(self.core.global_state(), self.n_slots, axis=0)
+        return np.repeat(self.world_global_state(), self.n_slots, axis=0)
 
     def world_global_state(self) -> np.ndarray:
         """``(W, state_size)`` float32, one global state per world."""
-        return self.core.global_state()
+        return np.concatenate(call_all(self._shards, "global_state"))
 
     @property
     def task(self) -> TaskConfig:
-        return self.core.task
+        return self._task
 
     def set_task(self, task: TaskConfig) -> None:
         """Switch to another task (curriculum level); see :meth:`HerdingEnvCore.set_task`."""
-        self.core.set_task(task)
+        call_all(self._shards, "set_task", task)
+        self._task = task
 
     # -- SB3 VecEnv contract ---------------------------------------------------------------------------------
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
@@ -138,83 +189,91 @@ class HerdingVecEnv(VecEnv):
         the current seed, so that an episode sequence is never drawn from outside the seed."""
         if seed is not None:
             self._pending_seed = int(seed)
-        return [
-            self._pending_seed if self._pending_seed is not None else self.core.world.seed
-        ] * self.num_envs
+        return [self._pending_seed if self._pending_seed is not None else self._seed] * self.num_envs
 
     def reset(self) -> np.ndarray:
         if self._pending_seed is not None:
-            self.core.seed(self._pending_seed)
+            call_all(self._shards, "seed", self._pending_seed)
+            self._seed = self._pending_seed
             self._pending_seed = None
+            self._episodes_started[:] = 0
         self._reset_seeds()
         self._reset_options()
-        self.core.reset()
+        call_all(self._shards, "reset")
+        self._episodes_started += 1
         self.reset_infos = [{} for _ in range(self.num_envs)]
-        self._compose()
         return self._slot_obs.reshape(self.num_envs, -1).copy()
 
-    def _compose(self, worlds: np.ndarray | None = None) -> None:
-        """Write the slot observations of ``worlds`` (default all) from the core's current state."""
-        if not self.global_state_in_obs:
-            if worlds is None:
-                self._slot_obs[...] = self.core.obs
-            else:
-                self._slot_obs[worlds] = self.core.obs[worlds]
-            return
-        o = self.actor_obs_dim
-        idx = slice(None) if worlds is None else worlds
-        block = self._slot_obs[idx]
-        block[:, :, :o] = self.core.obs[idx]
-        block[:, :, o:] = self.core.global_state(worlds)[:, None, :]
-        block[np.nonzero(~self.core.active_mask[idx])] = 0.0
-        if worlds is not None:
-            self._slot_obs[worlds] = block
-
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions)
+        actions = np.asarray(actions)
+        if len(self._shards) > 1:  # the workers start now; shard 0 steps in step_wait
+            a = actions.reshape(self.n_worlds, self.n_slots, 2)
+            for shard, (lo, hi) in zip(self._shards[1:], self._spans[1:], strict=True):
+                assert isinstance(shard, RemoteShard)
+                shard.send("step", a[lo:hi])
+        self._actions = actions
 
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("step_wait() without step_async()")
-        result = self.core.step(self._actions.reshape(self.n_worlds, self.n_slots, 2))
+        a = self._actions.reshape(self.n_worlds, self.n_slots, 2)
         self._actions = None
+        lo, hi = self._spans[0]
+        parts: list[ShardStep] = []
+        error: BaseException | None = None
+        try:
+            parts.append(self._local.step(a[lo:hi]))
+        except BaseException as exc:  # noqa: BLE001 - re-raised once the workers have answered
+            error = exc
+        for shard in self._shards[1:]:
+            assert isinstance(shard, RemoteShard)
+            try:
+                parts.append(shard.receive())
+            except BaseException as exc:  # noqa: BLE001
+                error = error or exc
+        if error is not None:
+            raise error
+        return self._merge(parts)
+
+    def _merge(self, parts: list[ShardStep]) -> VecEnvStepReturn:
         d = self.n_slots
-        ended = result.terminated | result.truncated
-        dones = np.repeat(ended, d)
+        one = len(parts) == 1
+        joined = (lambda xs: xs[0]) if one else np.concatenate
+        ended = joined([p.ended for p in parts])
+        reward = joined([p.reward for p in parts]).reshape(-1)
+        self.reward_terms = {n: joined([p.terms[n] for p in parts]).reshape(-1) for n in parts[0].terms}
+        self.last_endings = {name: joined([p.endings[name] for p in parts]) for name in parts[0].endings}
+        ends = [p for p in parts if p.terminal is not None]
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
-        self.reward_terms = {name: term.reshape(-1) for name, term in result.terms.items()}
-        self.last_endings = result.endings
-        done_worlds = np.flatnonzero(ended)
-        self._compose()
         self.last_terminal = None
-        if done_worlds.size:
-            self.last_terminal = self._snapshot(done_worlds, result.endings)
-            terminal_obs = self._slot_obs[done_worlds].copy()
-            terminal_state = self.core.global_state(done_worlds)
-            for j, w in enumerate(done_worlds):
-                truncated = bool(result.truncated[w])
-                reason = end_reason(result.endings, int(w))
+        if ends:
+            snapshots = [p.terminal for p in ends if p.terminal is not None]
+            terminal = snapshots[0] if len(snapshots) == 1 else TerminalSnapshot.join(snapshots)
+            self.last_terminal = terminal
+            self._episodes_started[terminal.worlds] += 1
+            terminal_obs = np.concatenate([p.terminal_obs for p in ends])
+            terminal_state = np.concatenate([p.terminal_state for p in ends])
+            truncated = joined([p.truncated for p in parts])
+            for j, w in enumerate(terminal.worlds):
+                trunc = bool(truncated[w])
+                reason = terminal.reasons[j]
                 for s in range(d):
                     infos[w * d + s] = {
                         "terminal_observation": terminal_obs[j, s],
-                        "TimeLimit.truncated": truncated,
+                        "TimeLimit.truncated": trunc,
                         "terminal_global_state": terminal_state[j],
                         "episode_end": reason,
                     }
-            self.core.reset(done_worlds)
-            self._compose(done_worlds)
-        return self._slot_obs.reshape(self.num_envs, -1).copy(), result.reward.reshape(-1), dones, infos
-
-    def _snapshot(self, worlds: np.ndarray, endings: dict[str, np.ndarray]) -> TerminalSnapshot:
-        w = self.core.world
-        reasons = tuple(end_reason(endings, int(i)) or "time_limit" for i in worlds)
-        failed = np.logical_or.reduce([endings[name][worlds] for name in FAILURES])
-        drones, cows, mask = w.drone_pos[worlds], w.cattle_pos[worlds], w.drone_mask[worlds]  # copies
-        effectiveness = np.where(endings["collision"][worlds], 0.0, metrics.effectiveness(drones, cows, mask))
-        return TerminalSnapshot(worlds, reasons, failed, drones, cows, mask, effectiveness)
+        dones = np.repeat(ended, d)
+        return self._slot_obs.reshape(self.num_envs, -1).copy(), reward, dones, infos
 
     def close(self) -> None:
-        self.core.close()
+        """End the worker processes (if any) and the physics backends; safe to call twice."""
+        if self._closed:
+            return
+        self._closed = True
+        for shard in self._shards:
+            shard.close()
 
     # Attributes and methods are shared by all slots: one value or one call, repeated per index.
     def _count(self, indices: VecEnvIndices) -> int:

@@ -57,13 +57,35 @@ class MaskedRolloutBuffer(RolloutBuffer):
     def get(self, batch_size: int | None = None) -> Generator[RolloutBufferSamples, None, None]:
         assert self.full, "the rollout buffer is not full"
         if not self.generator_ready:
+            # Once per rollout: the active rows, flattened as SB3 does, become tensors; a minibatch is then
+            # one torch gather per field (SB3 gathers with NumPy and copies into new tensors each time,
+            # about a seventh of an update here).
+            active_rows = np.flatnonzero(self.swap_and_flatten(self.active))
+            self._active = {}
             for name in ("observations", "actions", "values", "log_probs", "advantages", "returns"):
-                self.__dict__[name] = self.swap_and_flatten(self.__dict__[name])
-            self._active_rows = np.flatnonzero(self.swap_and_flatten(self.active))
+                flat = self.swap_and_flatten(self.__dict__[name])
+                self.__dict__[name] = flat
+                rows = flat[active_rows]
+                self._active[name] = th.from_numpy(
+                    rows.reshape(len(rows), -1) if name != "observations" else rows
+                )
+            self._active_count = len(active_rows)
             self.generator_ready = True
         # The global NumPy stream, as SB3's own buffer: PPO(seed=...) seeds it, so runs stay reproducible.
-        rows = self._active_rows[np.random.permutation(len(self._active_rows))]  # noqa: NPY002
+        order = th.from_numpy(np.random.permutation(self._active_count))  # noqa: NPY002
         if batch_size is None:
-            batch_size = len(rows)
-        for start in range(0, len(rows), batch_size):
-            yield self._get_samples(rows[start : start + batch_size])
+            batch_size = self._active_count
+        for start in range(0, self._active_count, batch_size):
+            yield self._samples(order[start : start + batch_size])
+
+    def _samples(self, rows: th.Tensor) -> RolloutBufferSamples:
+        """The minibatch of the active rows ``rows`` (indices into the active rows, in order)."""
+        a = self._active
+        return RolloutBufferSamples(
+            a["observations"][rows],
+            a["actions"][rows].float(),
+            a["values"][rows].flatten(),
+            a["log_probs"][rows].flatten(),
+            a["advantages"][rows].flatten(),
+            a["returns"][rows].flatten(),
+        )

@@ -32,9 +32,12 @@ class AlgoConfig:
     activation: str = "tanh"
     normalize_returns: bool = True  # scale rewards by a running std of the returns (value normalisation)
     torch_threads: int = 1  # [threads] for the CPU (see conf/algo/ppo.yaml)
+    env_processes: int = 1  # [processes] stepping the worlds at once (see conf/algo/ppo.yaml)
+    env_main_share: float = 0.33  # [-] share of the worlds the training process steps itself, if sharded
+    rollout_threads: int | None = None  # [threads] for torch while collecting rollouts (None: torch_threads)
 
     def validate(self, prefix: str = "algo") -> None:
-        for name in ("n_worlds", "n_steps", "batch_size", "n_epochs", "torch_threads"):
+        for name in ("n_worlds", "n_steps", "batch_size", "n_epochs", "torch_threads", "env_processes"):
             value = getattr(self, name)
             require(value >= 1, f"{prefix}.{name}", value, "an integer >= 1")
         require(self.learning_rate > 0, f"{prefix}.learning_rate", self.learning_rate, "> 0")
@@ -44,6 +47,11 @@ class AlgoConfig:
         require(self.ent_coef >= 0, f"{prefix}.ent_coef", self.ent_coef, ">= 0")
         require(self.vf_coef >= 0, f"{prefix}.vf_coef", self.vf_coef, ">= 0")
         require(self.max_grad_norm > 0, f"{prefix}.max_grad_norm", self.max_grad_norm, "> 0")
+        require(0 < self.env_main_share < 1, f"{prefix}.env_main_share", self.env_main_share, "(0, 1)")
+        if self.rollout_threads is not None:
+            require(
+                self.rollout_threads >= 1, f"{prefix}.rollout_threads", self.rollout_threads, "null or >= 1"
+            )
         if self.target_kl is not None:
             require(self.target_kl > 0, f"{prefix}.target_kl", self.target_kl, "null or > 0")
         for name in ("actor_net", "critic_net"):

@@ -52,10 +52,13 @@ def train_from_args(args: Sequence[str]) -> list[JobOutcome]:
         path = resumes[0].split("=", 1)[1]
         result = resume(path)
         return [JobOutcome([resumes[0]], str(result.run_dir), True, value=_summary(result))]
-    if split_args(args).multirun and not any(a.lstrip("+").startswith("algo.torch_threads=") for a in args):
+    if split_args(args).multirun:
         # Jobs run side by side, one per core: with several torch threads each, OpenMP barriers stall when
-        # the other cores are taken (a 2-job sweep here trained 8x slower with 2 threads a job than with 1).
-        args = [*args, "algo.torch_threads=1"]
+        # the other cores are taken (a 2-job sweep here trained 8x slower with 2 threads a job than with 1);
+        # and a job's environment worker would take a core from the next job.
+        for key in ("algo.torch_threads", "algo.env_processes"):
+            if not any(a.lstrip("+").startswith(f"{key}=") for a in args):
+                args = [*args, f"{key}=1"]
     outcomes = run_hydra(_task, args, _validate)
     if split_args(args).multirun and outcomes:
         write_sweep_index(outcomes)

@@ -81,6 +81,14 @@ class SharedActorCentralCriticPolicy(ActorCriticPolicy):
         self.actor_obs_dim = actor_obs_dim
         super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
 
+    def act(self, obs: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """Sampled actions and their log-probabilities for ``obs``, from the actor alone (the rollout loop
+        values the observations separately, while the environment steps)."""
+        features = self.extract_features(obs, self.pi_features_extractor)
+        distribution = self._get_action_dist_from_latent(self.mlp_extractor.forward_actor(features))
+        actions = distribution.get_actions()
+        return actions, distribution.log_prob(actions)
+
     def _build_mlp_extractor(self) -> None:
         self.mlp_extractor = CentralisedMlpExtractor(
             self.features_dim, self.actor_obs_dim, self.net_arch, self.activation_fn

@@ -49,6 +49,7 @@ from herdctl.train.curriculum import (
 from herdctl.train.display import TrainingDisplay
 from herdctl.train.normalize import ReturnNormalizer
 from herdctl.train.policy import SharedActorCentralCriticPolicy
+from herdctl.train.ppo import HerdingPPO
 
 log = logging.getLogger("herdctl.train")
 
@@ -201,10 +202,17 @@ class Trainer:
         th.set_num_threads(plan.algo.torch_threads)
         # Each slot's observation is [the drone's own observation | its world's global state]: the actor
         # reads the first part only, the centralised critic all of it (herdctl.train.policy).
-        self.herding = HerdingVecEnv(plan.env, plan.algo.n_worlds, seed=plan.seed, global_state_in_obs=True)
-        self.herding.set_task(plan.tasks[plan.curriculum.start_level])
-        if self.herding.active_flag_index is None:
+        if not plan.env.obs.active_flag:
             raise ConfigError("obs.active_flag=false: training needs the active flag to mask padded slots")
+        self.herding = HerdingVecEnv(
+            plan.env,
+            plan.algo.n_worlds,
+            seed=plan.seed,
+            global_state_in_obs=True,
+            processes=plan.algo.env_processes,
+            local_share=plan.algo.env_main_share,
+        )
+        self.herding.set_task(plan.tasks[plan.curriculum.start_level])
         self.vec = (
             ReturnNormalizer(self.herding, gamma=plan.algo.gamma)
             if plan.algo.normalize_returns
@@ -219,6 +227,13 @@ class Trainer:
         }
         self.actor_frozen_updates = 0  # PPO updates left with the actor held (after the warm start)
         self.actor_held = False
+        try:
+            self._restore(resume_from, init_from)
+        except BaseException:
+            self.herding.close()  # no worker process outlives a trainer that failed to start
+            raise
+
+    def _restore(self, resume_from: Path | None, init_from: Path | None) -> None:
         source = resume_from or init_from
         if source is not None:
             self.model, saved = self._load(source)
@@ -229,7 +244,7 @@ class Trainer:
                     tracker=saved["tracker"],
                     pretrained=bool(saved.get("pretrained", True)),
                 )
-                self.herding.core.world.episodes_started[:] = saved.get("episodes_started", 0)
+                self.herding.set_episodes_started(saved.get("episodes_started", 0))
         else:
             self.model = self._new_model()
 
@@ -244,7 +259,7 @@ class Trainer:
             return self._ppo(a, rows)
 
     def _ppo(self, a: AlgoConfig, rows: int) -> PPO:
-        return HerdingPPO(
+        model = HerdingPPO(
             SharedActorCentralCriticPolicy,
             self.vec,
             learning_rate=a.learning_rate,
@@ -270,6 +285,9 @@ class Trainer:
             },
             verbose=0,
         )
+        model.rollout_threads = a.rollout_threads
+        model.active_flag_index = self.herding.active_flag_index
+        return model
 
     def _load(self, path: Path) -> tuple[PPO, dict[str, Any]]:
         saved = read_state(path)
@@ -301,7 +319,7 @@ class Trainer:
             "agent_steps": self.state["agent_steps"],
             "tracker": self.state["tracker"],
             "pretrained": self.state["pretrained"],
-            "episodes_started": self.herding.core.world.episodes_started.tolist(),
+            "episodes_started": self.herding.episodes_started.tolist(),
             "observation_layout": [
                 {"name": s.name, "offset": s.offset, "length": s.length} for s in self.herding.layout
             ],
@@ -392,10 +410,14 @@ class Trainer:
 
     # -- the curriculum loop -----------------------------------------------------------------------------
     def run(self) -> TrainResult:
-        """Train through the curriculum; SIGTERM (a scheduler's stop, a plain ``kill``) ends the run like
-        Ctrl-C: an ``interrupted.zip`` checkpoint, the MCAP log closed, the run marked interrupted."""
-        with _interrupt_on_terminate():
-            return self._run()
+        """Train through the curriculum, once: the environment's worker processes end with it. SIGTERM (a
+        scheduler's stop, a plain ``kill``) ends the run like Ctrl-C: an ``interrupted.zip`` checkpoint, the
+        MCAP log closed, the run marked interrupted."""
+        try:
+            with _interrupt_on_terminate():
+                return self._run()
+        finally:
+            self.herding.close()
 
     def _run(self) -> TrainResult:
         plan, run = self.plan, self.run_folder
@@ -458,15 +480,6 @@ class Trainer:
                     extra={"agent_steps_per_s": done / wall if wall > 0 else 0.0, "wall_s": wall},
                 )
         return TrainResult(run.path, self.state["level"], self.state["agent_steps"], wall, last)
-
-
-class HerdingPPO(PPO):
-    """SB3's PPO, less its per-slot episode-info bookkeeping: herdctl's environment reports episodes through
-    the curriculum callback, and SB3 otherwise scans every slot's info dict every step for a Monitor's
-    ``episode`` entry that never comes. Checkpoints load with plain ``PPO.load``."""
-
-    def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
-        return
 
 
 class _LocalActor(th.nn.Module):
@@ -553,7 +566,7 @@ class CurriculumCallback(BaseCallback):
         terminal = herding.last_terminal
         if terminal is not None and terminal.worlds.size:
             level = trainer.plan.curriculum.levels[self.level]
-            d_star = herding.core.reward_model.desired_spacing(
+            d_star = herding.reward_model.desired_spacing(
                 terminal.drone_xy, terminal.cattle_xy, terminal.drone_mask
             )
             ok = episode_success(
@@ -581,31 +594,27 @@ class CurriculumCallback(BaseCallback):
         cfg = self.trainer.plan.train
         if not cfg.trajectory_every:
             return
-        world = self.trainer.herding.core.world
-        terminal = self.trainer.herding.last_terminal
+        herding = self.trainer.herding
+        env = self.trainer.plan.env.world.env
+        terminal = herding.last_terminal
         ended = terminal is not None and bool((terminal.worlds == 0).any())
         if self.trajectory is not None:
             self.trajectory_step += 1
-            t = self.trajectory_step * world.dt
+            t = self.trajectory_step * env.dt
             if ended:  # world 0 has been reset already: its last frame is in the snapshot
                 i = int(np.flatnonzero(terminal.worlds == 0)[0])
                 self.trajectory.append(
                     (t, terminal.drone_xy[i], terminal.cattle_xy[i], terminal.drone_mask[i])
                 )
                 self._write_trajectory()
-            elif self.trajectory_step % max(1, round(world.config.env.control_hz / cfg.trajectory_hz)) == 0:
-                self.trajectory.append((t, *self._frame(world)))
+            elif self.trajectory_step % max(1, round(env.control_hz / cfg.trajectory_hz)) == 0:
+                self.trajectory.append((t, *herding.frame(0)))
         if ended:
             self.episode_count += 1
             if self.episode_count % cfg.trajectory_every == 0:
-                self.trajectory = [(0.0, *self._frame(world))]
+                self.trajectory = [(0.0, *herding.frame(0))]
                 self.trajectory_step = 0
                 self.trajectory_start = self.mcap.elapsed_s()
-
-    @staticmethod
-    def _frame(world: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """World 0's drones, cows and mask, copied."""
-        return world.drone_pos[0].copy(), world.cattle_pos[0].copy(), world.drone_mask[0].copy()
 
     def _write_trajectory(self) -> None:
         assert self.trajectory is not None

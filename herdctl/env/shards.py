@@ -1,0 +1,452 @@
+"""The worlds of a vectorised environment in shards that step at the same time, one per CPU core.
+
+Why: NumPy steps the worlds on one core, and the environment step is about a third of training's wall
+time; the PPO update already uses every core, the rollout did not. ``W`` worlds split into contiguous
+shards; shard 0 steps in the calling process, every other shard in a worker process of its own, all at
+once. Each shard is a :class:`HerdingEnvCore` whose worlds keep their global indices for scenario ids
+(world ``w``'s ``e``-th episode is scenario ``e * W + w`` whatever the shard), and every world's arithmetic
+is the same whichever batch it is stepped in, so a sharded environment plays the same episodes, bit for bit,
+as an unsharded one.
+
+Slot observations, the big array, are written by each shard straight into one shared-memory array; only the
+actions, rewards, reward terms and the few ended episodes' last states cross the pipe.
+
+This module imports no torch or SB3, so that a worker process starts in about a second.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import signal
+import sys
+import traceback
+import weakref
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from herdctl import metrics
+from herdctl.env.config import HerdingEnvConfig, TaskConfig
+from herdctl.env.core import HerdingEnvCore
+from herdctl.env.terminations import FAILURES, end_reason
+from herdctl.errors import HerdctlError
+
+
+class EnvWorkerError(HerdctlError):
+    """An environment worker process died or failed a call."""
+
+
+class TerminalSnapshot(NamedTuple):
+    """The last state of the episodes that ended in a step, taken before their worlds reset.
+
+    Attributes:
+        worlds: ``(k,)`` indices of the worlds whose episode ended.
+        reasons: ``(k,)`` how each ended (a name of :data:`herdctl.env.terminations.ENDINGS`).
+        failed: ``(k,)`` True where a failure (not the time limit or a success) ended it.
+        drone_xy: ``(k, D, 2)`` final drone positions, m.
+        cattle_xy: ``(k, n, 2)`` final cow positions, m.
+        drone_mask: ``(k, D)`` the drones that flew.
+        effectiveness: ``(k,)`` final effectiveness, % (0 where a collision ended the episode).
+    """
+
+    worlds: np.ndarray
+    reasons: tuple[str, ...]
+    failed: np.ndarray
+    drone_xy: np.ndarray
+    cattle_xy: np.ndarray
+    drone_mask: np.ndarray
+    effectiveness: np.ndarray
+
+    @staticmethod
+    def join(parts: list[TerminalSnapshot]) -> TerminalSnapshot:
+        """One snapshot of several shards' (world indices already global)."""
+        return TerminalSnapshot(
+            np.concatenate([p.worlds for p in parts]),
+            tuple(r for p in parts for r in p.reasons),
+            *(np.concatenate([getattr(p, f) for p in parts]) for f in TerminalSnapshot._fields[2:]),
+        )
+
+
+class ShardStep(NamedTuple):
+    """What one shard's step hands back (its slot observations are already in the shared array).
+
+    Attributes:
+        reward: ``(k, D)`` float32, weighted rewards.
+        ended: ``(k,)`` bool, the episode ended (termination or time limit); those worlds are reset.
+        truncated: ``(k,)`` bool, ended by the time limit.
+        terms: name -> ``(k, D)`` every unweighted reward term.
+        endings: name -> ``(k,)`` bool, how each world's episode ended.
+        terminal: the ended episodes' last states (world indices global), or None.
+        terminal_obs: ``(j, D, slot_size)`` float32, their last slot observations.
+        terminal_state: ``(j, state_size)`` float32, their last global states.
+    """
+
+    reward: np.ndarray
+    ended: np.ndarray
+    truncated: np.ndarray
+    terms: dict[str, np.ndarray]
+    endings: dict[str, np.ndarray]
+    terminal: TerminalSnapshot | None
+    terminal_obs: np.ndarray
+    terminal_state: np.ndarray
+
+
+class EnvShard:
+    """The worlds ``first .. first + k - 1`` of a ``total``-world environment, stepped in this process.
+
+    Args:
+        config: the environment config.
+        first: global index of the shard's first world.
+        count: worlds in the shard, ``k``.
+        total: worlds of the whole environment, ``W`` (scenario ids are ``e * W + w``).
+        seed: experiment seed.
+        slot_obs: ``(k, D, slot_size)`` float32, where the shard writes its slot observations (a view of the
+            whole environment's array).
+        global_state_in_obs: each slot's observation is ``[actor observation | global state]``.
+    """
+
+    def __init__(
+        self,
+        config: HerdingEnvConfig,
+        first: int,
+        count: int,
+        total: int,
+        seed: int,
+        slot_obs: np.ndarray,
+        global_state_in_obs: bool,
+    ) -> None:
+        self.core = HerdingEnvCore(config, count, seed, world_offset=first, total_worlds=total)
+        self.first, self.count = first, count
+        self.slot_obs = slot_obs
+        self.global_state_in_obs = global_state_in_obs
+
+    # -- calls a worker answers (all of them plain data in, plain data out) ---------------------------------
+    def reset(self) -> None:
+        self.core.reset()
+        self._compose()
+
+    def step(self, actions: np.ndarray) -> ShardStep:
+        """Step every world under ``actions`` ``(k, D, 2)``, reset the ones that ended, write observations."""
+        core = self.core
+        result = core.step(actions)
+        ended = result.terminated | result.truncated
+        done = np.flatnonzero(ended)
+        self._compose()
+        terminal = None
+        terminal_obs = np.empty((0, *self.slot_obs.shape[1:]), dtype=np.float32)
+        terminal_state = np.empty((0, core.state_size), dtype=np.float32)
+        if done.size:
+            terminal = self._snapshot(done, result.endings)
+            terminal_obs = self.slot_obs[done].copy()
+            terminal_state = core.global_state(done)
+            core.reset(done)
+            self._compose(done)
+        return ShardStep(
+            result.reward,
+            ended,
+            result.truncated,
+            result.terms,
+            result.endings,
+            terminal,
+            terminal_obs,
+            terminal_state,
+        )
+
+    def set_task(self, task: TaskConfig) -> None:
+        self.core.set_task(task)
+
+    def seed(self, seed: int) -> None:
+        self.core.seed(seed)
+
+    def episodes_started(self) -> np.ndarray:
+        return self.core.world.episodes_started.copy()
+
+    def set_episodes_started(self, counts: np.ndarray) -> None:
+        self.core.world.episodes_started[:] = counts
+
+    def active_mask(self) -> np.ndarray:
+        return self.core.active_mask.copy()
+
+    def global_state(self, worlds: np.ndarray | None = None) -> np.ndarray:
+        return self.core.global_state(worlds)
+
+    def frame(self, world: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World ``world``'s (shard index) drones, cows and mask, copied."""
+        w = self.core.world
+        return w.drone_pos[world].copy(), w.cattle_pos[world].copy(), w.drone_mask[world].copy()
+
+    def close(self) -> None:
+        self.core.close()
+
+    # -- internals -------------------------------------------------------------------------------------------
+    def _compose(self, worlds: np.ndarray | None = None) -> None:
+        """Write the slot observations of ``worlds`` (default all) from the core's current state."""
+        core = self.core
+        if not self.global_state_in_obs:
+            if worlds is None:
+                self.slot_obs[...] = core.obs
+            else:
+                self.slot_obs[worlds] = core.obs[worlds]
+            return
+        o = core.obs_size
+        idx = slice(None) if worlds is None else worlds
+        block = self.slot_obs[idx]
+        block[:, :, :o] = core.obs[idx]
+        block[:, :, o:] = core.global_state(worlds)[:, None, :]
+        block[np.nonzero(~core.active_mask[idx])] = 0.0
+        if worlds is not None:
+            self.slot_obs[worlds] = block
+
+    def _snapshot(self, worlds: np.ndarray, endings: dict[str, np.ndarray]) -> TerminalSnapshot:
+        w = self.core.world
+        reasons = tuple(end_reason(endings, int(i)) or "time_limit" for i in worlds)
+        failed = np.logical_or.reduce([endings[name][worlds] for name in FAILURES])
+        drones, cows, mask = w.drone_pos[worlds], w.cattle_pos[worlds], w.drone_mask[worlds]  # copies
+        effectiveness = np.where(endings["collision"][worlds], 0.0, metrics.effectiveness(drones, cows, mask))
+        return TerminalSnapshot(worlds + self.first, reasons, failed, drones, cows, mask, effectiveness)
+
+
+def _serve(
+    conn: Any,
+    config: HerdingEnvConfig,
+    first: int,
+    count: int,
+    total: int,
+    seed: int,
+    shared: Any,
+    shape: tuple[int, int, int],
+    global_state_in_obs: bool,
+) -> None:
+    """A worker process's loop: answer ``(method, args)`` calls on one :class:`EnvShard` until told to close
+    or until the parent goes (its end of the pipe closes)."""
+    # A forked worker holds copies of the parent's ends of every worker pipe, this one's too: closed, so
+    # that the parent's death (even kill -9) reads as the end of the pipe here, and the worker exits.
+    for parent_end in list(RemoteShard.parent_ends):
+        parent_end.close()
+    # Ctrl-C reaches the whole process group; the parent stops training, checkpoints and then closes the
+    # pipe, which ends this loop.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    whole = np.frombuffer(shared, dtype=np.float32).reshape(shape)
+    shard: EnvShard | None = None
+    try:
+        shard = EnvShard(config, first, count, total, seed, whole[first : first + count], global_state_in_obs)
+        conn.send(("ok", None))
+    except Exception as exc:
+        conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+        return
+    try:
+        while True:
+            try:
+                method, args = conn.recv()
+            except (EOFError, OSError):
+                return
+            if method == "close":
+                conn.send(("ok", None))
+                return
+            try:
+                conn.send(("ok", getattr(shard, method)(*args)))
+            except Exception as exc:
+                conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+    finally:
+        shard.close()
+
+
+class RemoteShard:
+    """An :class:`EnvShard` in a worker process; :meth:`call` runs one of its methods there.
+
+    Args:
+        as for :class:`EnvShard`, plus ``shared`` (the shared array of all slot observations, a
+        ``multiprocessing`` raw array) and its ``shape`` ``(W, D, slot_size)``.
+    """
+
+    # Fork on Linux: the worker starts at once, and it runs NumPy only (never torch or OpenMP, whose thread
+    # pools do not survive a fork). Spawn elsewhere (macOS frameworks are not fork-safe); spawn re-imports
+    # the caller's main module, so a script must then guard its entry point with `if __name__ == "__main__"`.
+    _context = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    parent_ends: weakref.WeakSet[Any] = weakref.WeakSet()  # this process's ends of its workers' pipes
+
+    def __init__(
+        self,
+        config: HerdingEnvConfig,
+        first: int,
+        count: int,
+        total: int,
+        seed: int,
+        shared: Any,
+        shape: tuple[int, int, int],
+        global_state_in_obs: bool,
+    ) -> None:
+        self.first, self.count = first, count
+        self._conn, child = self._context.Pipe()
+        self.parent_ends.add(self._conn)
+        self.process = self._context.Process(
+            target=_serve,
+            args=(child, config, first, count, total, seed, shared, shape, global_state_in_obs),
+            name=f"herdctl-env-worlds-{first}-{first + count - 1}",
+            daemon=True,
+        )
+        self.process.start()
+        child.close()
+        self._broken = False
+        self._pending = True  # the worker's ready message
+        self.receive()
+
+    def send(self, method: str, *args: Any) -> None:
+        """Start ``method(*args)`` in the worker; :meth:`receive` waits for its result. An answer still
+        due (a call cut short by Ctrl-C) is read and dropped first, so that answers never go to the wrong
+        call."""
+        if self._broken:
+            raise EnvWorkerError(
+                f"environment worker for worlds {self._span()} is out of step: a call was interrupted "
+                "while its answer was being read"
+            )
+        if self._pending:
+            try:
+                self.receive()
+            except EnvWorkerError:
+                pass
+        try:
+            self._conn.send((method, args))
+        except (BrokenPipeError, OSError) as exc:
+            self._broken = True
+            raise self._died() from exc
+        self._pending = True
+
+    def receive(self) -> Any:
+        """The answer of the call :meth:`send` started."""
+        try:
+            status, value = self._conn.recv()
+        except (EOFError, OSError) as exc:
+            self._broken = True
+            raise self._died() from exc
+        except BaseException:
+            self._broken = True  # interrupted, perhaps mid-message: the pipe can no longer be trusted
+            raise
+        self._pending = False
+        if status == "error":
+            raise EnvWorkerError(f"environment worker for worlds {self._span()} failed: {value}")
+        return value
+
+    def call(self, method: str, *args: Any) -> Any:
+        self.send(method, *args)
+        return self.receive()
+
+    def close(self) -> None:
+        """Tell the worker to finish and wait a little; kill it if it does not (or cannot be told)."""
+        if self.process.is_alive() and not self._broken:
+            try:
+                if self._pending and self._conn.poll(5):
+                    self.receive()
+                if not self._pending:
+                    self._conn.send(("close", ()))
+                    if self._conn.poll(5):
+                        self._conn.recv()
+            except (EnvWorkerError, EOFError, OSError):
+                pass
+            self.process.join(timeout=5)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join(timeout=5)
+        self._conn.close()
+
+    def _span(self) -> str:
+        return f"{self.first}-{self.first + self.count - 1}"
+
+    def _died(self) -> EnvWorkerError:
+        self.process.join(timeout=1)
+        return EnvWorkerError(
+            f"environment worker for worlds {self._span()} (pid {self.process.pid}) died "
+            f"(exit code {self.process.exitcode}); algo.env_processes=1 steps every world in one process"
+        )
+
+
+def split_worlds(n_worlds: int, shards: int, first_share: float | None = None) -> list[tuple[int, int]]:
+    """``(first, count)`` of ``shards`` contiguous shards of ``n_worlds`` worlds (at most one per world,
+    none empty): shard 0 takes ``first_share`` of the worlds (rounded; default an even share), the others
+    split the rest evenly, sizes within one."""
+    shards = max(1, min(shards, n_worlds))
+    if shards == 1:
+        return [(0, n_worlds)]
+    share = 1.0 / shards if first_share is None else first_share
+    if not 0.0 < share < 1.0:
+        raise ValueError(f"first_share={first_share} must be in (0, 1)")
+    head = min(max(1, round(share * n_worlds)), n_worlds - (shards - 1))
+    base, extra = divmod(n_worlds - head, shards - 1)
+    out, first = [(0, head)], head
+    for i in range(shards - 1):
+        count = base + (i < extra)
+        out.append((first, count))
+        first += count
+    return out
+
+
+def make_shards(
+    config: HerdingEnvConfig,
+    n_worlds: int,
+    seed: int,
+    slot_size: int,
+    global_state_in_obs: bool,
+    processes: int,
+    first_share: float | None = None,
+) -> tuple[np.ndarray, list[EnvShard | RemoteShard]]:
+    """The slot-observation array ``(W, D, slot_size)`` and the shards writing into it: shard 0 here
+    (``first_share`` of the worlds), the others in worker processes (``processes`` in all, at most one per
+    world)."""
+    d = config.world.drones.max
+    shape = (n_worlds, d, slot_size)
+    spans = split_worlds(n_worlds, processes, first_share)
+    if len(spans) == 1:
+        slot_obs = np.zeros(shape, dtype=np.float32)
+        return slot_obs, [EnvShard(config, 0, n_worlds, n_worlds, seed, slot_obs, global_state_in_obs)]
+    shared = RemoteShard._context.RawArray("f", int(np.prod(shape)))
+    slot_obs = np.frombuffer(shared, dtype=np.float32).reshape(shape)
+    first, count = spans[0]
+    shards: list[EnvShard | RemoteShard] = [
+        EnvShard(config, first, count, n_worlds, seed, slot_obs[first : first + count], global_state_in_obs)
+    ]
+    try:
+        for first, count in spans[1:]:
+            shards.append(
+                RemoteShard(config, first, count, n_worlds, seed, shared, shape, global_state_in_obs)
+            )
+    except BaseException:
+        close_all(shards)
+        raise
+    return slot_obs, shards
+
+
+def close_all(shards: list[EnvShard | RemoteShard]) -> None:
+    """Close every shard (workers first told, then joined; a stuck one killed)."""
+    for shard in shards:
+        shard.close()
+
+
+def call_all(shards: list[EnvShard | RemoteShard], method: str, *args: Any) -> list[Any]:
+    """``method(*args)`` on every shard, the workers running at the same time as shard 0."""
+    return scatter(shards, method, [args] * len(shards))
+
+
+def scatter(shards: list[EnvShard | RemoteShard], method: str, args: list[tuple[Any, ...]]) -> list[Any]:
+    """``method(*args[i])`` on shard ``i``, the workers' calls running while shard 0's does. Every call is
+    waited for even when one fails, so that no answer is left in a pipe for the next call to read."""
+    remote: list[RemoteShard] = []
+    for shard, a in zip(shards[1:], args[1:], strict=True):
+        assert isinstance(shard, RemoteShard)
+        shard.send(method, *a)
+        remote.append(shard)
+    results: list[Any] = []
+    error: BaseException | None = None
+    try:
+        local: Callable[..., Any] = getattr(shards[0], method)
+        results.append(local(*args[0]))
+    except BaseException as exc:  # noqa: BLE001 - re-raised below, once the workers have answered
+        error = exc
+    for shard in remote:
+        try:
+            results.append(shard.receive())
+        except BaseException as exc:  # noqa: BLE001
+            error = error or exc
+    if error is not None:
+        raise error
+    return results

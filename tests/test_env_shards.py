@@ -1,0 +1,172 @@
+"""Worlds stepped in shards, in worker processes: the same episodes bit for bit, and clean failure."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+
+import numpy as np
+import pytest
+
+from herdctl.configuration import compose
+from herdctl.env.config import env_config
+from herdctl.env.shards import EnvWorkerError, split_worlds
+from herdctl.env.vec_env import HerdingVecEnv
+
+# Collisions (no onboard avoidance, random actions) end episodes at different times in different worlds,
+# and a 2 s limit ends the rest: every merge path gets exercised.
+OVERRIDES = ["env.avoidance.enabled=false", "drones.min=4", "drones.max=8", "termination.episode_seconds=2"]
+
+
+def _env(processes: int, n_worlds: int = 7, local_share: float | None = None) -> HerdingVecEnv:
+    config = env_config(compose(OVERRIDES))
+    return HerdingVecEnv(
+        config, n_worlds, seed=1, global_state_in_obs=True, processes=processes, local_share=local_share
+    )
+
+
+def _same_step(a: tuple, b: tuple) -> None:
+    for x, y in zip(a[:3], b[:3], strict=True):
+        np.testing.assert_array_equal(x, y)
+    for info_a, info_b in zip(a[3], b[3], strict=True):
+        assert info_a.keys() == info_b.keys()
+        for key in info_a:
+            np.testing.assert_array_equal(info_a[key], info_b[key])
+
+
+@pytest.mark.parametrize(
+    ("n_worlds", "shards", "share"), [(7, 2, None), (7, 3, None), (128, 2, 0.33), (5, 9, None)]
+)
+def test_split_worlds_is_contiguous_and_covers_every_world_once(n_worlds, shards, share) -> None:
+    spans = split_worlds(n_worlds, shards, share)
+    assert len(spans) == min(shards, n_worlds)
+    assert spans[0][0] == 0 and all(count >= 1 for _, count in spans)
+    assert all(a + n == b for (a, n), (b, _) in zip(spans, spans[1:], strict=False))
+    assert spans[-1][0] + spans[-1][1] == n_worlds
+    rest = [count for _, count in spans[1:]]
+    assert max(rest) - min(rest) <= 1
+    if share is not None:
+        assert spans[0][1] == round(share * n_worlds)
+
+
+def test_split_worlds_refuses_a_share_outside_zero_one() -> None:
+    with pytest.raises(ValueError, match="first_share=1.0 must be in"):
+        split_worlds(8, 2, 1.0)
+
+
+@pytest.mark.parametrize(("processes", "share"), [(2, None), (3, None), (2, 0.2)])
+def test_sharded_env_plays_the_same_episodes_bit_for_bit(processes: int, share: float | None) -> None:
+    plain, sharded = _env(1), _env(processes, local_share=share)
+    try:
+        assert sharded.processes == processes
+        np.testing.assert_array_equal(plain.reset(), sharded.reset())
+        rng = np.random.default_rng(0)
+        partial_ends = 0
+        for step in range(240):
+            if step == 120:  # a curriculum switch reaches every shard
+                task = plain.task
+                new = dataclasses.replace(
+                    task, termination=dataclasses.replace(task.termination, episode_seconds=1.0)
+                )
+                plain.set_task(new)
+                sharded.set_task(new)
+            actions = rng.uniform(-1, 1, (plain.num_envs, 2)).astype(np.float32)
+            _same_step(plain.step(actions), sharded.step(actions))
+            assert plain.reward_terms.keys() == sharded.reward_terms.keys()
+            for name, term in plain.reward_terms.items():
+                np.testing.assert_array_equal(term, sharded.reward_terms[name])
+            for name, ended in plain.last_endings.items():
+                np.testing.assert_array_equal(ended, sharded.last_endings[name])
+            a, b = plain.last_terminal, sharded.last_terminal
+            assert (a is None) == (b is None)
+            if a is not None:
+                assert a.reasons == b.reasons
+                for field in a._fields:
+                    np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+                partial_ends += a.worlds.size < plain.n_worlds
+        assert partial_ends > 0, "no step ended only some worlds' episodes: the test lost its coverage"
+        np.testing.assert_array_equal(plain.episodes_started, sharded.episodes_started)
+        np.testing.assert_array_equal(plain.active_mask, sharded.active_mask)
+        np.testing.assert_array_equal(plain.world_global_state(), sharded.world_global_state())
+        for world in (0, plain.n_worlds - 1):
+            for x, y in zip(plain.frame(world), sharded.frame(world), strict=True):
+                np.testing.assert_array_equal(x, y)
+    finally:
+        plain.close()
+        sharded.close()
+
+
+def test_episode_counters_are_counted_here_as_the_shards_count_them() -> None:
+    env = _env(2)
+    try:
+        env.reset()
+        rng = np.random.default_rng(3)
+        for _ in range(200):
+            env.step(rng.uniform(-1, 1, (env.num_envs, 2)).astype(np.float32))
+        truth = np.concatenate([env._local.episodes_started(), env._shards[1].call("episodes_started")])
+        np.testing.assert_array_equal(env.episodes_started, truth)
+        assert truth.max() > 1
+    finally:
+        env.close()
+
+
+def test_restored_episode_counters_continue_the_scenario_sequence_in_every_shard() -> None:
+    plain, sharded = _env(1), _env(2)
+    try:
+        counts = np.arange(plain.n_worlds) + 5
+        for env in (plain, sharded):
+            env.set_episodes_started(counts)
+        np.testing.assert_array_equal(sharded.episodes_started, counts)
+        plain.reset()
+        sharded.reset()
+        np.testing.assert_array_equal(plain.core.world.scenario_id, (counts * 7 + np.arange(7)))
+        np.testing.assert_array_equal(plain.world_global_state(), sharded.world_global_state())
+    finally:
+        plain.close()
+        sharded.close()
+
+
+def test_a_sharded_env_has_no_single_core() -> None:
+    env = _env(2)
+    try:
+        with pytest.raises(AttributeError, match="steps its worlds in 2 processes"):
+            _ = env.core
+    finally:
+        env.close()
+
+
+def test_a_dead_worker_is_a_clear_error_and_close_still_works() -> None:
+    env = _env(2)
+    env.reset()
+    worker = env._shards[1]
+    os.kill(worker.process.pid, signal.SIGKILL)
+    worker.process.join(timeout=10)
+    with pytest.raises(EnvWorkerError, match=r"worker for worlds 4-6 .* died .*algo.env_processes=1"):
+        env.step(np.zeros((env.num_envs, 2), dtype=np.float32))
+    env.close()
+    env.close()  # twice is fine
+    assert not worker.process.is_alive()
+
+
+def test_close_ends_the_workers() -> None:
+    env = _env(3)
+    workers = [shard.process for shard in env._shards[1:]]
+    assert all(p.is_alive() for p in workers)
+    env.close()
+    assert not any(p.is_alive() for p in workers)
+    assert all(p.exitcode == 0 for p in workers)
+
+
+def test_a_failing_call_in_a_worker_names_it_and_keeps_the_pipe_in_step() -> None:
+    env = _env(2)
+    try:
+        env.reset()
+        with pytest.raises(EnvWorkerError, match=r"worlds 4-6 failed: .*ValueError"):
+            env.step_async(np.zeros((env.num_envs, 2), dtype=np.float32))
+            env._shards[1].call("step", np.full((3, 8, 2), np.nan))
+        # The next calls get their own answers.
+        np.testing.assert_array_equal(env.episodes_started, np.ones(7))
+        assert env.world_global_state().shape == (7, env.state_space.shape[0])
+    finally:
+        env.close()
