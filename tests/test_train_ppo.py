@@ -56,7 +56,7 @@ def test_with_every_slot_flying_the_loop_collects_what_sb3s_does(tmp_path: Path)
     np.testing.assert_allclose(ours["advantages"], sb3["advantages"], rtol=1e-4, atol=1e-5)
 
 
-def test_padded_slots_get_no_action_and_no_log_probability(tmp_path: Path) -> None:
+def test_padded_slots_get_no_action_log_probability_or_value(tmp_path: Path) -> None:
     trainer, data = _rollout(
         tmp_path, "pad", ["drones.min=3", "drones.max=8"], lambda m, *a: m.collect_rollouts(*a)
     )
@@ -64,6 +64,7 @@ def test_padded_slots_get_no_action_and_no_log_probability(tmp_path: Path) -> No
     padded = data["observations"][..., flag] < 0.5
     assert padded.any() and (~padded).any()
     assert not data["actions"][padded].any() and not data["log_probs"][padded].any()
+    assert not data["values"][padded].any()
     assert np.abs(data["actions"][~padded]).sum(-1).min() > 0  # every flying drone got an action
     assert np.isfinite(data["log_probs"][~padded]).all() and (data["log_probs"][~padded] != 0).all()
 

@@ -1,7 +1,9 @@
 # PPO with one actor shared by all drones and a centralised critic (herdctl.train.config.AlgoConfig).
 # MAPPO practice (Yu et al., FACTS.md section 5): parameter sharing, few epochs, large minibatches.
-n_worlds: 128         # [worlds] stepped together; SB3 sees n_worlds x drones.max slots
-n_steps: 32           # [control steps] per rollout and slot (128 x 32: the rollout of 64 x 64, fresher)
+n_worlds: 256         # [worlds] stepped together; SB3 sees n_worlds x drones.max slots. 256 against 128: 67.1k
+                      #     against 59.8k agent-steps/s (herding-1, median of 3 interleaved runs of 1 M), the
+                      #     env step's and the forward pass's fixed cost spread over twice the worlds
+n_steps: 32           # [control steps] per rollout and slot (a rollout spans 0.53 s of every world)
 batch_size: 8192      # [drone-steps] minibatch of active rows (padded slots are never trained on)
 n_epochs: 3           # [-] passes over each rollout (MAPPO: 5-15). 2 trains at 61.1k agent-steps/s against
                       #     57.1k for 3 (bench_train.py, herding-1), but a make train with 2 never learned to
@@ -26,8 +28,9 @@ torch_threads: 2      # [threads] CPU threads for torch. Alone on this 2-core ma
 env_processes: 2      # [processes] stepping the worlds at once, one shard each (the first in this process,
                       #     herdctl.env.shards): the same episodes bit for bit as 1, with the rollout's env step
                       #     on both cores. Sweeps pass 1, as for torch_threads
-env_main_share: 0.33  # [-] share of the worlds the training process steps itself when env_processes > 1; it
-                      #     also runs the policy each step, so it takes fewer (the workers split the rest)
+env_main_share: 0.42  # [-] share of the worlds the training process steps itself when env_processes > 1; it
+                      #     also runs the policy each step, so it takes fewer (the workers split the rest).
+                      #     At 256 worlds: 67.1k agent-steps/s against 61.4k for 0.33
 rollout_threads: 1    # [threads] torch threads while collecting rollouts (null: torch_threads). 1 leaves the
                       #     other core to the env worker: with 2, OpenMP's spinning threads slowed the workers'
                       #     env step (54.1k against 65.4k agent-steps/s, herding-1, one run each)

@@ -46,8 +46,19 @@ class MaskedRolloutBuffer(RolloutBuffer):
         value: th.Tensor,
         log_prob: th.Tensor,
     ) -> None:
-        self.active[self.pos] = np.asarray(obs)[:, self.active_flag_index] > 0.5
-        super().add(obs, action, reward, episode_start, value, log_prob)
+        # SB3's add, less its intermediate copies (np.array(x), tensor.clone()): NumPy copies on assignment,
+        # and the observations alone are 1,536 x 208 floats a step here.
+        obs = np.asarray(obs)
+        self.active[self.pos] = obs[:, self.active_flag_index] > 0.5
+        self.observations[self.pos] = obs
+        self.actions[self.pos] = np.asarray(action).reshape(self.n_envs, self.action_dim)
+        self.rewards[self.pos] = reward
+        self.episode_starts[self.pos] = episode_start
+        self.values[self.pos] = value.detach().cpu().numpy().reshape(-1)
+        self.log_probs[self.pos] = log_prob.detach().cpu().numpy().reshape(-1)
+        self.pos += 1
+        if self.pos == self.buffer_size:
+            self.full = True
 
     @property
     def active_count(self) -> int:

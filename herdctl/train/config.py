@@ -33,7 +33,7 @@ class AlgoConfig:
     normalize_returns: bool = True  # scale rewards by a running std of the returns (value normalisation)
     torch_threads: int = 1  # [threads] for the CPU (see conf/algo/ppo.yaml)
     env_processes: int = 1  # [processes] stepping the worlds at once (see conf/algo/ppo.yaml)
-    env_main_share: float = 0.33  # [-] share of the worlds the training process steps itself, if sharded
+    env_main_share: float = 0.42  # [-] share of the worlds the training process steps itself, if sharded
     rollout_threads: int | None = None  # [threads] for torch while collecting rollouts (None: torch_threads)
 
     def validate(self, prefix: str = "algo") -> None:

@@ -4,11 +4,12 @@ critic's forward pass runs while the environment's worker processes step.
 SB3's ``collect_rollouts`` runs actor and critic together, then steps the environment, then, slot by slot in
 Python, bootstraps the slots whose episode hit the time limit. Here, per step:
 
-1. the actor samples actions for the slots that hold a flying drone (a padded slot's action is never used,
-   and levels with 4-12 drones in 12 slots pad a third of them);
+1. the actor samples actions for the slots that hold a flying drone (a padded slot's action and value are
+   never used: the buffer trains on flying rows only and GAE is cut at episode ends, where a slot can
+   change from padded to flying; levels with 4-12 drones in 12 slots pad a third of the slots);
 2. ``step_async`` hands the actions to the environment, whose worker processes start stepping
    (:mod:`herdctl.env.shards`);
-3. the critic values the same observations meanwhile;
+3. the critic values the same flying slots meanwhile;
 4. ``step_wait`` steps this process's own worlds and collects the workers';
 5. the time-limit bootstrap values every truncated flying slot in one batch.
 
@@ -71,22 +72,26 @@ class HerdingPPO(PPO):
         low, high = self.action_space.low, self.action_space.high
         actions = np.zeros((env.num_envs, *self.action_space.shape), dtype=np.float32)
         log_probs = th.zeros(env.num_envs)
+        values = th.zeros(env.num_envs, 1)
         new_obs, dones = self._last_obs, self._last_episode_starts
         for _ in range(n_rollout_steps):
             obs = self._last_obs
             assert isinstance(obs, np.ndarray)
             obs_tensor = th.as_tensor(obs)
             flying = np.flatnonzero(obs[:, self.active_flag_index] > 0.5)
+            rows = th.as_tensor(flying)
+            flying_obs = obs_tensor[rows]
             actions[:] = 0.0
             log_probs.zero_()
+            values.zero_()
             with th.no_grad():
                 if flying.size:
-                    rows = th.as_tensor(flying)
-                    acted, log_prob = policy.act(obs_tensor[rows])
+                    acted, log_prob = policy.act(flying_obs)
                     actions[flying] = acted.numpy()
                     log_probs[rows] = log_prob
                 env.step_async(np.clip(actions, low, high))
-                values = policy.predict_values(obs_tensor)
+                if flying.size:
+                    values[rows] = policy.predict_values(flying_obs)
             new_obs, rewards, dones, infos = env.step_wait()
             self.num_timesteps += env.num_envs
             callback.update_locals(locals())
@@ -97,7 +102,7 @@ class HerdingPPO(PPO):
             self._last_obs = new_obs
             self._last_episode_starts = dones
         with th.no_grad():
-            values = policy.predict_values(th.as_tensor(new_obs))
+            values = policy.predict_values(th.as_tensor(new_obs))  # padded rows too: once a rollout, cheap
         rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
         callback.update_locals(locals())
         callback.on_rollout_end()
