@@ -170,3 +170,17 @@ def test_a_failing_call_in_a_worker_names_it_and_keeps_the_pipe_in_step() -> Non
         assert env.world_global_state().shape == (7, env.state_space.shape[0])
     finally:
         env.close()
+
+
+def test_workers_outlast_a_group_wide_sigterm_until_the_parent_closes_them() -> None:
+    """Slurm and `timeout` signal every process of the job: the worker must still answer the parent, which
+    checkpoints before it stops."""
+    env = _env(2)
+    try:
+        env.reset()
+        os.kill(env._shards[1].process.pid, signal.SIGTERM)
+        os.kill(env._shards[1].process.pid, signal.SIGINT)
+        env.step(np.zeros((env.num_envs, 2), dtype=np.float32))
+        assert env._shards[1].process.is_alive()
+    finally:
+        env.close()

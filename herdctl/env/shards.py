@@ -224,9 +224,11 @@ def _serve(
     # that the parent's death (even kill -9) reads as the end of the pipe here, and the worker exits.
     for parent_end in list(RemoteShard.parent_ends):
         parent_end.close()
-    # Ctrl-C reaches the whole process group; the parent stops training, checkpoints and then closes the
-    # pipe, which ends this loop.
+    # Ctrl-C reaches the whole process group, and Slurm or `timeout` send SIGTERM to every process: the
+    # parent stops training, checkpoints and then closes the pipe, which ends this loop (as does the
+    # parent's death).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     whole = np.frombuffer(shared, dtype=np.float32).reshape(shape)
     shard: EnvShard | None = None
     try:
