@@ -430,21 +430,25 @@ def call_all(shards: list[EnvShard | RemoteShard], method: str, *args: Any) -> l
 
 
 def scatter(shards: list[EnvShard | RemoteShard], method: str, args: list[tuple[Any, ...]]) -> list[Any]:
-    """``method(*args[i])`` on shard ``i``, the workers' calls running while shard 0's does. Every call is
-    waited for even when one fails, so that no answer is left in a pipe for the next call to read."""
-    remote: list[RemoteShard] = []
+    """``method(*args[i])`` on shard ``i``, the workers' calls running while shard 0's does."""
     for shard, a in zip(shards[1:], args[1:], strict=True):
         assert isinstance(shard, RemoteShard)
         shard.send(method, *a)
-        remote.append(shard)
+    return gather(shards, lambda: getattr(shards[0], method)(*args[0]))
+
+
+def gather(shards: list[EnvShard | RemoteShard], run_local: Callable[[], Any]) -> list[Any]:
+    """Run shard 0's part of a call here (``run_local``), then collect every worker's answer to the call
+    already sent to it; the results in shard order. Every answer is waited for even when a part fails (or
+    Ctrl-C cuts shard 0's short), so that no answer is left in a pipe for the next call to read."""
     results: list[Any] = []
     error: BaseException | None = None
     try:
-        local: Callable[..., Any] = getattr(shards[0], method)
-        results.append(local(*args[0]))
+        results.append(run_local())
     except BaseException as exc:  # noqa: BLE001 - re-raised below, once the workers have answered
         error = exc
-    for shard in remote:
+    for shard in shards[1:]:
+        assert isinstance(shard, RemoteShard)
         try:
             results.append(shard.receive())
         except BaseException as exc:  # noqa: BLE001

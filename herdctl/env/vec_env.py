@@ -42,6 +42,7 @@ from herdctl.env.shards import (
     ShardStep,
     TerminalSnapshot,
     call_all,
+    gather,
     make_shards,
     scatter,
 )
@@ -219,21 +220,7 @@ class HerdingVecEnv(VecEnv):
         a = self._actions.reshape(self.n_worlds, self.n_slots, 2)
         self._actions = None
         lo, hi = self._spans[0]
-        parts: list[ShardStep] = []
-        error: BaseException | None = None
-        try:
-            parts.append(self._local.step(a[lo:hi]))
-        except BaseException as exc:  # noqa: BLE001 - re-raised once the workers have answered
-            error = exc
-        for shard in self._shards[1:]:
-            assert isinstance(shard, RemoteShard)
-            try:
-                parts.append(shard.receive())
-            except BaseException as exc:  # noqa: BLE001
-                error = error or exc
-        if error is not None:
-            raise error
-        return self._merge(parts)
+        return self._merge(gather(self._shards, lambda: self._local.step(a[lo:hi])))
 
     def _merge(self, parts: list[ShardStep]) -> VecEnvStepReturn:
         d = self.n_slots
