@@ -4,7 +4,9 @@
 actions in [-1, 1], auto-reset included (random drones collide often, so resets are part of the cost).
 Every slot counts as an agent-step, padded ones too, since a trainer pays for them. Two modes: the actor
 observation alone (the target), and ``global_state_in_obs=True`` (each slot's observation followed by its
-world's global state, what herdctl's trainer uses).
+world's global state, what herdctl's trainer uses). A second table: the default config's training
+environment (the ring setup's world and rewards), 256 worlds, stepped in one process and in two shards
+(``processes=2``, :mod:`herdctl.env.shards`), and the ratio.
 
 Run: ``make bench`` or ``.venv/bin/python benchmarks/bench_env.py``. Target on the 2-core reference machine:
 at least 300,000 agent-steps/s (actor observation mode), median over repeats.
@@ -12,7 +14,9 @@ at least 300,000 agent-steps/s (actor observation mode), median over repeats.
 
 from __future__ import annotations
 
+import statistics
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import median_rate, print_table  # noqa: E402
 
 from herdctl.config import DronesConfig, WorldConfig  # noqa: E402
+from herdctl.configuration import compose  # noqa: E402
 from herdctl.env import HerdingEnvConfig, HerdingVecEnv, TaskConfig  # noqa: E402
+from herdctl.env.config import env_config  # noqa: E402
 
 TARGET = 300_000  # agent-steps/s
 
@@ -76,7 +82,42 @@ def main(n_worlds: int = 64, n_drones: int = 12, steps: int = 300, repeats: int 
         ("mode", "worlds x slots", "agent-steps/s", "us/step", "resets/step", "target"),
         rows,
     )
+    results.update(sharded(steps=steps, repeats=repeats))
     return results
+
+
+def sharded(n_worlds: int = 256, steps: int = 300, repeats: int = 5) -> dict[str, float]:
+    """The default training environment in one process and in two shards (an even split: this process
+    does nothing else here), their repeats interleaved so that a drifting machine drifts for both; prints
+    a table, returns ``{"processes=N": median agent-steps/s}``."""
+    config = env_config(compose([]))
+    rng = np.random.default_rng(0)
+    envs = {p: HerdingVecEnv(config, n_worlds, seed=0, global_state_in_obs=True, processes=p) for p in (1, 2)}
+    try:
+        actions = rng.uniform(-1.0, 1.0, size=(steps, envs[1].num_envs, 2)).astype(np.float32)
+        times: dict[int, list[float]] = {p: [] for p in envs}
+        for env in envs.values():
+            env.reset()
+            for a in actions[:20]:  # warm-up
+                env.step(a)
+        for _ in range(repeats):
+            for p, env in envs.items():
+                start = time.perf_counter()
+                for a in actions:
+                    env.step(a)
+                times[p].append(time.perf_counter() - start)
+    finally:
+        for env in envs.values():
+            env.close()
+    rates = {f"processes={p}": steps * envs[p].num_envs / statistics.median(t) for p, t in times.items()}
+    one = rates["processes=1"]
+    print_table(
+        f"bench_env: the default training env (ring setup), {n_worlds} worlds, "
+        f"median of {repeats} x {steps} steps, interleaved",
+        ("processes", "agent-steps/s", "ratio"),
+        [(name.split("=")[1], f"{rate:,.0f}", f"{rate / one:.2f}x") for name, rate in rates.items()],
+    )
+    return rates
 
 
 if __name__ == "__main__":
