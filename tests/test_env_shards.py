@@ -5,6 +5,9 @@ from __future__ import annotations
 import dataclasses
 import os
 import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -163,13 +166,107 @@ def test_a_failing_call_in_a_worker_names_it_and_keeps_the_pipe_in_step() -> Non
     try:
         env.reset()
         with pytest.raises(EnvWorkerError, match=r"worlds 4-6 failed: .*ValueError"):
-            env.step_async(np.zeros((env.num_envs, 2), dtype=np.float32))
             env._shards[1].call("step", np.full((3, 8, 2), np.nan))
         # The next calls get their own answers.
         np.testing.assert_array_equal(env.episodes_started, np.ones(7))
         assert env.world_global_state().shape == (7, env.state_space.shape[0])
     finally:
         env.close()
+
+
+def test_a_call_while_a_step_is_in_flight_is_refused_and_the_step_still_lands() -> None:
+    plain, env = _env(1), _env(2)
+    try:
+        plain.reset()
+        env.reset()
+        actions = np.random.default_rng(0).uniform(-1, 1, (env.num_envs, 2)).astype(np.float32)
+        env.step_async(actions)
+        with pytest.raises(
+            EnvWorkerError, match=r"global_state\(\) sent while the answer to step\(\) is still due"
+        ):
+            env.world_global_state()
+        _same_step(plain.step(actions), env.step_wait())
+    finally:
+        plain.close()
+        env.close()
+
+
+def test_bad_actions_are_refused_before_any_shard_steps() -> None:
+    plain, env = _env(1), _env(2)
+    try:
+        plain.reset()
+        env.reset()
+        bad = np.zeros((env.num_envs, 2), dtype=np.float32)
+        bad[-1, 0] = np.nan  # a slot of the worker's worlds
+        with pytest.raises(ValueError, match="finite values in"):
+            env.step(bad)
+        with pytest.raises(ValueError, match=r"expected \(56, 2\)"):
+            env.step(np.zeros((3, 2), dtype=np.float32))
+        actions = np.random.default_rng(1).uniform(-1, 1, (env.num_envs, 2)).astype(np.float32)
+        _same_step(plain.step(actions), env.step(actions))  # nothing stepped: still in step
+    finally:
+        plain.close()
+        env.close()
+
+
+def test_a_step_that_fails_part_way_leaves_the_env_refusing_further_steps(monkeypatch) -> None:
+    env = _env(2)
+    try:
+        env.reset()
+
+        def fail(actions):
+            raise RuntimeError("shard 0 broke")
+
+        monkeypatch.setattr(env._local, "step", fail)
+        zeros = np.zeros((env.num_envs, 2), dtype=np.float32)
+        with pytest.raises(RuntimeError, match="shard 0 broke"):
+            env.step(zeros)
+        with pytest.raises(RuntimeError, match="out of step"):
+            env.step(zeros)
+    finally:
+        env.close()
+
+
+def test_restored_counters_survive_a_pending_seed() -> None:
+    """SB3 seeds the env when it builds a model, before a resume restores the counters; the reset that
+    applies the seed must not zero them again."""
+    env = _env(2)
+    try:
+        env.seed(1)
+        counts = np.arange(7) + 5
+        env.set_episodes_started(counts)
+        env.reset()
+        np.testing.assert_array_equal(env.episodes_started, counts + 1)
+        truth = np.concatenate([env._local.episodes_started(), env._shards[1].call("episodes_started")])
+        np.testing.assert_array_equal(truth, counts + 1)
+    finally:
+        env.close()
+
+
+def test_an_env_nobody_closed_does_not_hold_up_the_exit(tmp_path) -> None:
+    script = (
+        "from herdctl.configuration import compose\n"
+        "from herdctl.env.config import env_config\n"
+        "from herdctl.env.vec_env import HerdingVecEnv\n"
+        "env = HerdingVecEnv(env_config(compose([])), 4, processes=2)\n"
+        "env.reset()\n"
+        "print(env._shards[1].process.pid, flush=True)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    worker = int(done.stdout.split()[0])
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and _alive(worker):
+        time.sleep(0.05)
+    assert not _alive(worker)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
 
 
 def test_workers_outlast_a_group_wide_sigterm_until_the_parent_closes_them() -> None:

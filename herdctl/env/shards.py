@@ -16,6 +16,7 @@ This module imports no torch or SB3, so that a worker process starts in about a 
 
 from __future__ import annotations
 
+import atexit
 import multiprocessing as mp
 import signal
 import sys
@@ -291,32 +292,42 @@ class RemoteShard:
         self.process.start()
         child.close()
         self._broken = False
-        self._pending = True  # the worker's ready message
-        self.receive()
+        self._pending: str | None = "start"  # the call whose answer is due: first the worker's ready message
+        try:
+            self.receive()
+        except BaseException:
+            self.close()  # Ctrl-C during start-up: no worker is left behind
+            raise
 
     def send(self, method: str, *args: Any) -> None:
-        """Start ``method(*args)`` in the worker; :meth:`receive` waits for its result. An answer still
-        due (a call cut short by Ctrl-C) is read and dropped first, so that answers never go to the wrong
-        call."""
+        """Start ``method(*args)`` in the worker; :meth:`receive` waits for its result. One call at a time:
+        a second one before the first's answer is an error, so that answers never go to the wrong call."""
         if self._broken:
             raise EnvWorkerError(
                 f"environment worker for worlds {self._span()} is out of step: a call was interrupted "
-                "while its answer was being read"
+                "while its message was being written or read"
             )
-        if self._pending:
-            try:
-                self.receive()
-            except EnvWorkerError:
-                pass
+        if self._pending is not None:
+            raise EnvWorkerError(
+                f"environment worker for worlds {self._span()}: {method}() sent while the answer to "
+                f"{self._pending}() is still due (call step_wait() after step_async())"
+            )
+        self._pending = method
         try:
             self._conn.send((method, args))
         except (BrokenPipeError, OSError) as exc:
             self._broken = True
             raise self._died() from exc
-        self._pending = True
+        except BaseException:
+            self._broken = True  # interrupted, perhaps mid-message
+            raise
 
     def receive(self) -> Any:
         """The answer of the call :meth:`send` started."""
+        if self._pending is None:
+            raise EnvWorkerError(
+                f"environment worker for worlds {self._span()}: no call is waiting for an answer"
+            )
         try:
             status, value = self._conn.recv()
         except (EOFError, OSError) as exc:
@@ -325,7 +336,7 @@ class RemoteShard:
         except BaseException:
             self._broken = True  # interrupted, perhaps mid-message: the pipe can no longer be trusted
             raise
-        self._pending = False
+        self._pending = None
         if status == "error":
             raise EnvWorkerError(f"environment worker for worlds {self._span()} failed: {value}")
         return value
@@ -338,9 +349,9 @@ class RemoteShard:
         """Tell the worker to finish and wait a little; kill it if it does not (or cannot be told)."""
         if self.process.is_alive() and not self._broken:
             try:
-                if self._pending and self._conn.poll(5):
+                if self._pending is not None and self._conn.poll(5):
                     self.receive()
-                if not self._pending:
+                if self._pending is None:
                     self._conn.send(("close", ()))
                     if self._conn.poll(5):
                         self._conn.recv()
@@ -361,6 +372,17 @@ class RemoteShard:
             f"environment worker for worlds {self._span()} (pid {self.process.pid}) died "
             f"(exit code {self.process.exitcode}); algo.env_processes=1 steps every world in one process"
         )
+
+
+def _close_parent_ends() -> None:
+    """At exit, close the pipes of workers nobody closed: each reads the end of its pipe and exits.
+    Registered after multiprocessing's own exit hook, so it runs before that hook joins the workers
+    (which ignore SIGTERM, the signal the hook would send them)."""
+    for conn in list(RemoteShard.parent_ends):
+        conn.close()
+
+
+atexit.register(_close_parent_ends)
 
 
 def split_worlds(n_worlds: int, shards: int, first_share: float | None = None) -> list[tuple[int, int]]:

@@ -106,6 +106,7 @@ class HerdingVecEnv(VecEnv):
         self._actions: np.ndarray | None = None
         self._pending_seed: int | None = None
         self._closed = False
+        self._out_of_step = False  # a step failed after some shards had stepped
         self.reward_terms: dict[str, np.ndarray] = {}
         self.last_endings: dict[str, np.ndarray] = {}
         self.last_terminal: TerminalSnapshot | None = None
@@ -153,7 +154,10 @@ class HerdingVecEnv(VecEnv):
         return self._episodes_started.copy()
 
     def set_episodes_started(self, counts: np.ndarray | Sequence[int] | int) -> None:
-        """Restore :attr:`episodes_started` (resume), before the next :meth:`reset`."""
+        """Restore :attr:`episodes_started` (resume), before the next :meth:`reset`. A seed still pending
+        (SB3 seeds the env when it builds a model) is applied first: applied at the reset, it would zero the
+        counters again and replay the seed's first scenarios."""
+        self._apply_pending_seed()
         counts = np.broadcast_to(np.asarray(counts, dtype=np.int64), (self.n_worlds,)).copy()
         scatter(self._shards, "set_episodes_started", [(counts[a:b],) for a, b in self._spans])
         self._episodes_started = counts
@@ -192,12 +196,15 @@ class HerdingVecEnv(VecEnv):
             self._pending_seed = int(seed)
         return [self._pending_seed if self._pending_seed is not None else self._seed] * self.num_envs
 
-    def reset(self) -> np.ndarray:
+    def _apply_pending_seed(self) -> None:
         if self._pending_seed is not None:
             call_all(self._shards, "seed", self._pending_seed)
             self._seed = self._pending_seed
             self._pending_seed = None
             self._episodes_started[:] = 0
+
+    def reset(self) -> np.ndarray:
+        self._apply_pending_seed()
         self._reset_seeds()
         self._reset_options()
         call_all(self._shards, "reset")
@@ -206,7 +213,17 @@ class HerdingVecEnv(VecEnv):
         return self._slot_obs.reshape(self.num_envs, -1).copy()
 
     def step_async(self, actions: np.ndarray) -> None:
+        if self._out_of_step:
+            raise RuntimeError(
+                "a step failed part-way, after some shards had stepped: the worlds are out of step; "
+                "make a new environment"
+            )
         actions = np.asarray(actions)
+        if actions.size != self.num_envs * 2 or not np.isfinite(actions).all():
+            # Checked here, before any shard steps (each would refuse them, but only after the others ran).
+            raise ValueError(
+                f"actions of shape {actions.shape}: expected ({self.num_envs}, 2) finite values in [-1, 1]"
+            )
         if len(self._shards) > 1:  # the workers start now; shard 0 steps in step_wait
             a = actions.reshape(self.n_worlds, self.n_slots, 2)
             for shard, (lo, hi) in zip(self._shards[1:], self._spans[1:], strict=True):
@@ -220,7 +237,12 @@ class HerdingVecEnv(VecEnv):
         a = self._actions.reshape(self.n_worlds, self.n_slots, 2)
         self._actions = None
         lo, hi = self._spans[0]
-        return self._merge(gather(self._shards, lambda: self._local.step(a[lo:hi])))
+        try:
+            parts = gather(self._shards, lambda: self._local.step(a[lo:hi]))
+        except BaseException:
+            self._out_of_step = len(self._shards) > 1
+            raise
+        return self._merge(parts)
 
     def _merge(self, parts: list[ShardStep]) -> VecEnvStepReturn:
         d = self.n_slots

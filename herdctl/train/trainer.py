@@ -212,6 +212,14 @@ class Trainer:
             processes=plan.algo.env_processes,
             local_share=plan.algo.env_main_share,
         )
+        try:
+            self._setup(resume_from, init_from)
+        except BaseException:
+            self.herding.close()  # no worker process outlives a trainer that failed to start
+            raise
+
+    def _setup(self, resume_from: Path | None, init_from: Path | None) -> None:
+        plan = self.plan
         self.herding.set_task(plan.tasks[plan.curriculum.start_level])
         self.vec = (
             ReturnNormalizer(self.herding, gamma=plan.algo.gamma)
@@ -227,13 +235,6 @@ class Trainer:
         }
         self.actor_frozen_updates = 0  # PPO updates left with the actor held (after the warm start)
         self.actor_held = False
-        try:
-            self._restore(resume_from, init_from)
-        except BaseException:
-            self.herding.close()  # no worker process outlives a trainer that failed to start
-            raise
-
-    def _restore(self, resume_from: Path | None, init_from: Path | None) -> None:
         source = resume_from or init_from
         if source is not None:
             self.model, saved = self._load(source)
