@@ -208,19 +208,10 @@ class EnvShard:
         return TerminalSnapshot(worlds + self.first, reasons, failed, drones, cows, mask, effectiveness)
 
 
-def _serve(
-    conn: Any,
-    config: HerdingEnvConfig,
-    first: int,
-    count: int,
-    total: int,
-    seed: int,
-    shared: Any,
-    shape: tuple[int, int, int],
-    global_state_in_obs: bool,
-) -> None:
-    """A worker process's loop: answer ``(method, args)`` calls on one :class:`EnvShard` until told to close
-    or until the parent goes (its end of the pipe closes)."""
+def _serve(conn: Any, shared: Any, shape: tuple[int, int, int], shard_args: dict[str, Any]) -> None:
+    """A worker process's loop: answer ``(method, args)`` calls on one :class:`EnvShard` (built from
+    ``shard_args`` and its slice of the shared array) until told to close or until the parent goes (its end
+    of the pipe closes)."""
     # A forked worker holds copies of the parent's ends of every worker pipe, this one's too: closed, so
     # that the parent's death (even kill -9) reads as the end of the pipe here, and the worker exits.
     for parent_end in list(RemoteShard.parent_ends):
@@ -233,7 +224,8 @@ def _serve(
     whole = np.frombuffer(shared, dtype=np.float32).reshape(shape)
     shard: EnvShard | None = None
     try:
-        shard = EnvShard(config, first, count, total, seed, whole[first : first + count], global_state_in_obs)
+        first, count = shard_args["first"], shard_args["count"]
+        shard = EnvShard(**shard_args, slot_obs=whole[first : first + count])
         conn.send(("ok", None))
     except Exception as exc:
         conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
@@ -259,8 +251,10 @@ class RemoteShard:
     """An :class:`EnvShard` in a worker process; :meth:`call` runs one of its methods there.
 
     Args:
-        as for :class:`EnvShard`, plus ``shared`` (the shared array of all slot observations, a
-        ``multiprocessing`` raw array) and its ``shape`` ``(W, D, slot_size)``.
+        shared: the shared array of all slot observations (a ``multiprocessing`` raw array).
+        shape: its shape ``(W, D, slot_size)``.
+        **shard_args: :class:`EnvShard`'s arguments but ``slot_obs`` (the worker takes its slice of
+            ``shared``).
     """
 
     # Fork on Linux: the worker starts at once, and it runs NumPy only (never torch or OpenMP, whose thread
@@ -269,24 +263,14 @@ class RemoteShard:
     _context = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
     parent_ends: weakref.WeakSet[Any] = weakref.WeakSet()  # this process's ends of its workers' pipes
 
-    def __init__(
-        self,
-        config: HerdingEnvConfig,
-        first: int,
-        count: int,
-        total: int,
-        seed: int,
-        shared: Any,
-        shape: tuple[int, int, int],
-        global_state_in_obs: bool,
-    ) -> None:
-        self.first, self.count = first, count
+    def __init__(self, shared: Any, shape: tuple[int, int, int], **shard_args: Any) -> None:
+        self.first, self.count = shard_args["first"], shard_args["count"]
         self._conn, child = self._context.Pipe()
         self.parent_ends.add(self._conn)
         self.process = self._context.Process(
             target=_serve,
-            args=(child, config, first, count, total, seed, shared, shape, global_state_in_obs),
-            name=f"herdctl-env-worlds-{first}-{first + count - 1}",
+            args=(child, shared, shape, shard_args),
+            name=f"herdctl-env-worlds-{self._span()}",
             daemon=True,
         )
         self.process.start()
@@ -432,7 +416,16 @@ def make_shards(
     try:
         for first, count in spans[1:]:
             shards.append(
-                RemoteShard(config, first, count, n_worlds, seed, shared, shape, global_state_in_obs)
+                RemoteShard(
+                    shared,
+                    shape,
+                    config=config,
+                    first=first,
+                    count=count,
+                    total=n_worlds,
+                    seed=seed,
+                    global_state_in_obs=global_state_in_obs,
+                )
             )
     except BaseException:
         close_all(shards)
