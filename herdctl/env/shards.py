@@ -122,6 +122,10 @@ class EnvShard:
         self.slot_obs = slot_obs
         self.global_state_in_obs = global_state_in_obs
 
+    def call(self, method: str, *args: Any) -> Any:
+        """``method(*args)``, as :meth:`RemoteShard.call` runs it in a worker."""
+        return getattr(self, method)(*args)
+
     # -- calls a worker answers (all of them plain data in, plain data out) ---------------------------------
     def reset(self) -> None:
         self.core.reset()
@@ -449,7 +453,7 @@ def scatter(shards: list[EnvShard | RemoteShard], method: str, args: list[tuple[
     for shard, a in zip(shards[1:], args[1:], strict=True):
         assert isinstance(shard, RemoteShard)
         shard.send(method, *a)
-    return gather(shards, lambda: getattr(shards[0], method)(*args[0]))
+    return gather(shards, lambda: shards[0].call(method, *args[0]))
 
 
 def gather(shards: list[EnvShard | RemoteShard], run_local: Callable[[], Any]) -> list[Any]:

@@ -166,9 +166,7 @@ class HerdingVecEnv(VecEnv):
         """World ``world``'s drone positions ``(D, 2)``, cow positions ``(n, 2)`` and drone mask, copied."""
         for shard, (a, b) in zip(self._shards, self._spans, strict=True):
             if a <= world < b:
-                if isinstance(shard, RemoteShard):
-                    return shard.call("frame", world - a)
-                return shard.frame(world - a)
+                return shard.call("frame", world - a)
         raise IndexError(f"world {world} is not in 0..{self.n_worlds - 1}")
 
     def global_state(self) -> np.ndarray:
