@@ -45,6 +45,8 @@ def test_paper_curriculum_has_seven_levels_in_three_phases() -> None:
     [
         ({"start_level": 7}, r"curriculum.start_level=7 is out of range: allowed a level index in \[0, 6\]"),
         ({"levels": []}, r"curriculum.levels is empty"),
+        ({"stop_level": 7}, r"stop_level=7 is out of range: allowed null or a level index in \[start_l"),
+        ({"start_level": 3, "stop_level": 2}, r"stop_level=2 is out of range: allowed .*start_level=3"),
     ],
 )
 def test_bad_curricula_are_named(patch: dict, message: str) -> None:

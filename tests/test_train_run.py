@@ -181,6 +181,20 @@ def test_resume_refuses_what_is_not_a_resumable_run(tmp_path: Path, tiny_run) ->
         train_from_args([f"resume={tiny_run.output_dir}", "seed=1"])
 
 
+def test_stop_level_trains_only_up_to_that_level(tmp_path: Path, monkeypatch, tiny_run) -> None:
+    monkeypatch.chdir(tmp_path)
+    start = Path(tiny_run.output_dir) / "checkpoints" / "level-2-formation-2.zip"
+    args = [*TINY_TRAIN, f"init_from={start}", "curriculum.start_level=4", "curriculum.stop_level=5"]
+    (outcome,) = train_from_args(args)
+    run = RunFolder.open(outcome.output_dir)
+    names = sorted(p.name for p in run.checkpoints_dir.glob("level-*.zip"))
+    assert names == ["level-5-approach-2.zip", "level-6-herding-1.zip"]  # level 7 not trained
+    assert run.manifest.status.value == "completed" and run.manifest.level == 5
+    reader = McapLogReader(run.log_path("train.mcap"))
+    assert {flatten_metrics(m.data)["level"] for m in reader.iter_messages("/train/metrics")} == {5, 6}
+    assert read_state(run.checkpoints_dir / "final.zip")["next_level"] == 6
+
+
 def test_damaged_checkpoints_are_clear_errors(tmp_path: Path, tiny_run) -> None:
     good = Path(tiny_run.output_dir) / "checkpoints" / "final.zip"
     cut = tmp_path / "cut.zip"

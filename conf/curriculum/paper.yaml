@@ -12,6 +12,7 @@
 #     MAX_TIMESTEPS per training run (simulator/CTDECattleHerder.py) read as one run per level.
 # Budgets are in agent-steps (one drone, one control step).
 start_level: 0     # [level index] start here, e.g. with init_from=<checkpoint>
+stop_level: null  # [level index] the last level trained (inclusive); null: the curriculum's last
 budget_scale: 1.0  # [-] every level's max_timesteps x this
 episode_scale: 1.0 # [-] every level's episode length x this, in (0, 1] (the smoke experiment shortens them)
 reward_presets: [paper, authors]  # the reward presets whose weights these levels set

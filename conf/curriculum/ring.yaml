@@ -5,6 +5,7 @@
 # training on 4 drones only. The levels lengthen the episodes and tighten what counts as a success. Budgets are in agent-steps (one drone, one control step) and sum to
 # what `make train` can spend in 60 minutes here (see the README's figures).
 start_level: 0    # [level index] start here, e.g. with init_from=<checkpoint>
+stop_level: null  # [level index] the last level trained (inclusive); null: the curriculum's last
 budget_scale: 1.0 # [-] every level's max_timesteps x this (the smoke experiment shrinks them)
 episode_scale: 1.0 # [-] every level's episode length x this, in (0, 1] (the smoke experiment shortens them)
 

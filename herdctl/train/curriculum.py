@@ -102,6 +102,9 @@ class CurriculumConfig:
 
     levels: tuple[LevelConfig, ...] = ()
     start_level: int = 0  # [level index] e.g. to resume a later level from a checkpoint
+    # [level index] the last level trained (inclusive), None: the last of the curriculum; e.g. a study of
+    # one level (an ablation of formation-1 alone: start_level=0 stop_level=0)
+    stop_level: int | None = None
     budget_scale: float = 1.0  # [-] every level's max_timesteps x this (smoke runs, quick studies)
     episode_scale: float = 1.0  # [-] every level's episode length x this (smoke runs: episodes that end)
     # conf/reward/ presets (reward.preset) whose weights the levels' overrides are written for; empty: any
@@ -126,6 +129,18 @@ class CurriculumConfig:
             self.start_level,
             f"a level index in [0, {len(self.levels) - 1}] ({len(self.levels)} levels)",
         )
+        if self.stop_level is not None:
+            require(
+                self.start_level <= self.stop_level < len(self.levels),
+                f"{prefix}.stop_level",
+                self.stop_level,
+                f"null or a level index in [start_level={self.start_level}, {len(self.levels) - 1}]",
+            )
+
+    @property
+    def end(self) -> int:
+        """One past the last level trained (``stop_level + 1``, or the number of levels)."""
+        return len(self.levels) if self.stop_level is None else self.stop_level + 1
 
     def checkpoint_name(self, index: int) -> str:
         """``level-<k>-<name>.zip`` with k counted from 1, as in the run folder."""

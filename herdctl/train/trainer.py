@@ -958,7 +958,7 @@ class Trainer:
                     self.pretrain(mcap)
                     self.boundary = self._capture()
                     last = self.write("pretrained.zip", self.boundary)
-                for k in range(self.state["next_level"], len(levels)):
+                for k in range(self.state["next_level"], plan.curriculum.end):
                     level = levels[k]
                     self.state.update(level=k, next_level=k)
                     self.herding.set_task(plan.tasks[k])
