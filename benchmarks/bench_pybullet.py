@@ -25,7 +25,7 @@ from common import print_table  # noqa: E402
 
 from herdctl.config import DronesConfig, EnvConfig, PybulletConfig, WorldConfig  # noqa: E402
 from herdctl.world import HerdingWorld  # noqa: E402
-from herdctl.world.pybullet_drones import PybulletDrones, turning_commands  # noqa: E402
+from herdctl.world.pybullet import PybulletDrones, turning_commands  # noqa: E402
 
 TARGET = 30.0  # x real time
 N_DRONES = 12

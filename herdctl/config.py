@@ -202,7 +202,7 @@ class DroneConfig:
     max_speed: float = 2.5  # m/s (0.3 x 30 km/h)
     altitude: float = 0.45  # m
     # Fitted to the pybullet backend's closed loop (default env.pybullet) by
-    # herdctl.world.pybullet_drones.fit_kinematic_response (`python -m herdctl.world.pybullet_drones`), so a
+    # benchmarks/calibrate_kinematic.py (`python benchmarks/calibrate_kinematic.py`), so a
     # policy trained on the kinematic backend meets the same response on pybullet. Refit after changing
     # the pybullet gains or tilt limit.
     time_constant: float = 0.274  # s, first-order velocity response (fitted)

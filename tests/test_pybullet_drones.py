@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pybullet
@@ -14,14 +16,11 @@ from herdctl.errors import ConfigError
 from herdctl.world import HerdingWorld
 from herdctl.world.backends import make_backend
 from herdctl.world.drones import GRAVITY, OWN_STATE_FIELDS, KinematicDrones
-from herdctl.world.pybullet_drones import (
-    PybulletDrones,
-    QuadrotorModel,
-    fit_kinematic_response,
-    fly,
-    matrix_to_euler,
-    quaternion_to_matrix,
-)
+from herdctl.world.pybullet import PybulletDrones, QuadrotorModel, fly, matrix_to_euler, quaternion_to_matrix
+
+# The kinematic calibration is a tool (benchmarks/calibrate_kinematic.py), not part of the package.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from calibrate_kinematic import fit_kinematic_response  # noqa: E402
 
 DT = 1.0 / 60.0
 ALTITUDE = DroneConfig().altitude

@@ -14,7 +14,7 @@ drone:  # flight limits and the kinematic backend's response
   max_speed: 2.5            # [m/s] top speed, 0.3 x 30 km/h (authors' code; Crazyflie 2.x top speed)
   altitude: 0.45            # [m] fixed flight altitude (authors' code)
   # The kinematic backend's response, FITTED to the pybullet closed loop below by
-  # herdctl.world.pybullet_drones.fit_kinematic_response (run `python -m herdctl.world.pybullet_drones`);
+  # benchmarks/calibrate_kinematic.py (run `python benchmarks/calibrate_kinematic.py`);
   # refit after changing the pybullet gains or max_tilt.
   time_constant: 0.274      # [s] first-order velocity response of the kinematic backend (fitted)
   max_acceleration: 2.87    # [m/s^2] horizontal acceleration bound of the kinematic backend (fitted)

@@ -17,7 +17,7 @@ def _kinematic(env: EnvConfig, n_worlds: int, n_slots: int) -> DroneBackend:
 
 def _pybullet(env: EnvConfig, n_worlds: int, n_slots: int) -> DroneBackend:
     # Imported here: pybullet prints its build banner on import, which kinematic runs need not see.
-    from herdctl.world.pybullet_drones import PybulletDrones
+    from herdctl.world.pybullet import PybulletDrones
 
     return PybulletDrones.from_env(env, n_worlds, n_slots)
 

@@ -5,7 +5,7 @@
   Frame: x forward, y left, z up; the origin is the centre of mass.
   - mass 0.027 kg; principal inertia Ixx = Iyy = 1.4e-5, Izz = 2.17e-5 kg m^2 (FACTS section 3)
   - arm 0.0397 m from the centre to each motor, the arms at +-45 degrees to x: rotors at (+-0.028072, +-0.028072)
-  - rotors are the visuals named rotor_<index>_<ccw|cw>; herdctl.world.pybullet_drones reads their positions
+  - rotors are the visuals named rotor_<index>_<ccw|cw>; herdctl.world.pybullet.model reads their positions
     and spin directions from here. ccw: spins counter-clockwise seen from above, so its drag torque on the
     body points down (-z). Diagonal rotors spin the same way, so their drag torques cancel in hover.
     Index order: 0 front-right, 1 back-right, 2 back-left, 3 front-left (the Crazyflie's M1..M4).
