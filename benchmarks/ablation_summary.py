@@ -90,6 +90,7 @@ def summarise_run(run: Path) -> dict | None:
         "last_collision_ci": (low, high),
         "last_success": last.share("success"),
         "last_time_limit": last.share("time_limit"),
+        "last_other": sum(last.share(n) for n in ("centroid_distance", "isolation", "altitude")),
         "last_episodes": last.episodes,
         "agent_steps_per_s": manifest.get("extra", {}).get("agent_steps_per_s", math.nan),
         "revision": manifest.get("git_revision", "")[:7],
@@ -119,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     header = (
         "| ablation | seed | agent-steps | level-1 episodes | collisions, first rollout "
         "| collisions, last quarter [95 % CI] | success, last quarter | time limit, last quarter "
+        "| herd lost, isolation or altitude, last quarter "
         "| agent-steps/s | revision |"
     )
     if args.markdown:
@@ -135,6 +137,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{pct(r['last_collision'])} of {r['last_episodes']} [{pct(low)}, {pct(high)}]",
             pct(r["last_success"]),
             pct(r["last_time_limit"]),
+            pct(r["last_other"]),
             f"{r['agent_steps_per_s']:,.0f}",
             r["revision"] + ("" if r["status"] == "completed" else f" ({r['status']})"),
         ]

@@ -379,6 +379,7 @@ def _flat_config(overrides: tuple[str, ...]) -> dict[str, object]:
         ("group_objective", {"env.world.env.cattle.group_objective.enabled"}),
         ("no_bonus", {"reward.weights.terminal"}),
         ("no_penalty", {"reward.weights.failure", "reward.weights.time_limit"}),
+        ("no_entropy", {"algo.ent_coef"}),
     ],
 )
 def test_each_ablation_switches_its_suspect_and_nothing_else(ablation, changed):
