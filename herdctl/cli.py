@@ -6,6 +6,7 @@ Errors meant for the user are one line on stderr and a non-zero exit; ``--debug`
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 from typing import Annotated, Any
 
 import typer
@@ -39,8 +40,21 @@ def _root(
         bool, typer.Option("--version", callback=_version_callback, is_eager=True, help="Show the version.")
     ] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks on errors.")] = False,
+    config_dir: Annotated[
+        Path | None,
+        typer.Option(
+            "--config-dir",
+            help="Read this conf/ tree instead of herdctl's (start from a copy of `herdctl config --where`); "
+            "wins over $HERDCTL_CONF_DIR. Give it before the command.",
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Train, evaluate and report drone herding policies; see the README for the two-command start."""
+    if config_dir is not None:
+        from herdctl.configuration import use_conf_dir
+
+        use_conf_dir(config_dir)
 
 
 class OverridesCommand(TyperCommand):
@@ -81,13 +95,26 @@ OverridesArg = Annotated[
 
 
 @app.command("config", cls=OverridesCommand)
-def config_command(overrides: OverridesArg = None) -> None:
+def config_command(
+    overrides: OverridesArg = None,
+    where: Annotated[
+        bool,
+        typer.Option(
+            "--where",
+            help="Print the conf/ folder in use (--config-dir, else $HERDCTL_CONF_DIR, else herdctl's own) "
+            "and exit.",
+        ),
+    ] = False,
+) -> None:
     """Compose and validate the config from conf/ with overrides, and print it as YAML."""
     from omegaconf import OmegaConf
 
-    from herdctl.configuration import compose, world_config
+    from herdctl.configuration import compose, conf_dir, world_config
     from herdctl.train.trainer import plan_training
 
+    if where:
+        typer.echo(conf_dir())
+        return
     cfg = compose(overrides or [])
     world_config(cfg)
     plan_training(cfg)
@@ -186,8 +213,6 @@ def benchmark_command(
     Steps already done are skipped and interrupted training runs resumed, so running it again finishes it.
     Without a name, list the benchmarks.
     """
-    from pathlib import Path
-
     from herdctl.benchmark import config as bconfig
     from herdctl.benchmark import results as bresults
     from herdctl.benchmark.runner import plan_benchmark, run_benchmark

@@ -26,15 +26,53 @@ from herdctl.config import (
 )
 from herdctl.errors import ConfigError
 
+# The user's own conf/ tree; ``herdctl --config-dir DIR`` sets it for its process and the jobs that starts.
 CONF_ENV_VAR = "HERDCTL_CONF_DIR"
+# Where the wheel ships conf/ inside the package (pyproject.toml's package-dir maps the repository's
+# top-level conf/ there; setup.py lists its folders).
+PACKAGED_CONF = "conf"
 
 
 def conf_dir() -> Path:
-    """The ``conf/`` tree: ``$HERDCTL_CONF_DIR`` if set, else the one beside the herdctl package."""
+    """The ``conf/`` tree every command reads, the first of:
+
+    1. ``$HERDCTL_CONF_DIR``, a user's own tree (``herdctl --config-dir DIR`` sets it, so the option wins
+       over a variable already set, and sweeps' jobs in other processes read the same tree);
+    2. ``herdctl/conf`` inside the installed package, the copy a wheel or ``pip install .`` ships;
+    3. the repository's top-level ``conf/``, beside the ``herdctl`` package of a source checkout.
+    """
     override = os.environ.get(CONF_ENV_VAR)
-    path = Path(override) if override else Path(__file__).resolve().parent.parent / "conf"
+    if override:
+        path = Path(override)
+        if not (path / "config.yaml").is_file():
+            raise ConfigError(
+                f"{CONF_ENV_VAR}={override} has no config.yaml: set it (or --config-dir) to a conf/ tree"
+            )
+        return path
+    candidates = [_packaged_conf(), Path(__file__).resolve().parent.parent / "conf"]
+    for path in candidates:
+        if path is not None and (path / "config.yaml").is_file():
+            return path
+    looked = ", ".join(str(p) for p in candidates if p is not None)
+    raise ConfigError(f"no conf/ tree with a config.yaml in {looked}: set {CONF_ENV_VAR} or --config-dir")
+
+
+def _packaged_conf() -> Path | None:
+    """``herdctl/conf`` of the installed package as a folder (found through importlib.resources), or
+    ``None`` where the package is not on the file system (a zip import) or holds none (a source checkout)."""
+    from importlib import resources
+
+    packaged = resources.files("herdctl") / PACKAGED_CONF
+    return packaged if isinstance(packaged, Path) and packaged.is_dir() else None
+
+
+def use_conf_dir(path: Path) -> Path:
+    """Make ``path`` the ``conf/`` tree of this process and of the processes it starts (what
+    ``herdctl --config-dir`` does); a folder with no ``config.yaml`` is refused by name."""
+    path = path.expanduser().resolve()
     if not (path / "config.yaml").is_file():
-        raise ConfigError(f"no config.yaml in {path}: set {CONF_ENV_VAR} to herdctl's conf/ folder")
+        raise ConfigError(f"--config-dir {path} has no config.yaml: allowed a conf/ tree like herdctl's own")
+    os.environ[CONF_ENV_VAR] = str(path)
     return path
 
 

@@ -97,6 +97,8 @@ def split_args(args: Sequence[str]) -> HydraArgs:
                     raise ConfigError(f"--cfg {value!r} is unknown: allowed job, hydra, all")
                 print_config = value
             passthrough += [arg, value]
+        elif arg in ("--config-dir", "-cd"):  # Hydra's own flag adds a search path; herdctl's replaces conf/
+            raise ConfigError(f"{arg} goes before the command: herdctl --config-dir DIR train ...")
         elif arg.startswith("-"):
             allowed = ", ".join(sorted(_FLAGS | _FLAGS_WITH_VALUE))
             raise ConfigError(f"unknown option {arg!r}: allowed {allowed}, or key=value overrides")
