@@ -1,19 +1,23 @@
-"""Typed configuration schemas.
+"""Typed configuration schemas, and where the ``conf/`` tree is.
 
-YAML under ``conf/`` holds the values; these dataclasses hold the schema: types, defaults and allowed ranges.
+YAML under ``conf/`` holds the values; these dataclasses hold the schema: types and allowed ranges.
 :func:`from_mapping` turns a (Hydra-composed) mapping into a frozen dataclass and rejects unknown keys and
 wrong types, naming the key; each ``validate`` rejects values out of range. The core of herdctl takes these
-dataclasses, so it can be used from plain Python without Hydra.
+dataclasses, so it can be used from plain Python without Hydra. A schema marked :func:`conf_defaults` takes
+its defaults from the YAML preset it names, so that each default is written once, where users read it.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import os
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, TypeVar
 
 from herdctl.errors import ConfigError
@@ -30,6 +34,107 @@ def require(ok: bool, key: str, value: Any, allowed: str) -> None:
     """Raise a :class:`ConfigError` naming ``key``, its ``value`` and what is ``allowed`` unless ``ok``."""
     if not ok:
         raise ConfigError(f"{key}={value!r} is out of range: allowed {allowed}")
+
+
+# The user's own conf/ tree; ``herdctl --config-dir DIR`` sets it for its process and the jobs that starts.
+CONF_ENV_VAR = "HERDCTL_CONF_DIR"
+# Where the wheel ships conf/ inside the package (pyproject.toml's package-dir maps the repository's
+# top-level conf/ there; setup.py lists its folders).
+PACKAGED_CONF = "conf"
+
+
+def conf_dir() -> Path:
+    """The ``conf/`` tree every command composes: ``$HERDCTL_CONF_DIR``, a user's own tree (``herdctl
+    --config-dir DIR`` sets it, so the option wins over a variable already set, and sweeps' jobs in other
+    processes read the same tree), else herdctl's own (:func:`herdctl_conf_dir`)."""
+    override = os.environ.get(CONF_ENV_VAR)
+    if not override:
+        return herdctl_conf_dir()
+    path = Path(override)
+    if not (path / "config.yaml").is_file():
+        raise ConfigError(
+            f"{CONF_ENV_VAR}={override} has no config.yaml: set it (or --config-dir) to a conf/ tree"
+        )
+    return path
+
+
+def herdctl_conf_dir() -> Path:
+    """herdctl's own ``conf/`` tree, the first of: ``herdctl/conf`` inside the installed package (the copy a
+    wheel or ``pip install .`` ships, found through importlib.resources), and the repository's top-level
+    ``conf/`` beside the ``herdctl`` package of a source checkout. The schemas' defaults come from here,
+    whichever tree a user composes (:func:`conf_defaults`)."""
+    from importlib import resources
+
+    packaged = resources.files("herdctl") / PACKAGED_CONF
+    candidates = [
+        packaged if isinstance(packaged, Path) else None,
+        Path(__file__).resolve().parent.parent / "conf",
+    ]
+    for path in candidates:
+        if path is not None and (path / "config.yaml").is_file():
+            return path
+    looked = ", ".join(str(p) for p in candidates if p is not None)
+    raise ConfigError(f"no conf/ tree with a config.yaml in {looked}: set {CONF_ENV_VAR} or --config-dir")
+
+
+def use_conf_dir(path: Path) -> Path:
+    """Make ``path`` the ``conf/`` tree of this process and of the processes it starts (what
+    ``herdctl --config-dir`` does); a folder with no ``config.yaml`` is refused by name."""
+    path = path.expanduser().resolve()
+    if not (path / "config.yaml").is_file():
+        raise ConfigError(f"--config-dir {path} has no config.yaml: allowed a conf/ tree like herdctl's own")
+    os.environ[CONF_ENV_VAR] = str(path)
+    return path
+
+
+@functools.cache
+def _preset(conf: Path, preset: str) -> dict[str, Any]:
+    import yaml
+
+    path = conf / f"{preset}.yaml"
+    data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    if not isinstance(data, dict) or "defaults" in data:
+        raise ConfigError(
+            f"{path} must be a plain mapping of keys (no defaults list) to give a schema defaults"
+        )
+    return data
+
+
+def preset_values(preset: str, key: str | None = None) -> dict[str, Any]:
+    """The mapping ``conf/<preset>.yaml`` of herdctl's own tree holds (or its mapping at the dotted
+    ``key``), as written: e.g. ``preset_values("train/default", "eval")``."""
+    data = _preset(herdctl_conf_dir(), preset)
+    for part in key.split(".") if key else ():
+        data = data[part]
+    return data
+
+
+def conf_defaults(preset: str, key: str | None = None) -> Callable[[type[T]], type[T]]:
+    """Class decorator, placed below ``@dataclass``: every field written without a default takes the value of
+    ``conf/<preset>.yaml`` (or of its mapping at ``key``) in herdctl's own tree, checked and converted as
+    :func:`from_mapping` does, when an instance is made without it. So the YAML, with its units and sources,
+    is the one place a default is written, and ``Schema()`` in Python is the preset's setup.
+
+    :param preset: the YAML file under ``conf/``, without ``.yaml``, e.g. ``"algo/ppo"``.
+    :param key: the dotted path of the schema's mapping inside it, e.g. ``"pretrain"``; ``None``: the file.
+    """
+
+    def decorate(cls: type[T]) -> type[T]:
+        for name in cls.__dict__.get("__annotations__", {}):
+            if name not in cls.__dict__:
+                factory = functools.partial(_preset_default, cls, preset, key, name)
+                setattr(cls, name, dataclasses.field(default_factory=factory))
+        return cls
+
+    return decorate
+
+
+def _preset_default(cls: type, preset: str, key: str | None, name: str) -> Any:
+    data = preset_values(preset, key)
+    where = f"{key}.{name}" if key else name
+    if name not in data:
+        raise ConfigError(f"conf/{preset}.yaml has no key {where}: {cls.__name__} takes its defaults from it")
+    return _coerce(data[name], typing.get_type_hints(cls)[name], where)
 
 
 # Frames of the group objective's target: the world's coordinates, or an offset from the herd's spawn centre.

@@ -8,72 +8,24 @@ Hydra's compose API here. Either way the result is checked by the dataclass sche
 from __future__ import annotations
 
 import dataclasses
-import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from herdctl.config import CONF_ENV_VAR as CONF_ENV_VAR  # where tests and tools look for it
 from herdctl.config import (
     DronesConfig,
     EnvConfig,
     RootConfig,
     ShieldConfig,
     WorldConfig,
+    conf_dir,
     from_mapping,
 )
+from herdctl.config import use_conf_dir as use_conf_dir  # the CLI's --config-dir
 from herdctl.errors import ConfigError
-
-# The user's own conf/ tree; ``herdctl --config-dir DIR`` sets it for its process and the jobs that starts.
-CONF_ENV_VAR = "HERDCTL_CONF_DIR"
-# Where the wheel ships conf/ inside the package (pyproject.toml's package-dir maps the repository's
-# top-level conf/ there; setup.py lists its folders).
-PACKAGED_CONF = "conf"
-
-
-def conf_dir() -> Path:
-    """The ``conf/`` tree every command reads, the first of:
-
-    1. ``$HERDCTL_CONF_DIR``, a user's own tree (``herdctl --config-dir DIR`` sets it, so the option wins
-       over a variable already set, and sweeps' jobs in other processes read the same tree);
-    2. ``herdctl/conf`` inside the installed package, the copy a wheel or ``pip install .`` ships;
-    3. the repository's top-level ``conf/``, beside the ``herdctl`` package of a source checkout.
-    """
-    override = os.environ.get(CONF_ENV_VAR)
-    if override:
-        path = Path(override)
-        if not (path / "config.yaml").is_file():
-            raise ConfigError(
-                f"{CONF_ENV_VAR}={override} has no config.yaml: set it (or --config-dir) to a conf/ tree"
-            )
-        return path
-    candidates = [_packaged_conf(), Path(__file__).resolve().parent.parent / "conf"]
-    for path in candidates:
-        if path is not None and (path / "config.yaml").is_file():
-            return path
-    looked = ", ".join(str(p) for p in candidates if p is not None)
-    raise ConfigError(f"no conf/ tree with a config.yaml in {looked}: set {CONF_ENV_VAR} or --config-dir")
-
-
-def _packaged_conf() -> Path | None:
-    """``herdctl/conf`` of the installed package as a folder (found through importlib.resources), or
-    ``None`` where the package is not on the file system (a zip import) or holds none (a source checkout)."""
-    from importlib import resources
-
-    packaged = resources.files("herdctl") / PACKAGED_CONF
-    return packaged if isinstance(packaged, Path) and packaged.is_dir() else None
-
-
-def use_conf_dir(path: Path) -> Path:
-    """Make ``path`` the ``conf/`` tree of this process and of the processes it starts (what
-    ``herdctl --config-dir`` does); a folder with no ``config.yaml`` is refused by name."""
-    path = path.expanduser().resolve()
-    if not (path / "config.yaml").is_file():
-        raise ConfigError(f"--config-dir {path} has no config.yaml: allowed a conf/ tree like herdctl's own")
-    os.environ[CONF_ENV_VAR] = str(path)
-    return path
 
 
 def compose(overrides: Sequence[str] = (), config_name: str = "config") -> DictConfig:

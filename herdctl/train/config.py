@@ -1,11 +1,16 @@
-"""Typed configuration of training: PPO hyperparameters (``conf/algo/``) and the run's own settings."""
+"""Typed configuration of training: PPO hyperparameters (``conf/algo/``) and the run's own settings.
+
+The schemas write no defaults: :func:`herdctl.config.conf_defaults` takes them from ``conf/algo/ppo.yaml`` and
+``conf/train/default.yaml``, where each key's unit and source are, so ``AlgoConfig()`` in Python is the
+README's setup.
+"""
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-from herdctl.config import MAX_DRONES, MIN_DRONES, require
+from herdctl.config import MAX_DRONES, MIN_DRONES, conf_defaults, require
 from herdctl.errors import ConfigError
 from herdctl.world.scenario import SPLITS
 
@@ -14,32 +19,34 @@ MINIBATCHES = ("world_steps", "rows")  # herdctl.train.buffer.WorldStepRolloutBu
 
 
 @dataclass(frozen=True)
+@conf_defaults("algo/ppo")
 class AlgoConfig:
-    """PPO with parameter sharing (MAPPO practice, FACTS section 5); names as in SB3's ``PPO``."""
+    """PPO with parameter sharing (MAPPO practice, FACTS section 5); names as in SB3's ``PPO``. The keys,
+    their units and defaults: ``conf/algo/ppo.yaml``."""
 
-    n_worlds: int = 64  # [worlds] stepped together; VecEnv slots = n_worlds x drones.max
-    n_steps: int = 64  # [control steps] per rollout, per slot
-    batch_size: int = 8192  # [rows] minibatch of active drone-steps
-    n_epochs: int = 5  # [-] passes over each rollout (MAPPO: 5-15)
-    learning_rate: float = 3e-4  # [-] Adam step size
-    gamma: float = 0.995  # [-] discount per control step (60 Hz: a horizon of about 3 s)
-    gae_lambda: float = 0.95  # [-] GAE lambda
-    clip_range: float = 0.2  # [-] PPO ratio clip
-    ent_coef: float = 0.0  # [-] entropy bonus
-    vf_coef: float = 0.5  # [-] value loss weight
-    max_grad_norm: float = 0.5  # [-] gradient clipping
-    target_kl: float | None = None  # [-] early stop of an update's epochs (None: off)
-    log_std_init: float = -0.5  # [-] initial log std of the Gaussian actions
-    ortho_init: bool = True  # orthogonal initialisation of the networks (SB3's default)
-    actor_net: tuple[int, ...] = (64, 64)  # hidden sizes of the shared actor (local observation only)
-    critic_net: tuple[int, ...] = (128, 128)  # hidden sizes of the centralised critic
-    activation: str = "tanh"
-    normalize_returns: bool = True  # scale rewards by a running std of the returns (value normalisation)
-    torch_threads: int = 1  # [threads] for the CPU (see conf/algo/ppo.yaml)
-    env_processes: int = 1  # [processes] stepping the worlds at once (see conf/algo/ppo.yaml)
-    env_main_share: float = 0.42  # [-] share of the worlds the training process steps itself, if sharded
-    rollout_threads: int | None = None  # [threads] for torch while collecting rollouts (None: torch_threads)
-    minibatch: str = "world_steps"  # how minibatches are drawn: whole world-steps, or rows (SB3's draw)
+    n_worlds: int
+    n_steps: int
+    batch_size: int
+    n_epochs: int
+    learning_rate: float
+    gamma: float
+    gae_lambda: float
+    clip_range: float
+    ent_coef: float
+    vf_coef: float
+    max_grad_norm: float
+    target_kl: float | None
+    log_std_init: float
+    ortho_init: bool
+    actor_net: tuple[int, ...]
+    critic_net: tuple[int, ...]
+    activation: str
+    normalize_returns: bool
+    torch_threads: int
+    env_processes: int
+    env_main_share: float
+    rollout_threads: int | None
+    minibatch: str
 
     def validate(self, prefix: str = "algo") -> None:
         for name in ("n_worlds", "n_steps", "batch_size", "n_epochs", "torch_threads", "env_processes"):
@@ -76,19 +83,20 @@ PRETRAIN_TEACHERS: tuple[str, ...] = ("cbf",)
 
 
 @dataclass(frozen=True)
+@conf_defaults("train/default", "pretrain")
 class PretrainConfig:
     """Imitation warm start before the curriculum (:mod:`herdctl.train.imitation`); off unless a teacher."""
 
-    teacher: str | None = None  # None: off; "cbf": the rule-based CBF herder (conf/controller/cbf.yaml)
-    worlds: int = 64  # [worlds] flown by the teacher at once
-    seconds: float = 60.0  # [s] of teacher flight per world
-    every: int = 3  # [control steps] keep every n-th step (consecutive steps are near copies)
-    epochs: int = 10  # [-] passes over the demonstrations
-    dagger_rounds: int = 2  # [-] rounds where the student flies and the teacher labels (DAgger); 0: off
-    batch_size: int = 4096  # [drone-steps]
-    learning_rate: float = 1.0e-3  # [-] Adam step size
-    log_std: float = -1.0  # [-] the actor's log std once it imitates (less noise than from scratch)
-    critic_updates: int = 10  # [updates] PPO updates with the actor held, so the critic learns its values
+    teacher: str | None
+    worlds: int
+    seconds: float
+    every: int
+    epochs: int
+    dagger_rounds: int
+    batch_size: int
+    learning_rate: float
+    log_std: float
+    critic_updates: int
 
     def validate(self, prefix: str) -> None:
         if self.teacher is not None and self.teacher not in PRETRAIN_TEACHERS:
@@ -108,6 +116,7 @@ EVAL_DRONES = 8  # [drones] the paper's headline drone count (section 4.2), the 
 
 
 @dataclass(frozen=True)
+@conf_defaults("train/default", "eval")
 class PeriodicEvalConfig:
     """Evaluation during training (:mod:`herdctl.train.periodic_eval`; rl-baselines3-zoo's ``EvalCallback``):
     every ``every`` agent-steps, at the next rollout boundary, the current actor plays the first ``episodes``
@@ -117,12 +126,12 @@ class PeriodicEvalConfig:
     means 8 if it is evaluated, else the first count (:meth:`resolve`).
     """
 
-    every: int = 10_000_000  # [agent-steps] between evaluations (0: off)
-    episodes: int = 20  # [episodes] per drone count: dev-split scenario ids 0 .. episodes - 1
-    drone_counts: tuple[int, ...] | None = None  # [drones] each count plays the same episodes
-    best_at: int | None = None  # [drones] the count whose mean effectiveness picks checkpoints/best.zip
-    seed: int = 1000  # evaluation seed (herdctl eval's default, conf/eval/paper.yaml)
-    episode_seconds: float = 80.0  # [s] episode length (herdctl eval's)
+    every: int
+    episodes: int
+    drone_counts: tuple[int, ...] | None
+    best_at: int | None
+    seed: int
+    episode_seconds: float
 
     @property
     def enabled(self) -> bool:
@@ -167,17 +176,18 @@ class PeriodicEvalConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("train/default")
 class TrainConfig:
     """The training run's own settings (``conf/train/``): checkpoints, logs, display."""
 
-    checkpoint_every: int = 5_000_000  # [agent-steps] periodic checkpoints (0: only level ends and final)
-    keep_checkpoints: int = 3  # [-] periodic checkpoints kept (the newest)
-    trajectory_every: int = 100  # [episodes] world 0's every n-th episode is logged as a trajectory (0: off)
-    trajectory_hz: float = 10.0  # [Hz] steps of a logged trajectory per simulated second
-    log_every: int = 1  # [updates] metrics written every n-th PPO update
-    display: str = "auto"  # live rich display on a terminal (auto), always (live) or plain log lines
-    pretrain: PretrainConfig = field(default_factory=PretrainConfig)
-    eval: PeriodicEvalConfig = field(default_factory=PeriodicEvalConfig)
+    checkpoint_every: int
+    keep_checkpoints: int
+    trajectory_every: int
+    trajectory_hz: float
+    log_every: int
+    display: str
+    pretrain: PretrainConfig
+    eval: PeriodicEvalConfig
 
     def validate(self, prefix: str = "train") -> None:
         require(self.checkpoint_every >= 0, f"{prefix}.checkpoint_every", self.checkpoint_every, ">= 0")
@@ -189,11 +199,3 @@ class TrainConfig:
             raise ConfigError(f"{prefix}.display={self.display!r} is unknown: allowed auto, live, plain")
         self.pretrain.validate(f"{prefix}.pretrain")
         self.eval.validate(f"{prefix}.eval")
-
-
-@dataclass(frozen=True)
-class RunConfig:
-    """The composed config's training-side groups, typed."""
-
-    algo: AlgoConfig = field(default_factory=AlgoConfig)
-    train: TrainConfig = field(default_factory=TrainConfig)
