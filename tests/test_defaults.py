@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,8 +14,9 @@ from stable_baselines3 import PPO
 
 from herdctl import config
 from herdctl.configuration import compose, to_container
+from herdctl.env import ObservationConfig, TerminationConfig
 from herdctl.errors import ConfigError
-from herdctl.train.config import AlgoConfig
+from herdctl.train.config import AlgoConfig, TrainConfig
 from herdctl.train.trainer import train
 
 # One level at the smallest budget the suite trains: a few PPO updates.
@@ -93,3 +95,21 @@ def test_a_users_tree_changes_the_composed_config_not_the_schemas_defaults(
     monkeypatch.setenv(config.CONF_ENV_VAR, str(tmp_path / "conf"))
     assert compose([]).algo.n_epochs == 7
     assert AlgoConfig().n_epochs == config.preset_values("algo/ppo")["n_epochs"] == 3
+
+
+@pytest.mark.parametrize(
+    ("schema", "preset", "key"),
+    [
+        (AlgoConfig, "algo/ppo", None),
+        (TrainConfig, "train/default", None),
+        (ObservationConfig, "obs/default", None),
+        (TerminationConfig, "termination/default", None),
+    ],
+)
+def test_every_schema_key_is_named_in_its_preset(schema, preset, key) -> None:
+    """A schema made with no arguments reads every field from its preset (a key missing there is an error,
+    so no default is left to the code), and its values are the ones the preset writes."""
+    made = schema()
+    written = config.preset_values(preset, key)
+    assert {f.name for f in dataclasses.fields(made)} == set(written)
+    assert made == config.from_mapping(schema, written, preset)

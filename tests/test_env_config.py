@@ -1,4 +1,4 @@
-"""The obs / reward / termination groups: YAML agrees with the schemas, bad values are named, CLI table."""
+"""The obs / reward / termination groups: every reward key named, bad values are named, CLI table."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import dataclasses
 import pytest
 
 from herdctl.cli import main
-from herdctl.config import DronesConfig, WorldConfig, from_mapping
+from herdctl.config import DronesConfig, WorldConfig
 from herdctl.configuration import compose, to_container
-from herdctl.env import HerdingEnvConfig, ObservationConfig, RewardConfig, TerminationConfig, env_config
+from herdctl.env import HerdingEnvConfig, RewardConfig, env_config
 from herdctl.errors import ConfigError
 
 
@@ -20,21 +20,6 @@ def _flat(obj, prefix=""):
             out.update(_flat(getattr(obj, f.name), f"{prefix}{f.name}."))
         return out
     return {prefix[:-1]: obj}
-
-
-@pytest.mark.parametrize(
-    "group, schema",
-    [("obs", ObservationConfig), ("termination", TerminationConfig)],
-)
-def test_yaml_names_every_key_with_the_schema_default(group, schema):
-    data = to_container(compose(["+experiment=paper"]))[group]  # the schema defaults are the paper's
-    loaded = _flat(from_mapping(schema, data, group))
-    defaults = _flat(schema())
-    assert loaded.keys() == defaults.keys()
-    for key, value in defaults.items():
-        assert loaded[key] == pytest.approx(value) if isinstance(value, float) else loaded[key] == value, key
-    # Every schema key is written out in the YAML (none left to a silent default).
-    assert set(_flat_yaml(data)) == set(defaults)
 
 
 @pytest.mark.parametrize("preset", ["paper", "authors", "ring"])

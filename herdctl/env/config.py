@@ -11,31 +11,32 @@ layout is fixed for the life of an environment, since a policy's input size depe
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 from omegaconf import DictConfig
 
-from herdctl.config import MAX_DRONES, DronesConfig, WorldConfig, from_mapping, require
+from herdctl.config import MAX_DRONES, DronesConfig, WorldConfig, conf_defaults, from_mapping, require
 
 
 # -- observation ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
+@conf_defaults("obs/default")
 class ObservationConfig:
-    """The actor's observation, paper eq. (8) and section 3.6 (layout in :mod:`herdctl.env.layout`)."""
+    """The actor's observation, paper eq. (8) and section 3.6 (layout in :mod:`herdctl.env.layout`). The
+    keys, their units and defaults: ``conf/obs/default.yaml``."""
 
-    neighbour_drones: int = 4  # max_neighbour_drones of eq. (8)
-    neighbour_flags: bool = True  # a 0/1 flag per neighbour slot (0 where fewer drones exist)
-    neighbour_velocity: bool = False  # each neighbour's relative velocity (herdctl; not in eq. 8)
-    active_flag: bool = True  # a last value 1 for a flying drone, 0 in a padded slot (all-zero observation)
-    nearby_cattle: int | None = None  # max_nearby_cattle of eq. (8); None: the whole herd
-    action_buffer_seconds: float = 0.15  # s of past actions; x control_hz = action_buffer_size
-    angle_scale: float = math.pi  # rad, roll / pitch / yaw divided by this
-    rate_scale: float = 10.0  # rad/s, angular rates divided by this (then clipped)
-    drone_range: float = 8.0  # m, neighbour vectors divided by this (then clipped to the unit disc)
-    cattle_range: float = 20.0  # m, cow vectors divided by this (then clipped to the unit disc)
-    state_range: float = 20.0  # m, global-state positions divided by this (then clipped)
+    neighbour_drones: int
+    neighbour_flags: bool
+    neighbour_velocity: bool
+    active_flag: bool
+    nearby_cattle: int | None
+    action_buffer_seconds: float
+    angle_scale: float
+    rate_scale: float
+    drone_range: float
+    cattle_range: float
+    state_range: float
 
     def validate(self, world: WorldConfig, prefix: str = "obs") -> None:
         require(
@@ -279,28 +280,24 @@ class RewardConfig:
 
 # -- terminations --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
+@conf_defaults("termination/default")
 class TerminationConfig:
     """When an episode ends (FACTS section 2): failures and success terminate, the time limit truncates.
 
     Success is off unless a success key is set; ``success_effectiveness`` then costs one winding-number
-    test of every world per step.
+    test of every world per step. The keys, their units and defaults: ``conf/termination/default.yaml``.
     """
 
-    collision_distance: float = 0.2  # m, two drones closer than this
-    isolation_distance: float = 8.0  # m, a drone farther than this from every other
-    centroid_distance: float = 15.0  # m, drone centroid farther than this from the herd centroid
-    altitude_error: float = 0.6  # fraction of the target altitude
-    episode_seconds: float = 80.0  # s, the time limit (a truncation)
-    success_effectiveness: float | None = None  # %, success once at least this many cows are enclosed
-    success_centroid_distance: float | None = None  # m, ... and the centroids are within this
-    success_spacing_tolerance: float | None = (
-        None  # fraction of d*, ... and the closest two drones are within
-    )
-    #                                                 d* (1 +- this) (the authors' code)
-    success_spacing_hold: float = 0.0  # s, ... held that long without a break (the authors' hold timer)
-    success_strict: bool = (
-        False  # effectiveness strictly above, distances strictly inside (the authors' code)
-    )
+    collision_distance: float
+    isolation_distance: float
+    centroid_distance: float
+    altitude_error: float
+    episode_seconds: float
+    success_effectiveness: float | None
+    success_centroid_distance: float | None
+    success_spacing_tolerance: float | None
+    success_spacing_hold: float
+    success_strict: bool
 
     def validate(self, world: WorldConfig, prefix: str = "termination") -> None:
         require(
