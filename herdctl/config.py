@@ -93,10 +93,9 @@ def _preset(conf: Path, preset: str) -> dict[str, Any]:
 
     path = conf / f"{preset}.yaml"
     data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-    if not isinstance(data, dict) or "defaults" in data:
-        raise ConfigError(
-            f"{path} must be a plain mapping of keys (no defaults list) to give a schema defaults"
-        )
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path} must be a mapping of keys to give a schema its defaults")
+    data.pop("defaults", None)  # the groups it picks are fields whose schemas name their own presets
     return data
 
 
@@ -113,7 +112,9 @@ def conf_defaults(preset: str, key: str | None = None) -> Callable[[type[T]], ty
     """Class decorator, placed below ``@dataclass``: every field written without a default takes the value of
     ``conf/<preset>.yaml`` (or of its mapping at ``key``) in herdctl's own tree, checked and converted as
     :func:`from_mapping` does, when an instance is made without it. So the YAML, with its units and sources,
-    is the one place a default is written, and ``Schema()`` in Python is the preset's setup.
+    is the one place a default is written, and ``Schema()`` in Python is the preset's setup. The preset's
+    Hydra defaults list is not followed: a group it picks (``env/cattle`` of ``env/default``) is a field the
+    class body gives a default, the group's own schema, which names its own preset.
 
     :param preset: the YAML file under ``conf/``, without ``.yaml``, e.g. ``"algo/ppo"``.
     :param key: the dotted path of the schema's mapping inside it, e.g. ``"pretrain"``; ``None``: the file.
@@ -142,19 +143,20 @@ GROUP_FRAMES: tuple[str, ...] = ("world", "herd")
 
 
 @dataclass(frozen=True)
+@conf_defaults("env/cattle/still", "group_objective")
 class GroupObjectiveConfig:
     """Olfati-Saber's gamma agent (the authors' ``_global_clustering``): every cow is drawn towards a
     consensus point, ``-c1g sigma_1(q_i - q_r) - c2g p_i``. The point starts at ``target`` (in the world's
     frame, or from the herd's spawn centre) and may drift: at ``drift_speed`` along a heading drawn per
     scenario that turns as a random walk of ``drift_turn_sd`` rad per sqrt(s)."""
 
-    enabled: bool = False
-    target: tuple[float, float] = (0.0, 0.0)  # m, in ``frame``
-    frame: str = "world"  # world | herd
-    position_gain: float = 5.0  # c1g, m/s^2 (authors' code)
-    velocity_gain: float = 0.2 * math.sqrt(5.0)  # c2g = 0.2 sqrt(c1g), 1/s (authors' code)
-    drift_speed: float = 0.0  # m/s, speed of the consensus point
-    drift_turn_sd: float = 0.0  # rad/sqrt(s), heading random walk of the consensus point
+    enabled: bool
+    target: tuple[float, float]
+    frame: str
+    position_gain: float
+    velocity_gain: float
+    drift_speed: float
+    drift_turn_sd: float
 
     def validate(self, prefix: str) -> None:
         if self.frame not in GROUP_FRAMES:
@@ -166,13 +168,14 @@ class GroupObjectiveConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("env/cattle/still", "grazing")
 class GrazingConfig:
     """Grazing noise: a Langevin (Ornstein-Uhlenbeck velocity) term on every cow,
     ``dv = -v / tau dt + speed_sd sqrt(2 / tau) dW``, so that alone a cow's velocity has the standard
     deviation ``speed_sd`` per axis and forgets itself over ``correlation_time``. Off at ``speed_sd = 0``."""
 
-    speed_sd: float = 0.0  # m/s, per axis
-    correlation_time: float = 5.0  # s, tau
+    speed_sd: float
+    correlation_time: float
 
     @property
     def enabled(self) -> bool:
@@ -184,14 +187,15 @@ class GrazingConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("env/cattle/still", "panic")
 class PanicConfig:
     """A top speed that rises sharply when a drone comes near: ``v_max(d) = max_speed + (flight_speed -
     max_speed) / (1 + exp((d - radius) / sharpness))`` of the nearest flying drone's distance ``d``."""
 
-    enabled: bool = False
-    flight_speed: float = 1.0  # m/s, the top speed with a drone on top of the cow
-    radius: float = 0.8  # m, the top speed is halfway to flight_speed at this distance
-    sharpness: float = 0.1  # m, width of the rise
+    enabled: bool
+    flight_speed: float
+    radius: float
+    sharpness: float
 
     def validate(self, prefix: str, max_speed: float) -> None:
         require(
@@ -205,12 +209,13 @@ class PanicConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("env/cattle/still", "laggards")
 class LaggardsConfig:
     """A share of the herd, drawn per scenario, that reacts late to drones: their push from the drones
     follows the true push through a first-order lag of time constant ``reaction_time``."""
 
-    fraction: float = 0.0  # [-] share of the cows; round(fraction * count) of them
-    reaction_time: float = 2.0  # s
+    fraction: float
+    reaction_time: float
 
     def validate(self, prefix: str) -> None:
         require(0 <= self.fraction <= 1, f"{prefix}.fraction", self.fraction, "[0, 1]")
@@ -218,31 +223,32 @@ class LaggardsConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("env/cattle/still")
 class CattleConfig:
     """Olfati-Saber alpha-lattice flocking (paper eq. 1) plus repulsion from drones, and the optional terms
     of the presets in ``conf/env/cattle/``: group objective, grazing noise, panic, laggards."""
 
-    name: str = "still"  # the preset this config came from (a label for results)
-    count: int = 16
-    max_speed: float = 0.2  # m/s
-    lattice_distance: float = 1.0  # d, m
-    interaction_range: float = 1.2  # r, m
-    sigma_epsilon: float = 0.1  # eps of the sigma-norm
-    phi_a: float = 5.0
-    phi_b: float = 5.0
-    bump_h: float = 0.2
-    gradient_gain: float = 3.0  # c1a
-    consensus_gain: float = 2.0 * math.sqrt(3.0)  # c2a = 2 sqrt(c1a)
-    acceleration_scale: float = 1.0  # [-] multiplies the flocking law's acceleration
-    drone_repulsion_radius: float = 1.1  # m
-    drone_repulsion_gain: float = 2.0  # m^(1+power)/s^2
-    drone_repulsion_power: float = 1.0  # [-] 1: inverse distance, 2: inverse square
-    drone_repulsion_softening: float = 0.1  # m
-    dense_max_cows: int = 64
-    group_objective: GroupObjectiveConfig = field(default_factory=GroupObjectiveConfig)
-    grazing: GrazingConfig = field(default_factory=GrazingConfig)
-    panic: PanicConfig = field(default_factory=PanicConfig)
-    laggards: LaggardsConfig = field(default_factory=LaggardsConfig)
+    name: str
+    count: int
+    max_speed: float
+    lattice_distance: float
+    interaction_range: float
+    sigma_epsilon: float
+    phi_a: float
+    phi_b: float
+    bump_h: float
+    gradient_gain: float
+    consensus_gain: float
+    acceleration_scale: float
+    drone_repulsion_radius: float
+    drone_repulsion_gain: float
+    drone_repulsion_power: float
+    drone_repulsion_softening: float
+    dense_max_cows: int
+    group_objective: GroupObjectiveConfig
+    grazing: GrazingConfig
+    panic: PanicConfig
+    laggards: LaggardsConfig
 
     @property
     def stochastic(self) -> bool:
@@ -301,17 +307,14 @@ class CattleConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("env/default", "drone")
 class DroneConfig:
     """Drone flight limits and the kinematic backend's response."""
 
-    max_speed: float = 2.5  # m/s (0.3 x 30 km/h)
-    altitude: float = 0.45  # m
-    # Fitted to the pybullet backend's closed loop (default env.pybullet) by
-    # herdctl.world.pybullet_drones.fit_kinematic_response (`python -m herdctl.world.pybullet_drones`), so a
-    # policy trained on the kinematic backend meets the same response on pybullet. Refit after changing
-    # the pybullet gains or tilt limit.
-    time_constant: float = 0.274  # s, first-order velocity response (fitted)
-    max_acceleration: float = 2.87  # m/s^2, horizontal (fitted)
+    max_speed: float
+    altitude: float
+    time_constant: float
+    max_acceleration: float
 
     def validate(self, prefix: str) -> None:
         require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s")
@@ -334,6 +337,7 @@ def _require_vector(
 
 
 @dataclass(frozen=True)
+@conf_defaults("env/default", "pybullet")
 class PybulletConfig:
     """The pybullet quadrotor backend: Crazyflie 2.x motors and its cascaded PID (FACTS section 3).
 
@@ -343,24 +347,24 @@ class PybulletConfig:
     keys; the z ones hold the altitude. Vectors are per body axis (x, y, z).
     """
 
-    gui: bool = False  # world 0 in pybullet's GUI (needs a display); the other worlds stay DIRECT
-    attitude_hz: float = 120.0  # Hz, attitude loop rate: divides physics_hz, a multiple of control_hz
-    velocity_gain: tuple[float, float, float] = (0.2, 0.2, 0.5)  # N/(m/s), FACTS force D
-    altitude_gain: float = 1.25  # N/m, FACTS force P (z)
-    altitude_integral_gain: float = 0.05  # N/(m s), FACTS force I (z)
-    altitude_integral_limit: float = 0.15  # m s, anti-windup bound of the altitude error integral
-    max_tilt: float = 20.0  # deg, thrust leans at most this far (Crazyflie firmware rLimit, pLimit)
-    attitude_gain: tuple[float, float, float] = (7e4, 7e4, 6e4)  # PWM/rad, FACTS torque P
-    attitude_integral_gain: tuple[float, float, float] = (0.0, 0.0, 500.0)  # PWM/(rad s), FACTS torque I
-    attitude_rate_gain: tuple[float, float, float] = (2e4, 2e4, 1.2e4)  # PWM/(rad/s), FACTS torque D
-    attitude_integral_limit: tuple[float, float, float] = (1.0, 1.0, 1500.0)  # rad s, anti-windup
-    max_torque_pwm: float = 3200.0  # PWM, bound of each axis' torque command before mixing
-    thrust_coefficient: float = 3.16e-10  # kf, N/rpm^2 (FACTS)
-    torque_coefficient: float = 7.94e-12  # km, N m/rpm^2 (FACTS)
-    pwm_to_rpm_scale: float = 0.2685  # rpm per PWM unit (FACTS)
-    pwm_to_rpm_offset: float = 4070.3  # rpm at PWM 0 (FACTS)
-    pwm_min: float = 20000.0  # PWM (FACTS)
-    pwm_max: float = 65535.0  # PWM (FACTS)
+    gui: bool
+    attitude_hz: float
+    velocity_gain: tuple[float, float, float]
+    altitude_gain: float
+    altitude_integral_gain: float
+    altitude_integral_limit: float
+    max_tilt: float
+    attitude_gain: tuple[float, float, float]
+    attitude_integral_gain: tuple[float, float, float]
+    attitude_rate_gain: tuple[float, float, float]
+    attitude_integral_limit: tuple[float, float, float]
+    max_torque_pwm: float
+    thrust_coefficient: float
+    torque_coefficient: float
+    pwm_to_rpm_scale: float
+    pwm_to_rpm_offset: float
+    pwm_min: float
+    pwm_max: float
 
     def validate(self, prefix: str) -> None:
         require(0 < self.attitude_hz <= 10000, f"{prefix}.attitude_hz", self.attitude_hz, "(0, 10000] Hz")
@@ -412,17 +416,18 @@ class PybulletConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("env/default", "scenario")
 class ScenarioConfig:
     """Spawn distribution of an episode (FACTS section 2)."""
 
-    herd_distance_min: float = 8.0  # m, herd centre from the origin
-    herd_distance_max: float = 13.0  # m
-    herd_half_width: float = 2.0  # m, cows within +- this of the herd centre, per axis
-    cow_min_separation: float = 0.8  # m
-    drone_spawn: str = "box"  # box: random in a square at the origin; grid: the authors' rows (DRONE_SPAWNS)
-    drone_spawn_half_width: float = 1.5  # m, box: drones within +- this of the origin, per axis
-    drone_min_separation: float = 0.5  # m, box: minimum spawn distance between drones
-    drone_grid_spacing: float = 1.75  # m, grid: distance between neighbours in a row and between the rows
+    herd_distance_min: float
+    herd_distance_max: float
+    herd_half_width: float
+    cow_min_separation: float
+    drone_spawn: str
+    drone_spawn_half_width: float
+    drone_min_separation: float
+    drone_grid_spacing: float
 
     def validate(self, prefix: str) -> None:
         require(self.herd_distance_min >= 0, f"{prefix}.herd_distance_min", self.herd_distance_min, ">= 0 m")
@@ -534,16 +539,17 @@ class ShieldConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("env/default")
 class EnvConfig:
     """The simulated world: backend, timing, cattle, drones and spawn distribution."""
 
-    backend: str = "kinematic"
-    control_hz: float = 60.0  # Hz
-    physics_hz: float = 240.0  # Hz, rigid-body step of the pybullet backend; a whole multiple of control_hz
+    backend: str
+    control_hz: float
+    physics_hz: float
     cattle: CattleConfig = field(default_factory=CattleConfig)
-    drone: DroneConfig = field(default_factory=DroneConfig)
-    pybullet: PybulletConfig = field(default_factory=PybulletConfig)
-    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    drone: DroneConfig
+    pybullet: PybulletConfig
+    scenario: ScenarioConfig
 
     @property
     def dt(self) -> float:
@@ -592,11 +598,12 @@ MAX_DRONES = 64
 
 
 @dataclass(frozen=True)
+@conf_defaults("drones/paper")
 class DronesConfig:
     """How many drones fly an episode: drawn uniformly from [min, max] at every reset (paper: 4 to 12)."""
 
-    min: int = 4
-    max: int = 12
+    min: int
+    max: int
 
     def validate(self, prefix: str = "drones") -> None:
         require(
@@ -630,11 +637,12 @@ class WorldConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("config")
 class RootConfig:
     """The keys of the root config (``conf/config.yaml``) that are not a group's: checked for type and range
     once the config is composed, by every command (:func:`herdctl.configuration.compose`)."""
 
-    seed: int = 0  # experiment seed: scenarios, drone counts and network initialisation derive from it
+    seed: int
 
     def validate(self) -> None:
         require(self.seed >= 0, "seed", self.seed, "a non-negative integer")

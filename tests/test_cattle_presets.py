@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from herdctl import metrics
-from herdctl.config import CattleConfig, to_dict
+from herdctl.config import CattleConfig
 from herdctl.configuration import compose, to_container, world_config
 from herdctl.errors import ConfigError
 from herdctl.evaluate.command import evaluate, plan_evaluation
@@ -43,23 +43,10 @@ def test_every_preset_composes_validates_and_carries_its_name() -> None:
 def test_the_default_is_the_still_herd_with_every_term_off() -> None:
     composed = to_container(compose([]))["env"]["cattle"]
     assert composed == to_container(compose(["env/cattle=still"]))["env"]["cattle"]
-    # The schema's defaults are the still herd (the YAML writes 2 sqrt(3) and 0.2 sqrt(5) to 8 digits).
-    yaml_values, schema = _flat(composed), _flat(to_dict(CattleConfig()))
-    assert yaml_values.keys() == schema.keys()
-    for key, value in yaml_values.items():
-        number = isinstance(value, float)
-        assert value == (pytest.approx(schema[key], rel=1e-7) if number else schema[key]), key
+    # The schema's defaults are conf/env/cattle/still.yaml's (herdctl.config.conf_defaults).
     still = CattleConfig()
     assert not still.stochastic and not still.group_objective.enabled and not still.panic.enabled
     assert still.drone_repulsion_radius == 1.1 and still.acceleration_scale == 1.0
-
-
-def _flat(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for key, value in d.items():
-        name = f"{prefix}.{key}" if prefix else key
-        out.update(_flat(value, name) if isinstance(value, dict) else {name: value})
-    return out
 
 
 def _travel(config: CattleConfig, seconds: float, worlds: int = 4) -> tuple[np.ndarray, np.ndarray]:

@@ -121,10 +121,10 @@ def test_solve_batch_solves_projections_and_flags_infeasible():
 
 
 # -- configuration -------------------------------------------------------------------------------------
-def test_yaml_loads_strictly_and_matches_the_schema_defaults():
+def test_the_preset_loads_strictly_and_in_range():
     data = yaml.safe_load(CONF.read_text())
     assert data["name"] == "cbf"
-    assert CBFConfig.from_mapping(data) == CBFConfig()
+    CBFConfig.from_mapping(data)  # validates: nominal.animal_distance > safety.animal_distance + margin, ...
 
 
 def test_config_errors_name_key_value_and_allowed():

@@ -1,4 +1,4 @@
-"""The conf/ tree and the typed schemas: defaults agree, bad values are named."""
+"""The conf/ tree and the typed schemas: overrides reach them, bad values are named."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ from typing import Any
 
 import pytest
 
-from herdctl.config import WorldConfig, from_mapping, to_dict
-from herdctl.configuration import compose, to_container, world_config
+from herdctl.config import WorldConfig, from_mapping
+from herdctl.configuration import compose, world_config
 from herdctl.errors import ConfigError
 
 
@@ -24,15 +24,6 @@ def assert_close(actual: Any, expected: Any, path: str = "") -> None:
         assert actual == pytest.approx(expected, rel=1e-6), path
     else:
         assert actual == expected, path
-
-
-def test_yaml_defaults_match_the_schema_defaults() -> None:
-    # conf/env/default.yaml against the schema (the shield is a group of its own, outside env)
-    data = to_container(compose([]))
-    expected = to_dict(WorldConfig())
-    assert_close(data["env"], expected["env"], "env")
-    assert_close(data["drones"], expected["drones"], "drones")
-    assert isinstance(data["seed"], int)
 
 
 def test_overrides_reach_the_typed_config() -> None:

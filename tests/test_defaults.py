@@ -13,9 +13,20 @@ from conftest import TINY_TRAIN
 from stable_baselines3 import PPO
 
 from herdctl import config
+from herdctl.config import (
+    CattleConfig,
+    DroneConfig,
+    DronesConfig,
+    PanicConfig,
+    PybulletConfig,
+    RootConfig,
+    ScenarioConfig,
+)
 from herdctl.configuration import compose, to_container
+from herdctl.control.config import CBFConfig, RushConfig, SafetyConfig, StrombomConfig
 from herdctl.env import ObservationConfig, TerminationConfig
 from herdctl.errors import ConfigError
+from herdctl.evaluate.config import EvalConfig
 from herdctl.train.config import AlgoConfig, TrainConfig
 from herdctl.train.trainer import train
 
@@ -104,12 +115,28 @@ def test_a_users_tree_changes_the_composed_config_not_the_schemas_defaults(
         (TrainConfig, "train/default", None),
         (ObservationConfig, "obs/default", None),
         (TerminationConfig, "termination/default", None),
+        (CattleConfig, "env/cattle/still", None),
+        (PanicConfig, "env/cattle/still", "panic"),
+        (DroneConfig, "env/default", "drone"),
+        (PybulletConfig, "env/default", "pybullet"),
+        (ScenarioConfig, "env/default", "scenario"),
+        (DronesConfig, "drones/paper", None),
+        (RootConfig, "config", None),
+        (CBFConfig, "controller/cbf", None),
+        (SafetyConfig, "controller/cbf", "safety"),
+        (StrombomConfig, "controller/strombom", None),
+        (RushConfig, "controller/rush", None),
+        (EvalConfig, "eval/paper", None),
     ],
 )
 def test_every_schema_key_is_named_in_its_preset(schema, preset, key) -> None:
     """A schema made with no arguments reads every field from its preset (a key missing there is an error,
     so no default is left to the code), and its values are the ones the preset writes."""
     made = schema()
-    written = config.preset_values(preset, key)
+    written = dict(config.preset_values(preset, key))
+    if schema is RootConfig:  # the root config's own keys beside its group choices and Hydra's settings
+        written = {"seed": written["seed"]}
+    if preset.startswith("controller/") and key is None:
+        assert written.pop("name") == preset.split("/")[1]  # which controller the group entry builds
     assert {f.name for f in dataclasses.fields(made)} == set(written)
     assert made == config.from_mapping(schema, written, preset)

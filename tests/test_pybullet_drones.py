@@ -387,8 +387,6 @@ def test_gui_without_a_display_is_a_config_error(monkeypatch: pytest.MonkeyPatch
         backend(gui=True)
 
 
-def test_conf_tree_defaults_equal_the_schema_defaults() -> None:
+def test_the_pybullet_backend_steps_physics_four_times_a_control_step() -> None:
     env = world_config(compose(["env.backend=pybullet"])).env
-    assert env.pybullet == PybulletConfig()
-    assert env.drone == DroneConfig()
     assert (env.physics_hz, env.physics_substeps) == (240.0, 4)

@@ -8,14 +8,15 @@ section 4; load it with :meth:`CBFConfig.from_mapping`, which rejects unknown ke
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
-from herdctl.config import from_mapping, require
+from herdctl.config import conf_defaults, from_mapping, require
 from herdctl.errors import ConfigError
 
 
 @dataclass(frozen=True)
+@conf_defaults("controller/cbf", "nominal")
 class NominalConfig:
     """Edge following: ``u_nom = k_v (v_des - v_i)`` with
     ``v_des = sum_j k_f f(||x_ij||) x_hat_ij + sum_k k_r f_r(||x_ik||) x_hat_ik`` (FACTS.md section 4).
@@ -25,23 +26,19 @@ class NominalConfig:
     animal (or drone) to the drone.
     """
 
-    velocity_gain: float = 2.0  # k_v, 1/s; <= 1/time_constant keeps v + tau u_nom inside the speed bound
-    animal_gain: float = 0.6  # k_f, m/s: each attracting animal adds up to this much desired speed
-    animal_distance: float = 1.6  # d, m: desired drone-to-animal distance (zero of f)
-    animal_neighbours: int = 3  # the "nearby animals": the k nearest cows of each drone
-    length_scale: float = 2.0  # m, the 2 in exp(-(r - d)/2)
-    drone_gain: float = 1.5  # k_r, m/s: the drone-drone term of the same law
-    drone_neighbours: int = 2  # nearest drones in the drone-drone term (ring neighbours)
-    drone_term_tangential: bool = True  # keep only the drone-drone term's part along the herd's edge
-    # Desired drone spacing, m; None spaces the drones evenly on a ring around the herd:
-    # d_r = 2 pi (R_herd + d) / N with R_herd the herd's distribution range and N the active drones.
-    drone_spacing: float | None = None
-    drone_spacing_min: float = 2.5  # m, lower clip of the ring spacing
-    drone_spacing_max: float = 6.0  # m, upper clip of the ring spacing
-    repulsion_cap: float = 3.0  # largest value of f: the exponential repulsion saturates here
-    # Top speed of v_des, m/s; None: the speed bound x cos(pi/sides) - time_constant x braking_acceleration,
-    # the fastest a drone may fly and still brake in any direction within its command bound.
-    max_speed: float | None = None
+    velocity_gain: float
+    animal_gain: float
+    animal_distance: float
+    animal_neighbours: int
+    length_scale: float
+    drone_gain: float
+    drone_neighbours: int
+    drone_term_tangential: bool
+    drone_spacing: float | None
+    drone_spacing_min: float
+    drone_spacing_max: float
+    repulsion_cap: float
+    max_speed: float | None
 
     def validate(self, prefix: str) -> None:
         require(self.velocity_gain > 0, f"{prefix}.velocity_gain", self.velocity_gain, "> 0 1/s")
@@ -73,12 +70,13 @@ class NominalConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("controller/cbf", "convergence")
 class ConvergenceConfig:
     """Convergence around the herd: every drone's nearest-animal distance varies by less than
     ``tolerance`` (max - min) over the last ``window`` seconds."""
 
-    window: float = 2.0  # s
-    tolerance: float = 0.1  # m
+    window: float
+    tolerance: float
 
     def validate(self, prefix: str) -> None:
         require(self.window > 0, f"{prefix}.window", self.window, "> 0 s")
@@ -86,6 +84,7 @@ class ConvergenceConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("controller/cbf", "drive")
 class DriveConfig:
     """Leader selection and herd driving, once the drones have converged around the herd.
 
@@ -94,11 +93,11 @@ class DriveConfig:
     point; there it closes to ``standoff`` and pushes the herd towards ``target``.
     """
 
-    enabled: bool = False
-    target: tuple[float, float] = (0.0, 0.0)  # m, world frame
-    standoff: float = 0.7  # m, leader's desired distance to the animals while pushing (< cows' 1.1 m)
-    circle_speed: float = 1.0  # m/s, leader's speed along the herd edge while rotating to the back
-    bearing_tolerance: float = 0.3  # rad, leader counts as behind the herd within this bearing error
+    enabled: bool
+    target: tuple[float, float]
+    standoff: float
+    circle_speed: float
+    bearing_tolerance: float
 
     def validate(self, prefix: str) -> None:
         require(self.standoff > 0, f"{prefix}.standoff", self.standoff, "> 0 m")
@@ -112,20 +111,21 @@ class DriveConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("controller/cbf", "safety")
 class SafetyConfig:
     """The QP safety filter's constraints (FACTS.md section 4): minimum drone-drone and drone-animal
     distances and the maximum drone-drone distance as braking-distance CBFs, and input bounds."""
 
-    drone_distance: float = 0.35  # m, minimum drone-drone distance (> the paper's 0.2 m collision)
-    animal_distance: float = 0.5  # m, minimum drone-animal distance
-    max_drone_distance: float = 7.5  # m, to the nearest other drone (< the 8 m episode end)
-    margin: float = 0.1  # m, added to the minimum distances inside the CBF (covers the 60 Hz hold)
-    braking_acceleration: float = 2.0  # a_i, m/s^2: deceleration each drone budgets for in the CBFs
-    max_acceleration: float | None = None  # u_max, m/s^2; None: the drones' max_acceleration
-    max_speed: float | None = None  # m/s; None: the drones' max_speed
-    polygon_sides: int = 8  # |u| <= u_max and |v_cmd| <= v_max as inscribed regular polygons
-    drone_neighbours: int = 4  # nearest drones constrained per drone
-    animal_neighbours: int = 4  # nearest animals constrained per drone
+    drone_distance: float
+    animal_distance: float
+    max_drone_distance: float
+    margin: float
+    braking_acceleration: float
+    max_acceleration: float | None
+    max_speed: float | None
+    polygon_sides: int
+    drone_neighbours: int
+    animal_neighbours: int
 
     def validate(self, prefix: str) -> None:
         require(self.drone_distance > 0, f"{prefix}.drone_distance", self.drone_distance, "> 0 m")
@@ -165,15 +165,16 @@ class SafetyConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("controller/cbf", "qp")
 class QPConfig:
     """The per-drone QP over ``x = [u_x, u_y, omega, delta]``: minimise
     ``||u - u_nom||^2 + decay_weight (omega - decay_rate)^2 + slack_weight delta^2`` (optimal-decay CBF:
     each constraint is ``h_dot + omega h (+ delta) >= 0`` with the decay ``omega`` a decision variable)."""
 
-    decay_rate: float = 2.0  # omega_0, 1/s: the decay the QP prefers
-    decay_weight: float = 1.0  # (m/s^2)^2 per (1/s)^2
-    slack_weight: float = 1.0e4  # (m/s^2)^2 per (1/s^2)^2 of relaxation of a soft constraint
-    tolerance: float = 1.0e-9  # a nominal command passes unfiltered if it meets every row within this
+    decay_rate: float
+    decay_weight: float
+    slack_weight: float
+    tolerance: float
 
     def validate(self, prefix: str) -> None:
         require(self.decay_rate >= 0, f"{prefix}.decay_rate", self.decay_rate, ">= 0 1/s")
@@ -183,14 +184,15 @@ class QPConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("controller/cbf")
 class CBFConfig:
     """The rule-based CBF herder (Nguyen et al. 2024; FACTS.md section 4), ``conf/controller/cbf.yaml``."""
 
-    nominal: NominalConfig = field(default_factory=NominalConfig)
-    convergence: ConvergenceConfig = field(default_factory=ConvergenceConfig)
-    drive: DriveConfig = field(default_factory=DriveConfig)
-    safety: SafetyConfig = field(default_factory=SafetyConfig)
-    qp: QPConfig = field(default_factory=QPConfig)
+    nominal: NominalConfig
+    convergence: ConvergenceConfig
+    drive: DriveConfig
+    safety: SafetyConfig
+    qp: QPConfig
 
     def validate(self, prefix: str = "controller") -> None:
         self.nominal.validate(f"{prefix}.nominal")
@@ -220,10 +222,11 @@ RUSH_TARGETS: tuple[str, ...] = ("herd", "drone")
 
 
 @dataclass(frozen=True)
+@conf_defaults("controller/rush")
 class RushConfig:
     """The rush test controller (:mod:`herdctl.control.rush`), ``conf/controller/rush.yaml``."""
 
-    target: str = "herd"  # herd: the herd's centroid; drone: the nearest other drone
+    target: str
 
     def validate(self, prefix: str = "controller") -> None:
         if self.target not in RUSH_TARGETS:
@@ -244,6 +247,7 @@ STROMBOM_MODES: tuple[str, ...] = ("encircle", "drive")
 
 
 @dataclass(frozen=True)
+@conf_defaults("controller/strombom")
 class StrombomConfig:
     """Strombom et al. (2014) collect-and-drive shepherding, split over the herd's perimeter
     (:mod:`herdctl.control.strombom`), ``conf/controller/strombom.yaml``.
@@ -254,16 +258,16 @@ class StrombomConfig:
     ``None`` values are derived from the world (see the YAML).
     """
 
-    mode: str = "encircle"  # encircle: hold the sector's edge; drive: the drone behind the herd drives it
-    target: tuple[float, float] = (0.0, 0.0)  # m, world frame: where `drive` pushes the herd
-    agent_distance: float | None = None  # r_a, m; None: env.cattle.lattice_distance
-    collect_threshold: float | None = None  # f(N), m; None: r_a N^(2/3)
-    collect_offset: float = 0.8  # m behind the sector's furthest cow, seen from the GCM
-    drive_distance: float | None = None  # m from the GCM; None: r_a sqrt(N)
-    hold_margin: float = 1.5  # m beyond the sector's furthest cow: the least hold radius
-    stop_distance: float = 0.6  # m: a drone this close to any cow holds still
-    gain: float = 1.0  # 1/s: commanded velocity per metre of (polar) position error
-    max_speed: float = 1.5  # m/s, top commanded speed
+    mode: str
+    target: tuple[float, float]
+    agent_distance: float | None
+    collect_threshold: float | None
+    collect_offset: float
+    drive_distance: float | None
+    hold_margin: float
+    stop_distance: float
+    gain: float
+    max_speed: float
 
     def validate(self, prefix: str = "controller") -> None:
         if self.mode not in STROMBOM_MODES:

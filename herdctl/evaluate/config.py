@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from herdctl.config import MAX_DRONES, MIN_DRONES, require
+from herdctl.config import MAX_DRONES, MIN_DRONES, conf_defaults, require
 from herdctl.errors import ConfigError
 from herdctl.world.scenario import EVAL_SPLITS, SPLITS
 
@@ -12,20 +12,21 @@ CONTROLLERS = ("rl", "cbf", "random", "rush", "strombom")
 
 
 @dataclass(frozen=True)
+@conf_defaults("eval/paper")
 class EvalConfig:
     """The paper's protocol: every drone count plays the same ``episodes`` scenarios of ``seed``, the first
     ``episodes`` ids of ``split`` (``dev``: ids 0 ..; ``test``: the held-out ids,
     :data:`herdctl.world.scenario.SPLITS`)."""
 
-    drone_counts: tuple[int, ...] = (4, 6, 8, 10, 12)
-    episodes: int = 100
-    seed: int = 1000
-    split: str = "dev"
-    episode_seconds: float = 80.0
-    batch_size: int = 100
-    series_hz: float = 10.0
-    trajectory_episodes: int = 5
-    min_cow_distance: float = 0.5
+    drone_counts: tuple[int, ...]
+    episodes: int
+    seed: int
+    split: str
+    episode_seconds: float
+    batch_size: int
+    series_hz: float
+    trajectory_episodes: int
+    min_cow_distance: float
 
     def validate(self, prefix: str = "eval") -> None:
         require(
