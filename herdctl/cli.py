@@ -107,14 +107,16 @@ def config_command(
     ] = False,
 ) -> None:
     """Compose and validate the config from conf/ with overrides, and print it as YAML."""
-    from omegaconf import OmegaConf
+    if where:  # before the imports below, which bring in torch
+        from herdctl.config import conf_dir
 
-    from herdctl.configuration import compose, conf_dir, world_config
-    from herdctl.train.trainer import plan_training
-
-    if where:
         typer.echo(conf_dir())
         return
+    from omegaconf import OmegaConf
+
+    from herdctl.configuration import compose, world_config
+    from herdctl.train.trainer import plan_training
+
     cfg = compose(overrides or [])
     world_config(cfg)
     plan_training(cfg)
