@@ -8,34 +8,24 @@ Hydra's compose API here. Either way the result is checked by the dataclass sche
 from __future__ import annotations
 
 import dataclasses
-import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
 
+from herdctl.config import CONF_ENV_VAR as CONF_ENV_VAR  # where tests and tools look for it
 from herdctl.config import (
     DronesConfig,
     EnvConfig,
     RootConfig,
     ShieldConfig,
     WorldConfig,
+    conf_dir,
     from_mapping,
 )
+from herdctl.config import use_conf_dir as use_conf_dir  # the CLI's --config-dir
 from herdctl.errors import ConfigError
-
-CONF_ENV_VAR = "HERDCTL_CONF_DIR"
-
-
-def conf_dir() -> Path:
-    """The ``conf/`` tree: ``$HERDCTL_CONF_DIR`` if set, else the one beside the herdctl package."""
-    override = os.environ.get(CONF_ENV_VAR)
-    path = Path(override) if override else Path(__file__).resolve().parent.parent / "conf"
-    if not (path / "config.yaml").is_file():
-        raise ConfigError(f"no config.yaml in {path}: set {CONF_ENV_VAR} to herdctl's conf/ folder")
-    return path
 
 
 def compose(overrides: Sequence[str] = (), config_name: str = "config") -> DictConfig:
