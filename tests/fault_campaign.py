@@ -28,7 +28,7 @@ from stable_baselines3.common.save_util import load_from_zip_file
 
 from herdctl.registry import scan_runs
 from herdctl.tracking import RunFolder
-from herdctl.train.checkpoint import read_state
+from herdctl.tracking.checkpoint import read_state
 
 SMOKE = ["+experiment=smoke"]
 

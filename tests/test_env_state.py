@@ -81,7 +81,7 @@ def test_a_pybullet_checkpoint_keeps_the_scenario_counters_and_restarts_the_epis
     """The bound of what a pybullet run cannot restore: the episodes in progress, at most one a world, are
     replaced by the next scenarios of the sequence; weights, streams and counters are restored as ever."""
     from herdctl.tracking import RunFolder
-    from herdctl.train.checkpoint import read_arrays, read_state
+    from herdctl.tracking.checkpoint import read_arrays, read_state
     from herdctl.train.trainer import Trainer, plan_training
 
     args = [*CONFIG, "env.backend=pybullet", "algo.n_worlds=1", "algo.env_processes=1", "drones.max=4"]

@@ -13,7 +13,7 @@ from herdctl.errors import ConfigError, HerdctlError
 from herdctl.evaluate.command import evaluate, plan_evaluation
 from herdctl.evaluate.episodes import COLUMNS, SHIELD_COLUMNS, convergence_step
 from herdctl.tracking import McapLogReader, RunFolder, RunFolderError
-from herdctl.train.checkpoint import CheckpointError
+from herdctl.tracking.checkpoint import CheckpointError
 
 SMALL = ["eval.drone_counts=[4,8]", "eval.episodes=3", "eval.episode_seconds=8", "eval.trajectory_episodes=1"]
 

@@ -13,7 +13,7 @@ import pytest
 from herdctl.evaluate.command import evaluate, plan_evaluation
 from herdctl.evaluate.episodes import COLUMNS, SHIELD_COLUMNS
 from herdctl.tracking import McapLogReader, RunFolder
-from herdctl.train.checkpoint import STATE_ENTRY
+from herdctl.tracking.checkpoint import STATE_ENTRY
 
 SMALL = ["eval.drone_counts=[4]", "eval.episodes=2", "eval.episode_seconds=6", "eval.trajectory_episodes=0"]
 

@@ -14,7 +14,7 @@ from herdctl.control import CBFController
 from herdctl.env.config import env_config
 from herdctl.errors import ConfigError
 from herdctl.tracking import McapLogReader, RunFolder
-from herdctl.train.checkpoint import read_state
+from herdctl.tracking.checkpoint import read_state
 from herdctl.train.imitation import Demonstrations, clone_actor, collect_demonstrations
 from herdctl.train.trainer import CurriculumCallback, Trainer, plan_training
 

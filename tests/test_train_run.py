@@ -21,7 +21,7 @@ from stable_baselines3 import PPO
 from herdctl.configuration import compose
 from herdctl.errors import ConfigError, HerdctlError
 from herdctl.tracking import McapLogReader, RunFolder, RunFolderError, flatten_metrics
-from herdctl.train.checkpoint import CheckpointError, read_state
+from herdctl.tracking.checkpoint import CheckpointError, read_state
 from herdctl.train.curriculum import PromotionTracker
 from herdctl.train.launch import train_from_args
 from herdctl.train.trainer import Trainer, plan_training, resume

@@ -32,6 +32,7 @@ from herdctl.benchmark.config import condition_key
 from herdctl.benchmark.runner import BenchmarkPlan, EvalJob
 from herdctl.benchmark.stats import CONFIDENCE, cell_stats
 from herdctl.errors import HerdctlError
+from herdctl.tracking.atomic import atomic_file, write_atomic
 from herdctl.tracking.git import git_revision
 
 DEFAULT_RESULTS = Path("results")
@@ -303,8 +304,7 @@ def _write_csv(path: Path, cells: list[dict[str, Any]]) -> None:
         "first_nonzero_s",
         "peak_s",
     ]
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+    with atomic_file(path, newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=fields)
         writer.writeheader()
         for cell in cells:
@@ -333,13 +333,6 @@ def _write_csv(path: Path, cells: list[dict[str, Any]]) -> None:
                     "peak_s": s["peak_s"],
                 }
             )
-    tmp.replace(path)
-
-
-def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
 
 
 def plot_aggregate(cells: list[dict[str, Any]], plan: BenchmarkPlan, path: Path) -> None:
@@ -405,10 +398,10 @@ def write_results(plan: BenchmarkPlan, out: Path, argv: Sequence[str] | None = N
     prov = provenance(plan, argv)
     out.mkdir(parents=True, exist_ok=True)
     summary = {"provenance": prov, "configs": _composed(plan), "cells": cells}
-    _write_text(out / "summary.json", json.dumps(summary, indent=2, default=str) + "\n")
+    write_atomic(out / "summary.json", json.dumps(summary, indent=2, default=str) + "\n")
     _write_csv(out / "summary.csv", cells)
-    _write_text(out / "table.md", markdown_tables(cells, plan, prov))
-    _write_text(out / "headline.md", headline_table(cells, plan, prov))
+    write_atomic(out / "table.md", markdown_tables(cells, plan, prov))
+    write_atomic(out / "headline.md", headline_table(cells, plan, prov))
     plot_aggregate(cells, plan, out / "aggregate.png")
     return out
 
@@ -449,5 +442,5 @@ def publish(name: str, readme: Path = README, results: Path = DEFAULT_RESULTS) -
     )
     if new == text:
         return False
-    _write_text(readme, new)
+    write_atomic(readme, new)
     return True

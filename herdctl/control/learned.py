@@ -9,6 +9,7 @@ Gaussian's mean (deterministic), mapped to velocity as the environment maps them
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch as th
@@ -16,7 +17,16 @@ import torch as th
 from herdctl.control.base import Controller
 from herdctl.env import HerdingEnvCore
 from herdctl.errors import HerdctlError
+from herdctl.tracking.checkpoint import CheckpointError, check_layout, load_ppo, read_state
 from herdctl.world import HerdingWorld
+
+
+def actor_of(policy: Any) -> th.nn.Sequential:
+    """The actor of a herdctl policy (:class:`herdctl.train.policy.SharedActorCentralCriticPolicy`, or any
+    SB3 ``ActorCriticPolicy``): its ``mlp_extractor.policy_net`` then ``action_net``, which map ``(N,
+    obs_size)`` local observations to ``(N, 2)`` action means. The modules are the policy's own, not copies.
+    """
+    return th.nn.Sequential(policy.mlp_extractor.policy_net, policy.action_net)
 
 
 class LearnedController(Controller):
@@ -35,34 +45,13 @@ class LearnedController(Controller):
     @classmethod
     def from_checkpoint(cls, path: str | Path, core: HerdingEnvCore) -> LearnedController:
         """The actor of a herdctl checkpoint; a clear error if its observation layout is not the core's."""
-        from stable_baselines3 import PPO
-
-        from herdctl.train.checkpoint import CheckpointError, read_state
-
-        state = read_state(path)
-        saved = [(s["name"], s["offset"], s["length"]) for s in state.get("observation_layout", [])]
-        current = [(s.name, s.offset, s.length) for s in core.layout]
-        if saved != current:
-            differ = next(
-                (f"{a} vs {b}" for a, b in zip(saved, current, strict=False) if a != b),
-                f"{len(saved)} slices vs {len(current)}",
-            )
-            raise CheckpointError(
-                f"checkpoint {path} was trained on another observation layout ({differ}; "
-                f"checkpoint {sum(s[2] for s in saved)} values, this config {core.obs_size}): "
-                "evaluate it with its own env/obs config"
-            )
-        try:
-            model = PPO.load(path, device="cpu")
-        except Exception as exc:  # SB3 raises many kinds for a damaged archive
-            raise CheckpointError(f"checkpoint {path} cannot be loaded: {type(exc).__name__}: {exc}") from exc
+        check_layout(path, read_state(path), core.layout, "evaluate it with its own env/obs config")
+        model = load_ppo(path)
         if model.action_space.shape != (2,):
             raise CheckpointError(
                 f"checkpoint {path} has actions of shape {model.action_space.shape}: expected (2,)"
             )
-        policy = model.policy
-        actor = th.nn.Sequential(policy.mlp_extractor.policy_net, policy.action_net)
-        return cls(actor, core)
+        return cls(actor_of(model.policy), core)
 
     def reset(self, world: HerdingWorld, worlds: np.ndarray | None = None) -> None:
         """The actor keeps no memory of its own (its action buffer is part of the observation)."""

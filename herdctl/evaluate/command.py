@@ -57,6 +57,8 @@ from herdctl.evaluate.episodes import COLUMNS, SHIELD_COLUMNS, episode_rows, sum
 from herdctl.evaluate.protocol import SERIES, BatchResult, ControllerFactory, run_protocol
 from herdctl.memory import MemoryEstimate, array_bytes, require_memory
 from herdctl.tracking import McapLogWriter, RunFolder
+from herdctl.tracking.atomic import atomic_file, write_atomic
+from herdctl.tracking.checkpoint import CheckpointError, latest_checkpoint, read_state
 from herdctl.tracking.signals import deferred_stops, stop_signals
 from herdctl.world.scenario import SPLITS
 
@@ -129,8 +131,6 @@ def _split(args: Sequence[str]) -> tuple[str | None, str | None, list[str]]:
 
 def _find_checkpoint(target: Path) -> tuple[Path, Path | None]:
     """(checkpoint, its run folder or None) for a run folder or a checkpoint file."""
-    from herdctl.train.checkpoint import CheckpointError, latest_checkpoint
-
     if target.is_file():
         run = target.parent.parent if target.parent.name == "checkpoints" else None
         return target, run if run is not None and (run / "manifest.json").is_file() else None
@@ -144,8 +144,6 @@ def _find_checkpoint(target: Path) -> tuple[Path, Path | None]:
 
 def plan_evaluation(args: Sequence[str]) -> EvalPlan:
     """Compose and validate ``herdctl eval ARGS``."""
-    from herdctl.train.checkpoint import read_state
-
     run_arg, out, overrides = _split(args)
     fresh = to_container(compose(overrides))
     controller = str(fresh.get("controller", {}).get("name", "rl"))
@@ -355,7 +353,8 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
         _write_table(folder.path / "episodes.csv", rows)
         wall = time.perf_counter() - started
         shield = plan.env.world.shield
-        (folder.path / "summary.json").write_text(
+        write_atomic(
+            folder.path / "summary.json",
             json.dumps(
                 {
                     "controller": plan.controller,
@@ -368,7 +367,7 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
                     "rows": summary,
                 },
                 indent=2,
-            )
+            ),
         )
         at8 = [r for r in summary if r["drone_count"] == 8]
         folder.update(
@@ -396,12 +395,10 @@ def _note_best(run_dir: Path, effectiveness: float) -> None:
 
 
 def _write_table(path: Path, rows: list[dict[str, Any]]) -> None:
-    tmp = path.with_name(f".{path.name}.partial")
-    with open(tmp, "w", newline="") as fh:
+    with atomic_file(path, newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=[*COLUMNS, *SHIELD_COLUMNS])
         writer.writeheader()
         writer.writerows(rows)
-    tmp.replace(path)
 
 
 def _log_batch(

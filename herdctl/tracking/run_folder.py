@@ -39,6 +39,7 @@ from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
 from herdctl._version import __version__
+from herdctl.tracking.atomic import write_atomic
 from herdctl.tracking.errors import RunFolderError
 from herdctl.tracking.git import git_revision
 from herdctl.tracking.process import ProcessIdentity, current_process, process_alive
@@ -251,19 +252,10 @@ def write_json_atomic(path: Path, data: Any) -> None:
     """Write ``data`` as JSON to ``path`` so that readers see the old file or the new one, never a mix.
 
     The text goes to a temporary file beside ``path``, is flushed to disk, and replaces ``path`` in one
-    ``os.replace``; on any failure the temporary file is removed and ``path`` is left as it was.
+    ``os.replace`` (:func:`herdctl.tracking.atomic.write_atomic`); on any failure the temporary file is
+    removed and ``path`` is left as it was.
     """
-    text = json.dumps(data, indent=2) + "\n"
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    write_atomic(path, json.dumps(data, indent=2) + "\n")
 
 
 def write_hydra_config(

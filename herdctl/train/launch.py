@@ -16,6 +16,7 @@ from omegaconf import DictConfig
 
 from herdctl.errors import HerdctlError
 from herdctl.hydra_app import JobOutcome, run_hydra, split_args
+from herdctl.tracking.atomic import write_atomic
 from herdctl.train.trainer import TrainResult, resume, train, validate_training
 
 log = logging.getLogger("herdctl.train")
@@ -88,7 +89,4 @@ def write_sweep_index(outcomes: list[JobOutcome]) -> Path:
         ]
     }
     path = folder / "sweep.json"
-    tmp = path.with_suffix(".json.partial")
-    tmp.write_text(json.dumps(index, indent=2))
-    tmp.replace(path)
-    return path
+    return write_atomic(path, json.dumps(index, indent=2))

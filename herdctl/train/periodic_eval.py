@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import torch as th
 
-from herdctl.control.learned import LearnedController
+from herdctl.control.learned import LearnedController, actor_of
 from herdctl.env import HerdingEnvCore
 from herdctl.env.config import HerdingEnvConfig
 from herdctl.evaluate.episodes import episode_rows, summarise
@@ -85,10 +85,10 @@ class PeriodicEvaluator:
         return split_ids(SPLIT, self.cfg.episodes)
 
     def evaluate(self, policy: Any) -> EvalPoint:
-        """Evaluate ``policy``'s actor (its ``mlp_extractor.policy_net`` and ``action_net``, copied) on the
+        """Evaluate ``policy``'s actor (:func:`~herdctl.control.learned.actor_of`, copied) on the
         fixed scenarios; the global random streams and torch's thread count are left as they were."""
         started = time.perf_counter()
-        actor = copy.deepcopy(th.nn.Sequential(policy.mlp_extractor.policy_net, policy.action_net))
+        actor = copy.deepcopy(actor_of(policy))
         actor.requires_grad_(False)
         streams = (th.get_rng_state(), np.random.get_state(), random.getstate())  # noqa: NPY002
         threads = th.get_num_threads()

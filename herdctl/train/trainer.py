@@ -44,18 +44,21 @@ from herdctl.env.terminations import ENDINGS, FAILURES
 from herdctl.errors import ConfigError
 from herdctl.memory import MemoryEstimate, array_bytes, gib, memory_limit, require_memory
 from herdctl.tracking import McapLogWriter, RunFolder
-from herdctl.tracking.sb3 import McapKVWriter
-from herdctl.tracking.signals import deferred_stops, stop_signals
-from herdctl.train.buffer import WorldStepRolloutBuffer
-from herdctl.train.checkpoint import (
+from herdctl.tracking.checkpoint import (
     CheckpointError,
+    check_layout,
     checkpoints_by_recency,
+    layout_record,
+    load_zip,
     next_level,
     read_arrays,
     read_state,
     remove_partial_writes,
     save_checkpoint,
 )
+from herdctl.tracking.sb3 import McapKVWriter
+from herdctl.tracking.signals import deferred_stops, stop_signals
+from herdctl.train.buffer import WorldStepRolloutBuffer
 from herdctl.train.config import AlgoConfig, TrainConfig
 from herdctl.train.curriculum import (
     CurriculumConfig,
@@ -167,27 +170,11 @@ def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
     """The state of checkpoint ``path`` if it can start or continue a run of ``plan``: readable, of the same
     observation layout, and with networks of the config's shapes. :class:`CheckpointError` names the
     first difference. Nothing is built but the policy's networks."""
-    from stable_baselines3.common.save_util import load_from_zip_file
-
     path = Path(path)
     state = read_state(path)
     actor = observation_layout(plan.env.obs, plan.env.world)
-    saved = [(s["name"], s["offset"], s["length"]) for s in state.get("observation_layout", [])]
-    current = [(s.name, s.offset, s.length) for s in actor]
-    if saved != current:
-        differ = next(
-            (f"{a} vs {b}" for a, b in zip(saved, current, strict=False) if a != b),
-            f"{len(saved)} slices vs {len(current)}",
-        )
-        raise CheckpointError(
-            f"checkpoint {path} was trained on another observation layout ({differ}; checkpoint "
-            f"{sum(s[2] for s in saved)} values, this config {actor.size}): "
-            "use a config with its env and obs groups"
-        )
-    try:
-        data, params, _ = load_from_zip_file(path, device="cpu", print_system_info=False)
-    except Exception as exc:  # SB3 raises many kinds for a damaged archive
-        raise CheckpointError(f"checkpoint {path} cannot be loaded: {type(exc).__name__}: {exc}") from exc
+    check_layout(path, state, actor, "use a config with its env and obs groups")
+    data, params = load_zip(path)
     slot = slot_size(plan.env)
     shape = getattr(data.get("observation_space") if data else None, "shape", None)
     if shape != (slot,):
@@ -202,7 +189,7 @@ def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
         **policy_kwargs(plan.algo, actor.size),
     )
     try:
-        policy.load_state_dict((params or {})["policy"])
+        policy.load_state_dict(params["policy"])
     except (KeyError, RuntimeError) as exc:
         detail = str(exc).strip().splitlines()
         first = detail[1].strip() if len(detail) > 1 else detail[0] if detail else type(exc).__name__
@@ -574,14 +561,8 @@ class Trainer:
         return model
 
     def _load_zip(self, path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
-        from stable_baselines3.common.save_util import load_from_zip_file
-
         check_checkpoint(path, self.plan)
-        try:
-            data, params, _ = load_from_zip_file(path, device="cpu", print_system_info=False)
-        except Exception as exc:  # SB3 raises many kinds for a damaged archive
-            raise CheckpointError(f"checkpoint {path} cannot be loaded: {type(exc).__name__}: {exc}") from exc
-        return data or {}, params or {}
+        return load_zip(path)
 
     def _init_weights(self, path: Path) -> None:
         """A new run from another's weights (``init_from``): the policy and the return normaliser's
@@ -833,9 +814,7 @@ class Trainer:
                 else self.herding.episodes_started.tolist()
             ),
             "episodes_in_progress": boundary.env is not None,
-            "observation_layout": [
-                {"name": s.name, "offset": s.offset, "length": s.length} for s in self.herding.layout
-            ],
+            "observation_layout": layout_record(self.herding.layout),
             "actor_obs_dim": self.herding.actor_obs_dim,
             "return_rms": (
                 {k: float(boundary.normalizer[k]) for k in ("mean", "var", "count")}

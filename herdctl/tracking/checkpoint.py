@@ -11,23 +11,31 @@ last observations) with two extra entries:
   running return of every slot, and every world's episode in progress (``env/...``, see
   :meth:`herdctl.env.HerdingVecEnv.get_state`).
 
-Files are written to a temporary name and renamed, so a crash mid-save never leaves a half-written
-checkpoint under the real name. Format 1 files (``herdctl.json`` only) are still read.
+Files are written to a temporary name and renamed (:mod:`herdctl.tracking.atomic`), so a crash mid-save
+never leaves a half-written checkpoint under the real name. Format 1 files (``herdctl.json`` only) are still
+read.
+
+This module sits below both training (which writes checkpoints) and control and evaluation (which read
+them), so that neither has to import the other to open one; it knows SB3's zip format, not herdctl's
+networks.
 """
 
 from __future__ import annotations
 
 import io
 import json
-import os
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from herdctl.errors import HerdctlError
+from herdctl.tracking.atomic import PARTIAL_SUFFIX, write_atomic
+
+if TYPE_CHECKING:
+    from stable_baselines3 import PPO
 
 STATE_ENTRY = "herdctl.json"
 ARRAYS_ENTRY = "herdctl-arrays.npz"
@@ -62,18 +70,7 @@ def save_checkpoint(
             packed = io.BytesIO()
             np.savez(packed, **arrays)
             archive.writestr(ARRAYS_ENTRY, packed.getvalue())
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.partial")
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(buffer.getvalue())
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return write_atomic(path, buffer.getvalue())
 
 
 def read_state(path: str | Path) -> dict[str, Any]:
@@ -155,9 +152,69 @@ def latest_checkpoint(folder: Path) -> Path | None:
 
 
 def remove_partial_writes(folder: Path) -> list[Path]:
-    """Delete the temporary files of checkpoint writes that a killed process left (``.<name>.partial``)."""
+    """Delete the temporary files of checkpoint writes that a killed process left (``.<name>.<pid>.partial``,
+    and ``.<name>.partial`` from revisions before :mod:`herdctl.tracking.atomic`)."""
     removed = []
-    for tmp in folder.glob(".*.zip.partial"):
+    for tmp in folder.glob(f".*.zip*{PARTIAL_SUFFIX}"):
         tmp.unlink(missing_ok=True)
         removed.append(tmp)
     return removed
+
+
+class LayoutSlice(Protocol):
+    """One named block of an observation (:class:`herdctl.env.layout.Slice` is one)."""
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def offset(self) -> int: ...
+    @property
+    def length(self) -> int: ...
+
+
+def layout_record(layout: Iterable[LayoutSlice]) -> list[dict[str, Any]]:
+    """The ``observation_layout`` entry of a checkpoint's state: each slice's name, offset and length."""
+    return [{"name": s.name, "offset": s.offset, "length": s.length} for s in layout]
+
+
+def check_layout(
+    path: str | Path, state: Mapping[str, Any], layout: Iterable[LayoutSlice], remedy: str
+) -> None:
+    """Refuse a checkpoint whose actor was trained on another observation layout than ``layout``.
+
+    :raises CheckpointError: naming the first slice that differs, both sizes and ``remedy`` (what to do).
+    """
+    saved = [(s["name"], s["offset"], s["length"]) for s in state.get("observation_layout", [])]
+    current = [(s.name, s.offset, s.length) for s in layout]
+    if saved == current:
+        return
+    differ = next(
+        (f"{a} vs {b}" for a, b in zip(saved, current, strict=False) if a != b),
+        f"{len(saved)} slices vs {len(current)}",
+    )
+    raise CheckpointError(
+        f"checkpoint {path} was trained on another observation layout ({differ}; checkpoint "
+        f"{sum(s[2] for s in saved)} values, this config {sum(s[2] for s in current)}): {remedy}"
+    )
+
+
+def load_zip(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
+    """SB3's ``data`` (the algorithm's attributes) and ``params`` (the state dicts) of a checkpoint, on the
+    CPU; :class:`CheckpointError` if SB3 cannot read them."""
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    try:
+        data, params, _ = load_from_zip_file(path, device="cpu", print_system_info=False)
+    except Exception as exc:  # SB3 raises many kinds for a damaged archive
+        raise CheckpointError(f"checkpoint {path} cannot be loaded: {type(exc).__name__}: {exc}") from exc
+    return data or {}, params or {}
+
+
+def load_ppo(path: str | Path) -> PPO:
+    """The whole SB3 ``PPO`` of a checkpoint, on the CPU; :class:`CheckpointError` if SB3 cannot load it."""
+    from stable_baselines3 import PPO
+
+    try:
+        return PPO.load(path, device="cpu")
+    except Exception as exc:  # SB3 raises many kinds for a damaged archive
+        raise CheckpointError(f"checkpoint {path} cannot be loaded: {type(exc).__name__}: {exc}") from exc
