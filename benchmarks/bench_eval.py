@@ -33,7 +33,7 @@ from herdctl.env import HerdingEnvCore  # noqa: E402
 from herdctl.env.config import env_config  # noqa: E402
 from herdctl.evaluate.command import protocol_config  # noqa: E402
 from herdctl.evaluate.config import EvalConfig  # noqa: E402
-from herdctl.evaluate.protocol import run_batch  # noqa: E402
+from herdctl.protocol.play import run_batch  # noqa: E402
 
 
 def hovering_actor(obs_size: int) -> th.nn.Module:

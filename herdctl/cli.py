@@ -190,8 +190,10 @@ def benchmark_command(
 
     from herdctl.benchmark import config as bconfig
     from herdctl.benchmark import results as bresults
-    from herdctl.benchmark.runner import plan_benchmark, run_benchmark
+    from herdctl.benchmark.plan import plan_benchmark
+    from herdctl.benchmark.runner import run_benchmark
     from herdctl.configuration import conf_dir
+    from herdctl.tracking.formats import EPISODES_CSV
 
     if name is None:
         for known in bconfig.available(conf_dir()):
@@ -200,7 +202,7 @@ def benchmark_command(
     definition = bconfig.load_benchmark(name)
     if results_only:
         plan = plan_benchmark(definition, Path(root))
-        missing = [job.folder for job in plan.evals if not (job.folder / "episodes.csv").is_file()]
+        missing = [job.folder for job in plan.evals if not (job.folder / EPISODES_CSV).is_file()]
         if missing:
             from herdctl.errors import HerdctlError
 

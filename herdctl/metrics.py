@@ -13,6 +13,11 @@ from scipy.spatial import cKDTree
 
 # Tolerance (m) within which a cow counts as lying on a polygon edge (and so inside).
 EDGE_TOLERANCE = 1e-9
+# Two drones closer than this, centre to centre, collide and the episode ends. The paper scores such
+# episodes 0 (section 5) without giving the distance; it is the authors' code's COLLISION_THRESHOLD
+# (gym_pybullet_drones/sb3_envs/CattleAviary.py). Spelled here only: termination.collision_distance
+# defaults to it, and the pybullet backend's contact check and drone_collision use it.
+COLLISION_DISTANCE = 0.2  # m
 
 
 def _batch(xy: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -170,9 +175,9 @@ def min_drone_distance(drones_xy: np.ndarray, drone_mask: np.ndarray | None = No
 
 
 def drone_collision(
-    drones_xy: np.ndarray, drone_mask: np.ndarray | None = None, distance: float = 0.2
+    drones_xy: np.ndarray, drone_mask: np.ndarray | None = None, distance: float = COLLISION_DISTANCE
 ) -> np.ndarray | bool:
-    """Whether two active drones are closer than ``distance`` (m; the paper's collision is 0.2 m)."""
+    """Whether two active drones are closer than ``distance`` (m; default :data:`COLLISION_DISTANCE`)."""
     d = min_drone_distance(drones_xy, drone_mask)
     return bool(d < distance) if np.isscalar(d) else d < distance
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from herdctl.benchmark import config as bconfig
+from herdctl.benchmark import plan as bplan
 from herdctl.benchmark import results as bresults
 from herdctl.benchmark import runner as brunner
 from herdctl.benchmark.stats import cell_stats, interval
@@ -79,7 +80,7 @@ def test_every_shipped_benchmark_is_valid_and_plans():
     assert "smoke" in names
     for name in names:
         config = bconfig.load_benchmark(name, conf)
-        plan = brunner.plan_benchmark(config, Path("/nonexistent"))
+        plan = bplan.plan_benchmark(config, Path("/nonexistent"))
         conditions = len(config.condition_names())
         assert len(plan.train) == len(config.setups) * len(config.seeds)
         assert len(plan.evals) == (len(plan.train) + len(config.baselines)) * conditions
@@ -89,15 +90,15 @@ def test_equal_budgets_whatever_each_curriculum_sums_to():
     config = _definition(
         agent_steps=50_000, setups={"smoke": ["+experiment=smoke"], "paper": ["+experiment=paper"]}
     )
-    plan = brunner.plan_benchmark(config, Path("/nonexistent"))
+    plan = bplan.plan_benchmark(config, Path("/nonexistent"))
     for name, overrides in config.setups.items():
-        total = brunner._curriculum_budget(
+        total = bplan._curriculum_budget(
             [*overrides, f"curriculum.budget_scale={plan.budget_scales[name]!r}"]
         )
         assert total == pytest.approx(50_000, rel=1e-3), name
     assert plan.budget_scales["smoke"] != plan.budget_scales["paper"]
     with pytest.raises(ConfigError, match="agent_steps sets every setup's curriculum.budget_scale"):
-        brunner.plan_benchmark(_definition(agent_steps=10, train_overrides=["curriculum.budget_scale=2"]))
+        bplan.plan_benchmark(_definition(agent_steps=10, train_overrides=["curriculum.budget_scale=2"]))
 
 
 # -- statistics ----------------------------------------------------------------------------------------
@@ -212,7 +213,7 @@ def test_running_a_finished_benchmark_again_trains_and_evaluates_nothing(smoke, 
 
 def test_an_unfinished_evaluation_is_run_again(smoke):
     config, root, _ = smoke
-    plan = brunner.plan_benchmark(config, root / "runs")
+    plan = bplan.plan_benchmark(config, root / "runs")
     victim = plan.evals[0]
     (victim.folder / "episodes.csv").unlink()
     ran = []

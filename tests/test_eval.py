@@ -11,9 +11,10 @@ import pytest
 
 from herdctl.errors import ConfigError, HerdctlError
 from herdctl.evaluate.command import evaluate, plan_evaluation
-from herdctl.evaluate.episodes import COLUMNS, SHIELD_COLUMNS, convergence_step
+from herdctl.protocol.episodes import convergence_step
 from herdctl.tracking import McapLogReader, RunFolder, RunFolderError
 from herdctl.tracking.checkpoint import CheckpointError
+from herdctl.tracking.formats import EPISODE_COLUMNS, SHIELD_COLUMNS, SUMMARY_JSON, SUMMARY_KEYS
 
 SMALL = ["eval.drone_counts=[4,8]", "eval.episodes=3", "eval.episode_seconds=8", "eval.trajectory_episodes=1"]
 
@@ -31,12 +32,14 @@ def cbf_eval(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_eval_folder_holds_table_summary_and_log(cbf_eval: Path) -> None:
     rows = rows_of(cbf_eval)
-    assert list(rows[0]) == [*COLUMNS, *SHIELD_COLUMNS]
+    assert list(rows[0]) == [*EPISODE_COLUMNS, *SHIELD_COLUMNS]
     assert len(rows) == 6
     # Every drone count plays the same scenarios.
     by_count = {c: sorted(int(r["episode"]) for r in rows if r["drone_count"] == c) for c in ("4", "8")}
     assert by_count["4"] == by_count["8"] == [0, 1, 2]
-    summary = json.loads((cbf_eval / "summary.json").read_text())["rows"]
+    document = json.loads((cbf_eval / SUMMARY_JSON).read_text())
+    assert tuple(document) == SUMMARY_KEYS  # the writer keeps to the schema its readers are given
+    summary = document["rows"]
     for row in summary:
         finals = [
             float(r["final_effectiveness"]) for r in rows if int(r["drone_count"]) == row["drone_count"]

@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 
 from herdctl.evaluate.command import evaluate, plan_evaluation
-from herdctl.evaluate.episodes import COLUMNS, SHIELD_COLUMNS
 from herdctl.tracking import McapLogReader, RunFolder
 from herdctl.tracking.checkpoint import STATE_ENTRY
+from herdctl.tracking.formats import EPISODE_COLUMNS, SHIELD_COLUMNS
 
 SMALL = ["eval.drone_counts=[4]", "eval.episodes=2", "eval.episode_seconds=6", "eval.trajectory_episodes=0"]
 
@@ -26,7 +26,7 @@ def _rows(folder: Path) -> list[dict[str, str]]:
 def test_a_shielded_rush_is_recorded_per_episode(tmp_path: Path) -> None:
     folder = evaluate(["controller=rush", "shield=full", *SMALL, f"out={tmp_path / 'rush'}"])
     rows = _rows(folder)
-    assert list(rows[0]) == [*COLUMNS, *SHIELD_COLUMNS]
+    assert list(rows[0]) == [*EPISODE_COLUMNS, *SHIELD_COLUMNS]
     for r in rows:
         assert r["shield"] == "full" and r["ending"] == "time_limit"
         assert int(r["unsafe_drone_steps"]) == 0 and int(r["unsafe_cow_steps"]) == 0

@@ -17,8 +17,8 @@ from stable_baselines3.common.save_util import load_from_zip_file
 from herdctl.configuration import compose
 from herdctl.control.learned import LearnedController
 from herdctl.errors import ConfigError
-from herdctl.evaluate.episodes import episode_rows
-from herdctl.evaluate.protocol import run_protocol
+from herdctl.protocol.episodes import episode_rows
+from herdctl.protocol.play import run_protocol
 from herdctl.tracking import McapLogReader, RunFolder, flatten_metrics
 from herdctl.tracking.checkpoint import read_state
 from herdctl.train.launch import train_from_args

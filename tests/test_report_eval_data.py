@@ -9,12 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from herdctl.evaluate.episodes import COLUMNS, summarise
+from herdctl.protocol.episodes import summarise
 from herdctl.report import eval_data as ev
 from herdctl.report.errors import ReportInputError
 from herdctl.report.inputs import EvalSource, load_eval_source
 from herdctl.report.synthetic import write_synthetic_eval
 from herdctl.report.table import table_from_rows
+from herdctl.tracking.formats import EPISODE_COLUMNS
 
 COUNTS = (4, 8, 12)
 EPISODES = 6
@@ -104,7 +105,7 @@ def test_convergence_steps_leave_out_episodes_that_never_converged() -> None:
 
 
 def _typed(episode: int, label: str = "a", count: int = 8, **changes: object) -> dict[str, object]:
-    row: dict[str, object] = {name: 0 for name in COLUMNS}
+    row: dict[str, object] = {name: 0 for name in EPISODE_COLUMNS}
     row.update(controller=label, drone_count=count, episode=episode, ending="time_limit", collided=False)
     row.update(changes)
     return row

@@ -19,11 +19,11 @@ from herdctl.report.inputs import (
     load_sweep,
     load_training_run,
     read_scene,
-    train_scene_topic,
 )
 from herdctl.report.synthetic import write_synthetic_eval, write_synthetic_run, write_synthetic_sweep
 from herdctl.report.train_data import time_to_quality
 from herdctl.tracking import McapLogReader, RunFolder
+from herdctl.tracking.formats import train_scene_topic
 
 SMALL = {"levels": 3, "updates_per_level": 10, "steps_per_update": 1000}
 

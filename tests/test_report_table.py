@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from herdctl.evaluate.episodes import COLUMNS
 from herdctl.report.errors import EmptyInputError, ReportInputError
 from herdctl.report.table import EpisodeTable, read_episodes_csv, table_from_rows
+from herdctl.tracking.formats import EPISODE_COLUMNS
 
 
 def _row(**changes: object) -> dict[str, object]:
-    row: dict[str, object] = {name: 0 for name in COLUMNS}
+    row: dict[str, object] = {name: 0 for name in EPISODE_COLUMNS}
     row.update(controller="learned", drone_count=8, episode=0, ending="time_limit", collided=False)
     row.update(final_effectiveness=87.5, duration_s=60.0, steps=3600)
     row.update(changes)
@@ -23,7 +23,7 @@ def _row(**changes: object) -> dict[str, object]:
 
 def _write(path: Path, rows: list[dict[str, object]], header: list[str] | None = None) -> Path:
     with open(path, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=header or list(COLUMNS), extrasaction="ignore")
+        writer = csv.DictWriter(fh, fieldnames=header or list(EPISODE_COLUMNS), extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
     return path
@@ -40,14 +40,14 @@ def test_columns_are_read_with_their_types(tmp_path: Path) -> None:
 
 
 def test_extra_columns_are_ignored_and_column_order_does_not_matter(tmp_path: Path) -> None:
-    header = ["note", *reversed(COLUMNS)]
+    header = ["note", *reversed(EPISODE_COLUMNS)]
     path = _write(tmp_path / "episodes.csv", [{**_row(), "note": "x"}], header)
     table = read_episodes_csv(path)
-    assert list(table.columns) == list(COLUMNS) and table["final_effectiveness"][0] == 87.5
+    assert list(table.columns) == list(EPISODE_COLUMNS) and table["final_effectiveness"][0] == 87.5
 
 
 def test_missing_columns_are_named(tmp_path: Path) -> None:
-    header = [c for c in COLUMNS if c not in ("peak_step", "collided")]
+    header = [c for c in EPISODE_COLUMNS if c not in ("peak_step", "collided")]
     with pytest.raises(ReportInputError, match="lacks the columns collided, peak_step"):
         read_episodes_csv(_write(tmp_path / "episodes.csv", [_row()], header))
 

@@ -16,6 +16,7 @@ from herdctl.errors import HerdctlError
 from herdctl.hydra_app import OUTCOMES_DIR, run_hydra
 from herdctl.registry import compare_runs, scan_runs
 from herdctl.tracking import RunFolder
+from herdctl.tracking.formats import SWEEP_JOB_KEYS, SWEEP_JOBS
 from herdctl.train.launch import train_from_args
 
 # The smoke experiment cut to ~37k agent-steps: a few seconds a job. One torch thread per job, as two jobs
@@ -45,7 +46,8 @@ def test_a_joblib_sweep_runs_jobs_apart_and_a_failing_job_loses_none(
 
     sweep, index = _sweep_index(tmp_path / "runs")
     assert not (sweep / OUTCOMES_DIR).exists()  # the jobs' outcome files were read back and removed
-    jobs = index["jobs"]
+    jobs = index[SWEEP_JOBS]
+    assert all(tuple(j) == SWEEP_JOB_KEYS for j in jobs)  # the schema the report and registry read
     assert [j["status"] for j in jobs] == ["completed", "completed", "completed", "failed"]
     ok, failed = jobs[0], jobs[3]
     assert ok["run_dir"] == str(sweep / "0") and failed["run_dir"] == str(sweep / "3")

@@ -29,10 +29,11 @@ from pathlib import Path
 from typing import Any
 
 from herdctl.benchmark.config import condition_key
-from herdctl.benchmark.runner import BenchmarkPlan, EvalJob
+from herdctl.benchmark.plan import BenchmarkPlan, EvalJob
 from herdctl.benchmark.stats import CONFIDENCE, cell_stats
 from herdctl.errors import HerdctlError
 from herdctl.tracking.atomic import atomic_file, write_atomic
+from herdctl.tracking.formats import EPISODES_CSV, SUMMARY_JSON
 from herdctl.tracking.git import git_revision
 
 DEFAULT_RESULTS = Path("results")
@@ -43,7 +44,7 @@ _MARKER = re.compile(
 
 
 def _read_rows(folder: Path) -> list[dict[str, str]]:
-    path = folder / "episodes.csv"
+    path = folder / EPISODES_CSV
     if not path.is_file():
         raise HerdctlError(f"{path} is missing: run the benchmark's evaluations first")
     with open(path, newline="", encoding="utf-8") as fh:
@@ -51,7 +52,7 @@ def _read_rows(folder: Path) -> list[dict[str, str]]:
 
 
 def _dt(folder: Path) -> float:
-    summary = json.loads((folder.parent / folder.name / "summary.json").read_text())
+    summary = json.loads((folder / SUMMARY_JSON).read_text())
     dt = summary.get("dt")
     if dt is not None:
         return float(dt)

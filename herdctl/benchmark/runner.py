@@ -19,131 +19,23 @@ import logging
 import os
 import shutil
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from herdctl.benchmark.config import BenchmarkConfig, condition_key
-from herdctl.errors import ConfigError, HerdctlError
+from herdctl.benchmark.plan import BenchmarkPlan, EvalJob, plan_benchmark
+from herdctl.benchmark.results import DEFAULT_RESULTS, write_results
+from herdctl.errors import HerdctlError
 from herdctl.tracking.errors import RunFolderError
+from herdctl.tracking.formats import EPISODES_CSV, MANIFEST
 from herdctl.tracking.run_folder import RunFolder, RunStatus
 
 log = logging.getLogger("herdctl.benchmark")
 
-DEFAULT_ROOT = Path("runs") / "benchmarks"
-
-
-@dataclass(frozen=True)
-class TrainJob:
-    """One setup trained with one seed."""
-
-    setup: str
-    seed: int
-    folder: Path
-
-
-@dataclass(frozen=True)
-class EvalJob:
-    """One controller evaluated under one condition (a trained policy: of one seed)."""
-
-    controller: str
-    seed: int | None  # the training seed of a learned setup; None for a baseline
-    condition: dict[str, str]
-    folder: Path
-    args: tuple[str, ...]
-
-
-@dataclass
-class BenchmarkPlan:
-    """Every job of a benchmark, and where it goes."""
-
-    config: BenchmarkConfig
-    root: Path
-    budget_scales: dict[str, float]
-    train: list[TrainJob] = field(default_factory=list)
-    evals: list[EvalJob] = field(default_factory=list)
-
-    def train_folder(self, setup: str) -> Path:
-        return self.root / "train" / setup
-
-
-def _curriculum_budget(overrides: Sequence[str]) -> float:
-    """The sum of the level budgets (agent-steps, ``budget_scale`` applied) a training config composes to."""
-    from herdctl.configuration import compose
-    from herdctl.train.trainer import plan_training
-
-    plan = plan_training(compose(list(overrides)))
-    return float(sum(level.promotion.max_timesteps for level in plan.curriculum.levels))
-
-
-def budget_scale(setup_overrides: Sequence[str], config: BenchmarkConfig) -> float:
-    """``curriculum.budget_scale`` giving a setup the benchmark's ``agent_steps`` in all (1.0 if unset)."""
-    overrides = [*setup_overrides, *config.train_overrides]
-    if config.agent_steps is None:
-        return 1.0
-    if any(o.lstrip("+").startswith("curriculum.budget_scale=") for o in overrides):
-        raise ConfigError(
-            "agent_steps sets every setup's curriculum.budget_scale: drop curriculum.budget_scale from "
-            "setups and train_overrides, or set agent_steps: null"
-        )
-    return config.agent_steps / _curriculum_budget([*overrides, "curriculum.budget_scale=1.0"])
-
-
-def validate_evaluations(config: BenchmarkConfig) -> None:
-    """Compose every condition's evaluation before anything trains, so a bad key fails in seconds, not
-    after hours of training (a learned setup's is checked with a baseline standing in for its policy)."""
-    from herdctl.evaluate.command import plan_evaluation
-
-    for condition in config.condition_names():
-        common = [*config.condition_overrides(condition), *config.eval_overrides]
-        try:
-            if config.setups:
-                plan_evaluation([*common, "controller=random"])
-            for overrides in config.baselines.values():
-                plan_evaluation([*overrides, *common])
-        except HerdctlError as exc:
-            raise ConfigError(
-                f"benchmark {config.name!r}, condition {condition_key(condition)}: {exc}"
-            ) from exc
-
-
-def plan_benchmark(config: BenchmarkConfig, root: Path | None = None) -> BenchmarkPlan:
-    """Every job of ``config``; composes each setup's training config and each condition's evaluation once
-    (a bad key fails here, before anything runs)."""
-    root = (DEFAULT_ROOT if root is None else Path(root)) / config.name
-    scales = {name: budget_scale(overrides, config) for name, overrides in config.setups.items()}
-    validate_evaluations(config)
-    plan = BenchmarkPlan(config, root, scales)
-    for setup in config.setups:
-        for seed in config.seeds:
-            plan.train.append(TrainJob(setup, seed, plan.train_folder(setup) / f"seed-{seed}"))
-    conditions = config.condition_names()
-    for job in plan.train:
-        for condition in conditions:
-            folder = root / "eval" / job.setup / f"seed-{job.seed}" / condition_key(condition)
-            args = (
-                f"run={job.folder}",
-                *config.condition_overrides(condition),
-                *config.eval_overrides,
-                f"out={folder}",
-            )
-            plan.evals.append(EvalJob(job.setup, job.seed, condition, folder, args))
-    for baseline, overrides in config.baselines.items():
-        for condition in conditions:
-            folder = root / "eval" / baseline / condition_key(condition)
-            args = (
-                *overrides,
-                *config.condition_overrides(condition),
-                *config.eval_overrides,
-                f"out={folder}",
-            )
-            plan.evals.append(EvalJob(baseline, None, condition, folder, args))
-    return plan
-
 
 def _status(folder: Path) -> str | None:
     """A run folder's effective status (``dead`` for a killed one), or None when there is none."""
-    if not (folder / "manifest.json").is_file():
+    if not (folder / MANIFEST).is_file():
         return None
     try:
         return RunFolder.open(folder).effective_status
@@ -153,7 +45,7 @@ def _status(folder: Path) -> str | None:
 
 def eval_done(job: EvalJob) -> bool:
     """Whether an evaluation's folder holds its completed result."""
-    return _status(job.folder) == RunStatus.COMPLETED and (job.folder / "episodes.csv").is_file()
+    return _status(job.folder) == RunStatus.COMPLETED and (job.folder / EPISODES_CSV).is_file()
 
 
 def _train_setup(plan: BenchmarkPlan, setup: str, seeds: list[int], say: Callable[[str], None]) -> None:
@@ -258,8 +150,6 @@ def run_benchmark(
     say: Callable[[str], None] = log.info,
 ) -> Path:
     """Train, evaluate and write the results of ``config``; returns the results folder."""
-    from herdctl.benchmark.results import DEFAULT_RESULTS, write_results
-
     plan = plan_benchmark(config, root)
     os.makedirs(plan.root, exist_ok=True)
     run_training(plan, say)

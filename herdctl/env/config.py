@@ -18,6 +18,7 @@ from typing import Any
 from omegaconf import DictConfig
 
 from herdctl.config import MAX_DRONES, DronesConfig, WorldConfig, from_mapping, require
+from herdctl.metrics import COLLISION_DISTANCE
 
 
 # -- observation ---------------------------------------------------------------------------------------------
@@ -286,7 +287,7 @@ class TerminationConfig:
     test of every world per step.
     """
 
-    collision_distance: float = 0.2  # m, two drones closer than this
+    collision_distance: float = COLLISION_DISTANCE  # m, two drones closer than this
     isolation_distance: float = 8.0  # m, a drone farther than this from every other
     centroid_distance: float = 15.0  # m, drone centroid farther than this from the herd centroid
     altitude_error: float = 0.6  # fraction of the target altitude

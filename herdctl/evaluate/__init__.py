@@ -1,1 +1,2 @@
-"""Evaluation: the paper's protocol over controllers and drone counts, per-episode metrics, eval folders."""
+"""Evaluation: ``herdctl eval``, one controller through the paper's protocol (:mod:`herdctl.protocol`),
+written to an evaluation folder (the files of :mod:`herdctl.tracking.formats`)."""

@@ -1,8 +1,8 @@
 """``herdctl eval``: the protocol for one controller, written to an evaluation folder.
 
 An evaluation folder holds ``manifest.json`` (kind ``eval``), ``.hydra/config.yaml`` (the config used),
-``episodes.csv`` (one row per episode, :data:`herdctl.evaluate.episodes.COLUMNS` then
-:data:`~herdctl.evaluate.episodes.SHIELD_COLUMNS`), ``summary.json`` (the split, seed, cattle preset
+``episodes.csv`` (one row per episode, :data:`herdctl.tracking.formats.EPISODE_COLUMNS` then
+:data:`~herdctl.tracking.formats.SHIELD_COLUMNS`), ``summary.json`` (the split, seed, cattle preset
 and the shield that was on; per drone count: effectiveness mean, median, quartiles; collisions, unsafe
 episodes, closest approaches; the shield's interventions; timing) and ``logs/eval.mcap``:
 ``/eval/episodes`` carries one message per episode with its series at ``eval.series_hz`` and the
@@ -53,12 +53,13 @@ from herdctl.env.config import HerdingEnvConfig, env_config
 from herdctl.env.memory import world_memory
 from herdctl.errors import ConfigError, HerdctlError
 from herdctl.evaluate.config import CONTROLLERS, EvalConfig
-from herdctl.evaluate.episodes import COLUMNS, SHIELD_COLUMNS, episode_rows, summarise
-from herdctl.evaluate.protocol import SERIES, BatchResult, ControllerFactory, run_protocol
 from herdctl.memory import MemoryEstimate, array_bytes, require_memory
-from herdctl.tracking import McapLogWriter, RunFolder
+from herdctl.protocol.episodes import episode_rows, summarise
+from herdctl.protocol.play import SERIES, BatchResult, ControllerFactory, run_protocol
+from herdctl.tracking import McapLogWriter, RunFolder, formats
 from herdctl.tracking.atomic import atomic_file, write_atomic
 from herdctl.tracking.checkpoint import CheckpointError, latest_checkpoint, read_state
+from herdctl.tracking.formats import EPISODE_COLUMNS, SHIELD_COLUMNS
 from herdctl.tracking.signals import deferred_stops, stop_signals
 from herdctl.world.scenario import SPLITS
 
@@ -133,7 +134,7 @@ def _find_checkpoint(target: Path) -> tuple[Path, Path | None]:
     """(checkpoint, its run folder or None) for a run folder or a checkpoint file."""
     if target.is_file():
         run = target.parent.parent if target.parent.name == "checkpoints" else None
-        return target, run if run is not None and (run / "manifest.json").is_file() else None
+        return target, run if run is not None and (run / formats.MANIFEST).is_file() else None
     RunFolder.open(target)  # a clear error for a missing or damaged run folder
     final = target / "checkpoints" / "final.zip"
     checkpoint = final if final.is_file() else latest_checkpoint(target / "checkpoints")
@@ -329,8 +330,8 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
     with stop_signals(), contextlib.ExitStack() as stack:
         with deferred_stops():  # the folder is made and marked running only inside its `with` block
             folder = stack.enter_context(_output_folder(plan, force, argv, _split(args)[2]))
-            mcap = stack.enter_context(McapLogWriter(folder.log_path("eval.mcap")))
-        mcap.register_json_channel("/eval/episodes", EPISODE_SCHEMA, "herdctl.eval.Episode")
+            mcap = stack.enter_context(McapLogWriter(folder.log_path(formats.EVAL_LOG)))
+        mcap.register_json_channel(formats.EVAL_EPISODES, EPISODE_SCHEMA, "herdctl.eval.Episode")
         batches = len(ev.drone_counts) * -(-ev.episodes // ev.batch_size)
         with Progress(console=console, transient=True) as progress:
             bar = progress.add_task(f"eval {plan.controller}", total=batches)
@@ -350,11 +351,11 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
                 _log_batch(mcap, batch, new, plan.controller, ev)
                 progress.advance(bar)
         summary = summarise(rows)
-        _write_table(folder.path / "episodes.csv", rows)
+        _write_table(folder.path / formats.EPISODES_CSV, rows)
         wall = time.perf_counter() - started
         shield = plan.env.world.shield
         write_atomic(
-            folder.path / "summary.json",
+            folder.path / formats.SUMMARY_JSON,
             json.dumps(
                 {
                     "controller": plan.controller,
@@ -364,7 +365,7 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
                     "shield": shield.label,
                     "shield_config": to_dict(shield),
                     "wall_s": wall,
-                    "rows": summary,
+                    formats.SUMMARY_ROWS: summary,
                 },
                 indent=2,
             ),
@@ -396,7 +397,7 @@ def _note_best(run_dir: Path, effectiveness: float) -> None:
 
 def _write_table(path: Path, rows: list[dict[str, Any]]) -> None:
     with atomic_file(path, newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=[*COLUMNS, *SHIELD_COLUMNS])
+        writer = csv.DictWriter(fh, fieldnames=[*EPISODE_COLUMNS, *SHIELD_COLUMNS])
         writer.writeheader()
         writer.writerows(rows)
 
@@ -411,7 +412,7 @@ def _log_batch(
         last = int(batch.steps[j])
         series = {name: _finite(batch.series[name][: last + 1 : stride, j]) for name in SERIES}
         mcap.write(
-            "/eval/episodes",
+            formats.EVAL_EPISODES,
             {
                 "controller": controller,
                 "drone_count": batch.drone_count,
@@ -425,7 +426,7 @@ def _log_batch(
             mcap.elapsed_s(),
         )
         if batch.trajectories is not None and episode - first_id < ev.trajectory_episodes:
-            topic = f"/eval/scenes/{controller}/{batch.drone_count}/{episode}"
+            topic = formats.eval_scene_topic(controller, batch.drone_count, episode)
             for t in range(0, last + 1, stride):
                 frame = batch.trajectories[t, j]
                 drones, cows = frame[: batch.n_slots], frame[batch.n_slots :]

@@ -22,6 +22,7 @@ from typing import Any
 from herdctl.errors import HerdctlError
 from herdctl.tracking import DEAD, RunFolder, RunManifest, RunStatus, iter_run_dirs
 from herdctl.tracking.errors import RunFolderError
+from herdctl.tracking.formats import MANIFEST, SUMMARY_JSON, SUMMARY_ROWS, SWEEP_JSON
 
 MIN_ID_LENGTH = 8  # digits of a run id shown, more where two runs share a prefix that long
 EVALS_DIR = "evals"  # a training run's evaluations: <run>/evals/<date>/<time>-<controller>/
@@ -124,7 +125,7 @@ class RunRecord:
     @property
     def sweep(self) -> Path | None:
         """The sweep folder the run is a job of (its parent holds ``sweep.json``), else ``None``."""
-        return self.path.parent if (self.path.parent / "sweep.json").is_file() else None
+        return self.path.parent if (self.path.parent / SWEEP_JSON).is_file() else None
 
     @property
     def wall_s(self) -> float | None:
@@ -199,7 +200,7 @@ def best_effectiveness(manifest: RunManifest, folder: Path) -> float | None:
     if _is_number(recorded):
         return float(recorded)
     if manifest.kind == "eval":
-        own = read_evaluation(folder) if (folder / "summary.json").is_file() else None
+        own = read_evaluation(folder) if (folder / SUMMARY_JSON).is_file() else None
         return None if own is None else own.effectiveness()
     scores = [
         e.effectiveness()
@@ -214,7 +215,7 @@ def read_evaluations(run_dir: Path) -> list[Evaluation]:
     evals_dir = Path(run_dir) / EVALS_DIR
     if not evals_dir.is_dir():
         return []
-    found = [read_evaluation(p.parent) for p in evals_dir.rglob("summary.json")]
+    found = [read_evaluation(p.parent) for p in evals_dir.rglob(SUMMARY_JSON)]
     return sorted(found, key=lambda e: (e.started_at or "", str(e.path)))
 
 
@@ -226,10 +227,10 @@ def read_evaluation(folder: Path) -> Evaluation:
         started, status = run.manifest.started_at, run.effective_status
     except RunFolderError:
         pass  # an evaluation written without a manifest still has its summary
-    path = folder / "summary.json"
+    path = folder / SUMMARY_JSON
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
-        rows = data["rows"]
+        rows = data[SUMMARY_ROWS]
         if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
             raise TypeError("'rows' is not a list of objects")
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as exc:
@@ -309,7 +310,7 @@ def resolve_run(scan: Scan, query: str) -> RunRecord:
     """
     text = query.strip()
     path = Path(text)
-    if (path / "manifest.json").is_file():
+    if (path / MANIFEST).is_file():
         resolved = path.resolve()
         for r in scan.records:
             if r.path.resolve() == resolved:

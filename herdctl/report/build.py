@@ -29,10 +29,8 @@ from herdctl.report.inputs import (
     Inputs,
     LogFile,
     TrainingRun,
-    eval_scene_topic,
     load_inputs,
     read_scene,
-    train_scene_topic,
 )
 from herdctl.report.stats import BOOTSTRAP_RESAMPLES, CONFIDENCE
 from herdctl.report.table import EpisodeTable
@@ -46,6 +44,7 @@ from herdctl.report.train_data import (
     learning_curve,
     time_to_quality,
 )
+from herdctl.tracking.formats import eval_scene_topic, train_scene_topic
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

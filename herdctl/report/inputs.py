@@ -17,7 +17,6 @@ An MCAP file cut short (the writing process was killed) is read up to its last w
 from __future__ import annotations
 
 import json
-import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,14 +38,23 @@ from herdctl.tracking import (
     scene_positions,
 )
 from herdctl.tracking.errors import TrackingError
+from herdctl.tracking.formats import (
+    EPISODES_CSV,
+    EVAL_EPISODES,
+    EVAL_LOG,
+    MANIFEST,
+    SUMMARY_JSON,
+    SUMMARY_ROWS,
+    SWEEP_JOBS,
+    SWEEP_JSON,
+    TRAIN_EVAL,
+    TRAIN_METRICS,
+    parse_eval_scene_topic,
+    parse_train_log_name,
+    parse_train_scene_topic,
+)
 from herdctl.tracking.mcap_log import MCAP_MAGIC
 
-METRICS_TOPIC = "/train/metrics"
-EVAL_TOPIC = "/train/eval"
-TRAIN_SCENE = re.compile(r"^/train/episodes/(\d+)/scene$")
-EVAL_EPISODES_TOPIC = "/eval/episodes"
-EVAL_SCENE_PREFIX = "/eval/scenes/"
-_ATTEMPT = re.compile(r"^train(?:-(\d+))?\.mcap$")
 _SUMMARY_ERRORS = (McapError, ValueError, KeyError, IndexError, EOFError, RuntimeError, OSError)
 
 FolderKind = Literal["train", "eval", "sweep"]
@@ -183,9 +191,9 @@ def attempt_logs(logs_dir: Path) -> list[Path]:
     """``train.mcap`` then ``train-2.mcap``, ``train-3.mcap``, ...: the run's logs in attempt order."""
     found = []
     for path in logs_dir.glob("train*.mcap") if logs_dir.is_dir() else ():
-        match = _ATTEMPT.match(path.name)
-        if match:
-            found.append((int(match.group(1) or 1), path))
+        attempt = parse_train_log_name(path.name)
+        if attempt is not None:
+            found.append((attempt, path))
     return [p for _, p in sorted(found)]
 
 
@@ -211,29 +219,24 @@ def load_training_run(path: str | Path) -> TrainingRun:
     logs: list[LogFile] = []
     scenes: dict[int, Path] = {}
     for log_path in paths:
-        messages, log = read_messages(log_path, (METRICS_TOPIC, EVAL_TOPIC))
+        messages, log = read_messages(log_path, (TRAIN_METRICS, TRAIN_EVAL))
         dicts = [m for m in messages if isinstance(m.data, dict)]
-        attempts.append([flatten_metrics(m.data) for m in dicts if m.topic == METRICS_TOPIC])
-        eval_attempts.append([flatten_metrics(m.data) for m in dicts if m.topic == EVAL_TOPIC])
+        attempts.append([flatten_metrics(m.data) for m in dicts if m.topic == TRAIN_METRICS])
+        eval_attempts.append([flatten_metrics(m.data) for m in dicts if m.topic == TRAIN_EVAL])
         logs.append(log)
         for topic in log_topics(log_path):
-            match = TRAIN_SCENE.match(topic)
-            if match:
-                scenes[int(match.group(1))] = log_path
+            episode = parse_train_scene_topic(topic)
+            if episode is not None:
+                scenes[episode] = log_path
     records, superseded = merge_attempts(attempts)
     if not records:
-        why = "; ".join(log.problem or f"{log.path} holds no {METRICS_TOPIC} messages" for log in logs)
+        why = "; ".join(log.problem or f"{log.path} holds no {TRAIN_METRICS} messages" for log in logs)
         raise EmptyInputError(
             f"training run {folder} has no training metrics to report ({why}): "
-            f"a run logs one {METRICS_TOPIC} message per PPO update once training starts"
+            f"a run logs one {TRAIN_METRICS} message per PPO update once training starts"
         )
     evals, _ = merge_attempts(eval_attempts)
     return TrainingRun(folder, run.manifest, records, logs, superseded, scenes, evals)
-
-
-def train_scene_topic(episode: int) -> str:
-    """The topic of a sampled training episode."""
-    return f"/train/episodes/{episode}/scene"
 
 
 # -- evaluation folders ----------------------------------------------------------------------------------
@@ -289,21 +292,6 @@ def episode_series(data: Any, source: str) -> EpisodeSeries:
 SceneKey = tuple[str, int, int]  # controller, drone count, episode
 
 
-def parse_eval_scene_topic(topic: str) -> SceneKey | None:
-    """``/eval/scenes/<controller>/<drone_count>/<episode>`` -> its key, ``None`` for other topics."""
-    if not topic.startswith(EVAL_SCENE_PREFIX):
-        return None
-    parts = topic[len(EVAL_SCENE_PREFIX) :].rsplit("/", 2)
-    if len(parts) != 3 or not parts[1].isdigit() or not parts[2].isdigit():
-        return None
-    return parts[0], int(parts[1]), int(parts[2])
-
-
-def eval_scene_topic(controller: str, drone_count: int, episode: int) -> str:
-    """The scene topic of an evaluated episode."""
-    return f"{EVAL_SCENE_PREFIX}{controller}/{drone_count}/{episode}"
-
-
 @dataclass
 class EvalSource:
     """An evaluation folder.
@@ -341,7 +329,7 @@ class EvalSource:
     @property
     def log_path(self) -> Path:
         """``logs/eval.mcap``."""
-        return self.path / "logs" / "eval.mcap"
+        return self.path / "logs" / EVAL_LOG
 
 
 def _check_unique_episodes(table: EpisodeTable, path: Path) -> None:
@@ -383,14 +371,14 @@ def load_eval_source(path: str | Path) -> EvalSource:
     folder = Path(path)
     manifest = None
     notes: list[str] = []
-    if (folder / "manifest.json").is_file():
+    if (folder / MANIFEST).is_file():
         try:
             manifest = RunFolder.open(folder).manifest
         except TrackingError as exc:
             raise ReportInputError(str(exc)) from exc
     else:
         notes.append(f"{folder} has no manifest.json: its controller, seed and checkpoint are unknown")
-    csv_path = folder / "episodes.csv"
+    csv_path = folder / EPISODES_CSV
     if not csv_path.is_file():
         status = f" (status {manifest.status.value})" if manifest else ""
         raise EmptyInputError(
@@ -400,18 +388,18 @@ def load_eval_source(path: str | Path) -> EvalSource:
     table = read_episodes_csv(csv_path)
     _check_unique_episodes(table, folder)
     summary: list[dict[str, Any]] = []
-    summary_path = folder / "summary.json"
+    summary_path = folder / SUMMARY_JSON
     if summary_path.is_file():
         try:
-            rows = json.loads(summary_path.read_text(encoding="utf-8")).get("rows", [])
+            rows = json.loads(summary_path.read_text(encoding="utf-8")).get(SUMMARY_ROWS, [])
         except (ValueError, AttributeError, OSError) as exc:
             raise ReportInputError(f'damaged {summary_path}: expected {{"rows": [...]}} ({exc})') from exc
         summary = [r for r in rows if isinstance(r, dict)]
         notes.extend(_summary_notes(summary, table, folder))
     source = EvalSource(folder, manifest, table, summary, None, [], {}, notes)
     if source.log_path.is_file():
-        messages, log = read_messages(source.log_path, EVAL_EPISODES_TOPIC)
-        where = f"{source.log_path} topic {EVAL_EPISODES_TOPIC}"
+        messages, log = read_messages(source.log_path, EVAL_EPISODES)
+        where = f"{source.log_path} topic {EVAL_EPISODES}"
         source.series = [episode_series(m.data, where) for m in messages]
         source.log = log
         for topic in log_topics(source.log_path):
@@ -442,9 +430,9 @@ def folder_kind(path: str | Path) -> FolderKind:
         raise ReportInputError(f"no folder at {folder}: the path does not exist")
     if not folder.is_dir():
         raise ReportInputError(f"{folder} is a file: give a run, evaluation or sweep folder")
-    if (folder / "sweep.json").is_file():
+    if (folder / SWEEP_JSON).is_file():
         return "sweep"
-    if (folder / "manifest.json").is_file():
+    if (folder / MANIFEST).is_file():
         try:
             kind = RunFolder.open(folder).manifest.kind
         except TrackingError as exc:
@@ -452,7 +440,7 @@ def folder_kind(path: str | Path) -> FolderKind:
         if kind in ("train", "eval"):
             return kind  # type: ignore[return-value]
         raise ReportInputError(f"{folder} is a run of kind {kind!r}: the report reads kinds train and eval")
-    if (folder / "episodes.csv").is_file():
+    if (folder / EPISODES_CSV).is_file():
         return "eval"
     what = "it is empty" if not any(folder.iterdir()) else "it holds none of them"
     raise EmptyInputError(
@@ -475,9 +463,9 @@ def load_sweep(path: str | Path) -> tuple[list[TrainingRun], list[str]]:
     :raises EmptyInputError: no job has metrics to report.
     """
     folder = Path(path)
-    index_path = folder / "sweep.json"
+    index_path = folder / SWEEP_JSON
     try:
-        jobs = json.loads(index_path.read_text(encoding="utf-8"))["jobs"]
+        jobs = json.loads(index_path.read_text(encoding="utf-8"))[SWEEP_JOBS]
         if not isinstance(jobs, list):
             raise TypeError(f"'jobs' is a {type(jobs).__name__}")
     except (ValueError, KeyError, TypeError, OSError) as exc:

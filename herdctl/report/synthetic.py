@@ -24,13 +24,13 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from herdctl import metrics
-from herdctl.evaluate.episodes import COLUMNS
+from herdctl.metrics import COLLISION_DISTANCE
 from herdctl.report.train_data import REWARD_TERMS
-from herdctl.tracking import McapLogWriter, RunFolder, RunStatus
+from herdctl.tracking import McapLogWriter, RunFolder, RunStatus, formats
+from herdctl.tracking.formats import EPISODE_COLUMNS as COLUMNS
 
 SERIES_HZ = 10.0  # /eval/episodes samples
 CONTROL_HZ = 60.0  # the environment's control rate (steps in episodes.csv)
-COLLISION_DISTANCE = 0.2  # m, the paper's drone-drone collision
 MIN_COW_DISTANCE = 0.5  # m, closer than this a drone is unsafe to a cow
 LEVEL_NAMES: tuple[str, ...] = (
     "formation-1",
@@ -196,8 +196,8 @@ def episode_row(
 
 
 def _summary_rows(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """``summary.json`` rows per controller and drone count (:func:`herdctl.evaluate.episodes.summarise`)."""
-    from herdctl.evaluate.episodes import summarise
+    """``summary.json`` rows per controller and drone count (:func:`herdctl.protocol.episodes.summarise`)."""
+    from herdctl.protocol.episodes import summarise
 
     return summarise([dict(r) for r in rows])
 
@@ -248,8 +248,8 @@ def write_synthetic_eval(
     run = RunFolder.create_at(folder, f"eval-{controller}", kind="eval", seed=seed, extra=extra)
     rows = []
     dt = 1.0 / SERIES_HZ
-    with McapLogWriter(run.log_path("eval.mcap"), chunk_size=chunk_size) as log:
-        log.register_json_channel("/eval/episodes", {"title": "herdctl.EvalEpisode", "type": "object"})
+    with McapLogWriter(run.log_path(formats.EVAL_LOG), chunk_size=chunk_size) as log:
+        log.register_json_channel(formats.EVAL_EPISODES, {"title": "herdctl.EvalEpisode", "type": "object"})
         clock = 0.0
         for count in drone_counts:
             for episode in range(episodes):
@@ -269,14 +269,16 @@ def write_synthetic_eval(
                     "ending": ep.ending,
                     "series": {k: np.round(v, 4) for k, v in series.items()},
                 }
-                log.write("/eval/episodes", message, clock)
+                log.write(formats.EVAL_EPISODES, message, clock)
                 if episode < scene_episodes:
-                    topic = f"/eval/scenes/{controller}/{count}/{episode}"
+                    topic = formats.eval_scene_topic(controller, count, episode)
                     for i in range(len(ep.drones)):
                         log.write_scene(topic, clock + i * dt, ep.drones[i], ep.cows[i])
                 clock += duration_s
-    write_episodes_csv(run.path / "episodes.csv", rows)
-    (run.path / "summary.json").write_text(json.dumps({"rows": _summary_rows(rows)}, indent=2))
+    write_episodes_csv(run.path / formats.EPISODES_CSV, rows)
+    (run.path / formats.SUMMARY_JSON).write_text(
+        json.dumps({formats.SUMMARY_ROWS: _summary_rows(rows)}, indent=2)
+    )
     run.update(status=RunStatus.COMPLETED)
     return run.path
 
@@ -361,20 +363,22 @@ def write_synthetic_run(
     run = RunFolder.create_at(folder, name, seed=seed, overrides=all_overrides)
     bounds = _attempt_bounds(len(records), attempts, resume_back)
     for attempt, (lo, hi) in enumerate(bounds, start=1):
-        log_name = "train.mcap" if attempt == 1 else f"train-{attempt}.mcap"
+        log_name = formats.train_log_name(attempt)
         with McapLogWriter(run.log_path(log_name), chunk_size=chunk_size) as log:
             for i in range(lo, hi):
-                log.write_metrics("/train/metrics", records[i], float(i))
+                log.write_metrics(formats.TRAIN_METRICS, records[i], float(i))
                 log.write_metrics(
-                    "/train/sb3",
+                    formats.TRAIN_SB3,
                     {"step": records[i]["agent_steps"], "train/value_loss": records[i]["loss/value_loss"]},
                     float(i),
                 )
                 if eval_every and i % eval_every == eval_every - 1:
-                    log.write_metrics("/train/eval", synthetic_eval(records[i], i // eval_every), float(i))
+                    log.write_metrics(
+                        formats.TRAIN_EVAL, synthetic_eval(records[i], i // eval_every), float(i)
+                    )
                 if scene_every and i % scene_every == scene_every - 1:
                     ep = synthetic_episode(rng, rng, 8, PROFILES["learned"], duration_s=20.0)
-                    topic = f"/train/episodes/{i // scene_every + 1}/scene"
+                    topic = formats.train_scene_topic(i // scene_every + 1)
                     for k in range(0, len(ep.drones), 2):
                         log.write_scene(topic, float(i) + k / SERIES_HZ, ep.drones[k], ep.cows[k])
         if attempt < len(bounds):
@@ -453,5 +457,5 @@ def write_synthetic_sweep(
             }
         )
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "sweep.json").write_text(json.dumps({"jobs": jobs}, indent=2))
+    (folder / formats.SWEEP_JSON).write_text(json.dumps({formats.SWEEP_JOBS: jobs}, indent=2))
     return folder

@@ -1,6 +1,6 @@
 """The per-episode table of an evaluation (``episodes.csv``) as typed NumPy columns.
 
-``episodes.csv`` has one row per episode with the columns of :data:`herdctl.evaluate.episodes.COLUMNS`.
+``episodes.csv`` has one row per episode with the columns of :data:`herdctl.tracking.formats.EPISODE_COLUMNS`.
 :func:`read_episodes_csv` checks the header against them, converts each column to its type
 (:data:`COLUMN_TYPES`) and names the row and column of any value it cannot read. The report adds two
 columns of its own: ``label`` (the controller, or controller and folder when several folders hold the same
@@ -17,8 +17,8 @@ from typing import Any
 
 import numpy as np
 
-from herdctl.evaluate.episodes import COLUMNS
 from herdctl.report.errors import EmptyInputError, ReportInputError
+from herdctl.tracking.formats import EPISODE_COLUMNS
 
 _INT_COLUMNS = frozenset(
     {
@@ -52,7 +52,7 @@ def column_type(name: str) -> type:
     return float
 
 
-COLUMN_TYPES: dict[str, type] = {name: column_type(name) for name in COLUMNS}
+COLUMN_TYPES: dict[str, type] = {name: column_type(name) for name in EPISODE_COLUMNS}
 
 
 @dataclass(frozen=True)
@@ -120,8 +120,10 @@ class EpisodeTable:
         return EpisodeTable({n: np.concatenate([t.columns[n] for t in tables]) for n in names})
 
 
-def table_from_rows(rows: Sequence[Mapping[str, Any]], names: Sequence[str] = COLUMNS) -> EpisodeTable:
-    """An :class:`EpisodeTable` of dict rows (as :func:`herdctl.evaluate.episodes.episode_rows` makes)."""
+def table_from_rows(
+    rows: Sequence[Mapping[str, Any]], names: Sequence[str] = EPISODE_COLUMNS
+) -> EpisodeTable:
+    """An :class:`EpisodeTable` of dict rows (as :func:`herdctl.protocol.episodes.episode_rows` makes)."""
     return EpisodeTable({name: _array(name, [row[name] for row in rows]) for name in names})
 
 
@@ -164,8 +166,8 @@ def _parse(text: str, kind: type, where: str) -> Any:
 def read_episodes_csv(path: str | Path) -> EpisodeTable:
     """Read an evaluation's ``episodes.csv``.
 
-    :raises ReportInputError: the file is missing, lacks columns of :data:`COLUMNS`, or holds a value that
-        is not of its column's type.
+    :raises ReportInputError: the file is missing, lacks columns of :data:`EPISODE_COLUMNS`, or holds a value
+        that is not of its column's type.
     :raises EmptyInputError: the file has a header and no rows.
     """
     path = Path(path)
@@ -176,15 +178,16 @@ def read_episodes_csv(path: str | Path) -> EpisodeTable:
         header = next(reader, None)
         if header is None:
             raise EmptyInputError(
-                f"{path} is empty: expected a header of {', '.join(COLUMNS)} and one row per episode"
+                f"{path} is empty: expected a header of {', '.join(EPISODE_COLUMNS)} and one row per episode"
             )
-        missing = [c for c in COLUMNS if c not in header]
+        missing = [c for c in EPISODE_COLUMNS if c not in header]
         if missing:
             raise ReportInputError(
-                f"{path} lacks the columns {', '.join(missing)}: an episode table has {', '.join(COLUMNS)}"
+                f"{path} lacks the columns {', '.join(missing)}: an episode table has "
+                f"{', '.join(EPISODE_COLUMNS)}"
             )
-        index = {name: header.index(name) for name in COLUMNS}
-        values: dict[str, list[Any]] = {name: [] for name in COLUMNS}
+        index = {name: header.index(name) for name in EPISODE_COLUMNS}
+        values: dict[str, list[Any]] = {name: [] for name in EPISODE_COLUMNS}
         for line, row in enumerate(reader, start=2):
             if not row:
                 continue
@@ -194,7 +197,7 @@ def read_episodes_csv(path: str | Path) -> EpisodeTable:
                 )
             for name, kind in COLUMN_TYPES.items():
                 values[name].append(_parse(row[index[name]], kind, f"{path} line {line} column {name}"))
-    if not values[COLUMNS[0]]:
+    if not values[EPISODE_COLUMNS[0]]:
         raise EmptyInputError(
             f"{path} holds no episodes: it has a header and no rows (did the evaluation run?)"
         )

@@ -41,13 +41,14 @@ from typing import TYPE_CHECKING, Any
 from herdctl._version import __version__
 from herdctl.tracking.atomic import write_atomic
 from herdctl.tracking.errors import RunFolderError
+from herdctl.tracking.formats import MANIFEST, train_log_name
 from herdctl.tracking.git import git_revision
 from herdctl.tracking.process import ProcessIdentity, current_process, process_alive
 
 if TYPE_CHECKING:
     from omegaconf import DictConfig
 
-MANIFEST_NAME = "manifest.json"
+MANIFEST_NAME = MANIFEST
 HYDRA_DIR = ".hydra"
 CHECKPOINTS_DIR = "checkpoints"
 LOGS_DIR = "logs"
@@ -485,7 +486,7 @@ class RunFolder:
         """``logs/``: MCAP logs."""
         return self.path / LOGS_DIR
 
-    def log_path(self, name: str = "train.mcap") -> Path:
+    def log_path(self, name: str = train_log_name(1)) -> Path:
         """A file in ``logs/``."""
         return self.logs_dir / name
 

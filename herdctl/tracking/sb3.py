@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.logger import KVWriter
 
+from herdctl.tracking.formats import TRAIN_SB3
 from herdctl.tracking.mcap_log import McapLogWriter, sanitize_metric_name
 
 FORMAT_NAME = "mcap"
@@ -33,7 +34,7 @@ class McapKVWriter(KVWriter):
     :param topic: the metrics topic.
     """
 
-    def __init__(self, log: McapLogWriter, topic: str = "/train/sb3") -> None:
+    def __init__(self, log: McapLogWriter, topic: str = TRAIN_SB3) -> None:
         self.log = log
         self.topic = topic
 

@@ -17,6 +17,7 @@ from omegaconf import DictConfig
 from herdctl.errors import HerdctlError
 from herdctl.hydra_app import JobOutcome, run_hydra, split_args
 from herdctl.tracking.atomic import write_atomic
+from herdctl.tracking.formats import SWEEP_JOBS, SWEEP_JSON
 from herdctl.train.trainer import TrainResult, resume, train, validate_training
 
 log = logging.getLogger("herdctl.train")
@@ -77,7 +78,7 @@ def write_sweep_index(outcomes: list[JobOutcome]) -> Path:
     folder = Path(outcomes[0].output_dir).parent
     folder.mkdir(parents=True, exist_ok=True)
     index = {
-        "jobs": [
+        SWEEP_JOBS: [
             {
                 "overrides": o.overrides,
                 "run_dir": o.output_dir,
@@ -88,5 +89,5 @@ def write_sweep_index(outcomes: list[JobOutcome]) -> Path:
             for o in outcomes
         ]
     }
-    path = folder / "sweep.json"
+    path = folder / SWEEP_JSON
     return write_atomic(path, json.dumps(index, indent=2))

@@ -2,7 +2,7 @@
 
 rl-baselines3-zoo's ``EvalCallback`` (SB3 ``stable_baselines3/common/callbacks.py``) evaluates the policy
 deterministically every ``eval_freq`` steps on a separate environment and keeps ``best_model.zip``. herdctl
-does the same with the paper's protocol (section 4.2, :func:`herdctl.evaluate.protocol.run_protocol`, the one
+does the same with the paper's protocol (section 4.2, :func:`herdctl.protocol.play.run_protocol`, the one
 ``herdctl eval`` runs): every ``train.eval.every`` agent-steps, at the next rollout boundary, the actor's
 mean action (:class:`herdctl.control.learned.LearnedController`) flies the first ``episodes`` scenarios of
 the dev split of the eval seed at each of ``drone_counts``, in the run's own world, cattle preset and safety
@@ -30,13 +30,12 @@ import torch as th
 from herdctl.control.learned import LearnedController, actor_of
 from herdctl.env import HerdingEnvCore
 from herdctl.env.config import HerdingEnvConfig
-from herdctl.evaluate.episodes import episode_rows, summarise
-from herdctl.evaluate.protocol import run_protocol
+from herdctl.protocol.episodes import episode_rows, summarise
+from herdctl.protocol.play import run_protocol
 from herdctl.train.config import PeriodicEvalConfig
 from herdctl.world.scenario import split_ids
 
 SPLIT = "dev"  # training never selects on held-out scenarios
-TOPIC = "/train/eval"
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,7 @@ from herdctl.env.memory import slot_size, world_memory
 from herdctl.env.terminations import ENDINGS, FAILURES
 from herdctl.errors import ConfigError
 from herdctl.memory import MemoryEstimate, array_bytes, gib, memory_limit, require_memory
-from herdctl.tracking import McapLogWriter, RunFolder
+from herdctl.tracking import McapLogWriter, RunFolder, formats
 from herdctl.tracking.checkpoint import (
     CheckpointError,
     check_layout,
@@ -70,7 +70,6 @@ from herdctl.train.curriculum import (
 )
 from herdctl.train.display import TrainingDisplay
 from herdctl.train.normalize import ReturnNormalizer
-from herdctl.train.periodic_eval import TOPIC as EVAL_TOPIC
 from herdctl.train.periodic_eval import PeriodicEvaluator
 from herdctl.train.policy import SharedActorCentralCriticPolicy
 from herdctl.train.ppo import HerdingPPO
@@ -349,7 +348,7 @@ def open_train_log(run: RunFolder, checkpoint: Path | None = None) -> McapLogWri
     """The attempt's MCAP log (``train.mcap``, ``train-<n>.mcap`` after resumes) with a first message on
     ``/train/run`` (run id, attempt, the checkpoint it continues from) flushed to disk at once."""
     attempt = run.manifest.attempts
-    name = "train.mcap" if attempt == 1 else f"train-{attempt}.mcap"
+    name = formats.train_log_name(attempt)
     mcap = McapLogWriter(
         run.log_path(name), metadata={"run_id": run.run_id, "attempt": str(attempt)}, overwrite=attempt > 1
     )
@@ -361,7 +360,7 @@ def open_train_log(run: RunFolder, checkpoint: Path | None = None) -> McapLogWri
             agent_steps=int(state.get("agent_steps", 0)),
             next_level=next_level(state, checkpoint) + 1,
         )
-    mcap.write_metrics("/train/run", start, 0.0)
+    mcap.write_metrics(formats.TRAIN_RUN, start, 0.0)
     mcap.flush()
     return mcap
 
@@ -736,7 +735,7 @@ class Trainer:
             best_agent_steps=counters["best_agent_steps"],
         )
         if self.mcap is not None:
-            self.mcap.write_metrics(EVAL_TOPIC, message, self.mcap.elapsed_s())
+            self.mcap.write_metrics(formats.TRAIN_EVAL, message, self.mcap.elapsed_s())
         counts = ", ".join(f"{c}: {point.effectiveness[c]:.1f} %" for c in self.plan.train.eval.drone_counts)
         log.info(
             "eval %d at %s agent-steps (%d dev episodes per count, %.0f s): %s%s",
@@ -887,7 +886,7 @@ class Trainer:
         )
         if mcap is not None:
             mcap.write_metrics(
-                "/train/pretrain",
+                formats.TRAIN_PRETRAIN,
                 {
                     "teacher": cfg.teacher,
                     "samples": len(demos.obs),
@@ -930,7 +929,7 @@ class Trainer:
         steps_at_start = self.state["agent_steps"]
         last: Path | None = None
         with TrainingDisplay(plan, mode=plan.train.display) as ui:
-            self.model.set_logger(Logger(folder=None, output_formats=[McapKVWriter(mcap, "/train/sb3")]))
+            self.model.set_logger(Logger(folder=None, output_formats=[McapKVWriter(mcap, formats.TRAIN_SB3)]))
             callback = CurriculumCallback(self, mcap, ui)
             try:
                 if not self.state["pretrained"]:
@@ -1157,7 +1156,7 @@ class CurriculumCallback(BaseCallback):
 
     def _write_trajectory(self) -> None:
         assert self.trajectory is not None
-        topic = f"/train/episodes/{self.episode_count}/scene"
+        topic = formats.train_scene_topic(self.episode_count)
         meta = {"episode": self.episode_count, "level": self.level}
         for t, drones, cows, mask in self.trajectory:
             self.mcap.write_scene(
@@ -1205,6 +1204,6 @@ class CurriculumCallback(BaseCallback):
         ):
             if f"train/{key}" in sb3:
                 metrics[f"loss/{key}"] = float(sb3[f"train/{key}"])
-        self.mcap.write_metrics("/train/metrics", metrics, self.mcap.elapsed_s())
+        self.mcap.write_metrics(formats.TRAIN_METRICS, metrics, self.mcap.elapsed_s())
         self.ui.update(metrics)
         self._reset_window()

@@ -42,12 +42,11 @@ import pybullet
 
 from herdctl.config import DroneConfig, EnvConfig, PybulletConfig
 from herdctl.errors import ConfigError
+from herdctl.metrics import COLLISION_DISTANCE
 from herdctl.world.drones import GRAVITY, OWN_STATE_SIZE, DroneBackend, KinematicDrones, clip_speed
 
 CF2X_URDF = Path(str(resources.files("herdctl.world") / "assets" / "cf2x.urdf"))
 
-# Two drones closer than this (centre to centre) count as colliding (FACTS section 2, the authors' code).
-COLLISION_DISTANCE = 0.2  # m
 # The floor touches drones below this altitude only (its contact pairs would dominate the physics step).
 FLOOR_CONTACT_ALTITUDE = 0.15  # m
 

@@ -14,7 +14,8 @@ Definitions (documented here because the paper leaves them open):
   the end); the paper's Figure 5(h).
 - ``fragmentation_final`` / ``fragmentation_max``: connected groups of cows at the alpha range.
 
-The safety shield's columns (:data:`SHIELD_COLUMNS`, after :data:`COLUMNS` in ``episodes.csv``):
+The columns of ``episodes.csv`` are :data:`herdctl.tracking.formats.EPISODE_COLUMNS`, then the safety
+shield's, :data:`~herdctl.tracking.formats.SHIELD_COLUMNS`:
 
 - ``shield``: which shield was on (``off``, ``drones``, ``full``; :attr:`herdctl.config.ShieldConfig.label`).
 - ``interventions``: steps in which the shield changed at least one drone's command;
@@ -29,46 +30,9 @@ from typing import Any
 
 import numpy as np
 
-from herdctl.evaluate.protocol import BatchResult
+from herdctl.protocol.play import BatchResult
 
 CONVERGENCE_BAND = 0.05  # fraction of the starting centroid distance
-
-COLUMNS: tuple[str, ...] = (
-    "controller",
-    "drone_count",
-    "episode",
-    "steps",
-    "duration_s",
-    "ending",
-    "collided",
-    "collision_step",
-    "final_effectiveness",
-    "peak_effectiveness",
-    "mean_effectiveness",
-    "first_nonzero_step",
-    "peak_step",
-    "unsafe_drone_steps",
-    "unsafe_cow_steps",
-    "min_drone_distance",
-    "min_cow_distance",
-    "fragmentation_final",
-    "fragmentation_max",
-    "centroid_distance_start",
-    "centroid_distance_final",
-    "convergence_step",
-    "drone_range_final",
-    "cattle_range_final",
-    "evenness_final",
-)
-# The safety shield's columns, written after COLUMNS (readers of older tables, which lack them, need only
-# COLUMNS).
-SHIELD_COLUMNS: tuple[str, ...] = (
-    "shield",
-    "interventions",
-    "intervened_drone_steps",
-    "mean_change",
-    "infeasible_steps",
-)
 
 
 def convergence_step(series: np.ndarray, band: float = CONVERGENCE_BAND) -> int:
@@ -84,7 +48,8 @@ def convergence_step(series: np.ndarray, band: float = CONVERGENCE_BAND) -> int:
 def episode_rows(
     batch: BatchResult, controller: str, collision_distance: float, min_cow_distance: float
 ) -> list[dict[str, Any]]:
-    """One row per episode of ``batch`` with the :data:`COLUMNS`."""
+    """One row per episode of ``batch``, with :data:`~herdctl.tracking.formats.EPISODE_COLUMNS` and
+    :data:`~herdctl.tracking.formats.SHIELD_COLUMNS`."""
     rows = []
     for j, scenario in enumerate(batch.scenario_ids.tolist()):
         last = int(batch.steps[j])

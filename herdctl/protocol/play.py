@@ -9,7 +9,7 @@ time limit truncates it), and a world that ended is frozen at its last state whi
 Per step and episode the protocol records the effectiveness (winding number), centroid distance,
 distribution ranges, drone evenness, the closest drone-drone and drone-cow distances, what the safety
 shield did (drones whose command it changed, their total change, infeasible drones) and, at ``series_hz``,
-the herd's fragmentation; :mod:`herdctl.evaluate.episodes` turns the series into the per-episode table.
+the herd's fragmentation; :mod:`herdctl.protocol.episodes` turns the series into the per-episode table.
 """
 
 from __future__ import annotations

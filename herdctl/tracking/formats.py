@@ -1,0 +1,149 @@
+"""The files herdctl writes and reads back: their names, MCAP topics, and JSON and CSV schemas.
+
+Writers (training, ``herdctl eval``, sweeps) and readers (the report, the registry, the benchmark) take every
+name below from here, so a format is spelled once. The manifest's own schema is
+:class:`herdctl.tracking.run_folder.RunManifest`; a checkpoint's is :mod:`herdctl.tracking.checkpoint`.
+
+A run folder (``runs/<date>/<time>-<name>/``)::
+
+    manifest.json               MANIFEST
+    logs/train.mcap             train_log_name(1); train-<n>.mcap after the (n-1)-th resume
+        /train/run              TRAIN_RUN: the attempt (run id, attempt, the checkpoint it continues from)
+        /train/metrics          TRAIN_METRICS: one message per PPO update
+        /train/sb3              TRAIN_SB3: SB3's logger
+        /train/eval             TRAIN_EVAL: the periodic evaluations (train.eval)
+        /train/pretrain         TRAIN_PRETRAIN: the imitation warm start's epochs
+        /train/episodes/<n>/scene   train_scene_topic(n): sampled episodes as Foxglove scenes
+    evals/<date>/<time>-<controller>/   an evaluation folder (a baseline's is a run folder of its own)
+
+An evaluation folder::
+
+    manifest.json               MANIFEST (kind eval)
+    episodes.csv                EPISODES_CSV: one row per episode, EPISODE_COLUMNS then SHIELD_COLUMNS
+    summary.json                SUMMARY_JSON: SUMMARY_KEYS; "rows": one object per controller and drone count
+    logs/eval.mcap              EVAL_LOG
+        /eval/episodes          EVAL_EPISODES: one message per episode with its series
+        /eval/scenes/<controller>/<drones>/<episode>   eval_scene_topic(...): Foxglove scenes
+
+A sweep folder (``herdctl train -m``) holds ``sweep.json`` (SWEEP_JSON): ``{"jobs": [...]}``, one object per
+job with SWEEP_JOB_KEYS.
+"""
+
+from __future__ import annotations
+
+import re
+
+MANIFEST = "manifest.json"
+EPISODES_CSV = "episodes.csv"
+SUMMARY_JSON = "summary.json"
+SWEEP_JSON = "sweep.json"
+EVAL_LOG = "eval.mcap"
+
+# -- MCAP topics -------------------------------------------------------------------------------------------
+TRAIN_RUN = "/train/run"
+TRAIN_METRICS = "/train/metrics"
+TRAIN_SB3 = "/train/sb3"
+TRAIN_EVAL = "/train/eval"
+TRAIN_PRETRAIN = "/train/pretrain"
+EVAL_EPISODES = "/eval/episodes"
+EVAL_SCENE_PREFIX = "/eval/scenes/"
+
+_TRAIN_SCENE = re.compile(r"/train/episodes/(\d+)/scene")
+_TRAIN_LOG = re.compile(r"train(?:-(\d+))?\.mcap")
+
+
+def train_log_name(attempt: int) -> str:
+    """The training log of attempt ``attempt`` (1: the first; each resume starts the next)."""
+    return "train.mcap" if attempt == 1 else f"train-{attempt}.mcap"
+
+
+def parse_train_log_name(name: str) -> int | None:
+    """The attempt of a :func:`train_log_name`, else ``None``."""
+    match = _TRAIN_LOG.fullmatch(name)
+    return int(match.group(1) or 1) if match else None
+
+
+def train_scene_topic(episode: int) -> str:
+    """The topic of the ``episode``-th sampled training episode's Foxglove scene (1-based)."""
+    return f"/train/episodes/{episode}/scene"
+
+
+def parse_train_scene_topic(topic: str) -> int | None:
+    """The episode number of a :func:`train_scene_topic`, else ``None``."""
+    match = _TRAIN_SCENE.fullmatch(topic)
+    return int(match.group(1)) if match else None
+
+
+def eval_scene_topic(controller: str, drone_count: int, episode: int) -> str:
+    """The topic of an evaluation episode's Foxglove scene."""
+    return f"{EVAL_SCENE_PREFIX}{controller}/{drone_count}/{episode}"
+
+
+def parse_eval_scene_topic(topic: str) -> tuple[str, int, int] | None:
+    """``(controller, drone_count, episode)`` of an :func:`eval_scene_topic`, else ``None``."""
+    if not topic.startswith(EVAL_SCENE_PREFIX):
+        return None
+    parts = topic[len(EVAL_SCENE_PREFIX) :].rsplit("/", 2)
+    if len(parts) != 3 or not parts[1].isdigit() or not parts[2].isdigit():
+        return None
+    return parts[0], int(parts[1]), int(parts[2])
+
+
+# -- episodes.csv ------------------------------------------------------------------------------------------
+# One row per episode; the metrics are defined in :mod:`herdctl.protocol.episodes`.
+EPISODE_COLUMNS: tuple[str, ...] = (
+    "controller",
+    "drone_count",
+    "episode",
+    "steps",
+    "duration_s",
+    "ending",
+    "collided",
+    "collision_step",
+    "final_effectiveness",
+    "peak_effectiveness",
+    "mean_effectiveness",
+    "first_nonzero_step",
+    "peak_step",
+    "unsafe_drone_steps",
+    "unsafe_cow_steps",
+    "min_drone_distance",
+    "min_cow_distance",
+    "fragmentation_final",
+    "fragmentation_max",
+    "centroid_distance_start",
+    "centroid_distance_final",
+    "convergence_step",
+    "drone_range_final",
+    "cattle_range_final",
+    "evenness_final",
+)
+# The safety shield's columns, written after EPISODE_COLUMNS (readers of older tables, which lack them,
+# need only EPISODE_COLUMNS).
+SHIELD_COLUMNS: tuple[str, ...] = (
+    "shield",
+    "interventions",
+    "intervened_drone_steps",
+    "mean_change",
+    "infeasible_steps",
+)
+
+# -- summary.json ------------------------------------------------------------------------------------------
+# The evaluation's settings, then "rows": :func:`herdctl.protocol.episodes.summarise` per controller and
+# drone count. Folders of older revisions may lack any key but "rows".
+SUMMARY_KEYS: tuple[str, ...] = (
+    "controller",
+    "split",
+    "seed",
+    "cattle",
+    "shield",
+    "shield_config",
+    "wall_s",
+    "rows",
+)
+SUMMARY_ROWS = "rows"
+
+# -- sweep.json --------------------------------------------------------------------------------------------
+SWEEP_JOBS = "jobs"
+# Per job: its overrides, run folder, status (completed | failed), error (or null) and returned value.
+SWEEP_JOB_KEYS: tuple[str, ...] = ("overrides", "run_dir", "status", "error", "result")
