@@ -21,8 +21,9 @@ from herdctl.protocol.episodes import episode_rows
 from herdctl.protocol.play import run_protocol
 from herdctl.tracking import McapLogReader, RunFolder, flatten_metrics
 from herdctl.tracking.checkpoint import read_state
+from herdctl.tracking.formats import TRAIN_EVAL
 from herdctl.train.launch import train_from_args
-from herdctl.train.periodic_eval import TOPIC, PeriodicEvaluator
+from herdctl.train.periodic_eval import PeriodicEvaluator
 from herdctl.train.trainer import CurriculumCallback, Trainer, plan_training
 
 EVERY = 1000
@@ -98,7 +99,7 @@ def _same(a: dict[str, th.Tensor], b: dict[str, th.Tensor]) -> bool:
 
 def test_eval_points_best_zip_and_untouched_training(tmp_path: Path, monkeypatch, scored, boundaries) -> None:
     run_dir = _train(tmp_path / "on", monkeypatch, *EVAL)
-    (points,) = _messages(run_dir, TOPIC)
+    (points,) = _messages(run_dir, TRAIN_EVAL)
     assert len(points) >= 4
     # The last point is the run's end, at the final weights.
     assert points[-1]["final"] and not any(p["final"] for p in points[:-1])
@@ -143,7 +144,7 @@ def test_eval_points_best_zip_and_untouched_training(tmp_path: Path, monkeypatch
     assert _same(_weights(run_dir / final), _weights(off_dir / final))
     assert not (off_dir / "checkpoints" / "best.zip").exists()
     assert "next_eval" not in read_state(off_dir / final)["counters"]
-    assert _messages(off_dir, TOPIC) == [[]]
+    assert _messages(off_dir, TRAIN_EVAL) == [[]]
     assert "eval_best" not in RunFolder.open(off_dir).manifest.extra
 
 
@@ -151,7 +152,7 @@ def test_resume_across_an_eval_point_gives_the_uninterrupted_points(
     tmp_path: Path, monkeypatch, scored
 ) -> None:
     reference = _train(tmp_path / "ref", monkeypatch, *EVAL)
-    (expected,) = _messages(reference, TOPIC)
+    (expected,) = _messages(reference, TRAIN_EVAL)
     # Stop late in the run, then resume from the periodic checkpoint before the last evaluations (as after a
     # kill -9: interrupted.zip removed), so the resumed attempt evaluates again at points the first made.
     original = CurriculumCallback._on_step
@@ -171,9 +172,9 @@ def test_resume_across_an_eval_point_gives_the_uninterrupted_points(
     monkeypatch.setattr(CurriculumCallback, "_on_step", original)
     (run_dir,) = list((tmp_path / "cut" / "runs").glob("*/*-smoke"))
     (run_dir / "checkpoints" / "interrupted.zip").unlink()
-    first = _messages(run_dir, TOPIC)[0]
+    first = _messages(run_dir, TRAIN_EVAL)[0]
     train_from_args([f"resume={run_dir}"])
-    attempts = _messages(run_dir, TOPIC)
+    attempts = _messages(run_dir, TRAIN_EVAL)
     assert len(attempts) == 2 and first and attempts[1]
     start = int(attempts[1][0]["agent_steps"])
     redone = [p for p in first if int(p["agent_steps"]) >= start]

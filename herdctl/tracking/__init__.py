@@ -9,7 +9,10 @@ Train, eval and report use it as::
         run.update(level=2, level_name="approach-1", timesteps=n)
 
 and read back with :class:`McapLogReader`. The SB3 logger adaptor is in :mod:`herdctl.tracking.sb3`
-(kept apart so that importing tracking does not import torch).
+(kept apart so that importing tracking does not import torch); checkpoints in
+:mod:`herdctl.tracking.checkpoint`; every file name, topic and schema that one layer writes and another
+reads in :mod:`herdctl.tracking.formats`; atomic writes in :mod:`herdctl.tracking.atomic`. Tracking imports
+no other layer of herdctl, so that training, evaluation, the report and the registry can all use it.
 """
 
 from herdctl.tracking.errors import McapLogError, RunFolderError, TrackingError
