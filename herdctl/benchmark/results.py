@@ -29,9 +29,11 @@ from pathlib import Path
 from typing import Any
 
 from herdctl.benchmark.config import condition_key
-from herdctl.benchmark.runner import BenchmarkPlan, EvalJob
+from herdctl.benchmark.plan import BenchmarkPlan, EvalJob
 from herdctl.benchmark.stats import CONFIDENCE, cell_stats
 from herdctl.errors import HerdctlError
+from herdctl.tracking.atomic import atomic_file, write_atomic
+from herdctl.tracking.formats import EPISODES_CSV, SUMMARY_JSON
 from herdctl.tracking.git import git_revision
 
 DEFAULT_RESULTS = Path("results")
@@ -42,7 +44,7 @@ _MARKER = re.compile(
 
 
 def _read_rows(folder: Path) -> list[dict[str, str]]:
-    path = folder / "episodes.csv"
+    path = folder / EPISODES_CSV
     if not path.is_file():
         raise HerdctlError(f"{path} is missing: run the benchmark's evaluations first")
     with open(path, newline="", encoding="utf-8") as fh:
@@ -50,7 +52,7 @@ def _read_rows(folder: Path) -> list[dict[str, str]]:
 
 
 def _dt(folder: Path) -> float:
-    summary = json.loads((folder.parent / folder.name / "summary.json").read_text())
+    summary = json.loads((folder / SUMMARY_JSON).read_text())
     dt = summary.get("dt")
     if dt is not None:
         return float(dt)
@@ -303,8 +305,7 @@ def _write_csv(path: Path, cells: list[dict[str, Any]]) -> None:
         "first_nonzero_s",
         "peak_s",
     ]
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+    with atomic_file(path, newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=fields)
         writer.writeheader()
         for cell in cells:
@@ -333,13 +334,6 @@ def _write_csv(path: Path, cells: list[dict[str, Any]]) -> None:
                     "peak_s": s["peak_s"],
                 }
             )
-    tmp.replace(path)
-
-
-def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
 
 
 def plot_aggregate(cells: list[dict[str, Any]], plan: BenchmarkPlan, path: Path) -> None:
@@ -405,10 +399,10 @@ def write_results(plan: BenchmarkPlan, out: Path, argv: Sequence[str] | None = N
     prov = provenance(plan, argv)
     out.mkdir(parents=True, exist_ok=True)
     summary = {"provenance": prov, "configs": _composed(plan), "cells": cells}
-    _write_text(out / "summary.json", json.dumps(summary, indent=2, default=str) + "\n")
+    write_atomic(out / "summary.json", json.dumps(summary, indent=2, default=str) + "\n")
     _write_csv(out / "summary.csv", cells)
-    _write_text(out / "table.md", markdown_tables(cells, plan, prov))
-    _write_text(out / "headline.md", headline_table(cells, plan, prov))
+    write_atomic(out / "table.md", markdown_tables(cells, plan, prov))
+    write_atomic(out / "headline.md", headline_table(cells, plan, prov))
     plot_aggregate(cells, plan, out / "aggregate.png")
     return out
 
@@ -449,5 +443,5 @@ def publish(name: str, readme: Path = README, results: Path = DEFAULT_RESULTS) -
     )
     if new == text:
         return False
-    _write_text(readme, new)
+    write_atomic(readme, new)
     return True

@@ -43,19 +43,22 @@ from herdctl.env.memory import slot_size, world_memory
 from herdctl.env.terminations import ENDINGS, FAILURES
 from herdctl.errors import ConfigError
 from herdctl.memory import MemoryEstimate, array_bytes, gib, memory_limit, require_memory
-from herdctl.tracking import McapLogWriter, RunFolder
-from herdctl.tracking.sb3 import McapKVWriter
-from herdctl.tracking.signals import deferred_stops, stop_signals
-from herdctl.train.buffer import WorldStepRolloutBuffer
-from herdctl.train.checkpoint import (
+from herdctl.tracking import McapLogWriter, RunFolder, formats
+from herdctl.tracking.checkpoint import (
     CheckpointError,
+    check_layout,
     checkpoints_by_recency,
+    layout_record,
+    load_zip,
     next_level,
     read_arrays,
     read_state,
     remove_partial_writes,
     save_checkpoint,
 )
+from herdctl.tracking.sb3 import McapKVWriter
+from herdctl.tracking.signals import deferred_stops, stop_signals
+from herdctl.train.buffer import WorldStepRolloutBuffer
 from herdctl.train.config import AlgoConfig, TrainConfig
 from herdctl.train.curriculum import (
     CurriculumConfig,
@@ -67,7 +70,6 @@ from herdctl.train.curriculum import (
 )
 from herdctl.train.display import TrainingDisplay
 from herdctl.train.normalize import ReturnNormalizer
-from herdctl.train.periodic_eval import TOPIC as EVAL_TOPIC
 from herdctl.train.periodic_eval import PeriodicEvaluator
 from herdctl.train.policy import SharedActorCentralCriticPolicy
 from herdctl.train.ppo import HerdingPPO
@@ -167,27 +169,11 @@ def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
     """The state of checkpoint ``path`` if it can start or continue a run of ``plan``: readable, of the same
     observation layout, and with networks of the config's shapes. :class:`CheckpointError` names the
     first difference. Nothing is built but the policy's networks."""
-    from stable_baselines3.common.save_util import load_from_zip_file
-
     path = Path(path)
     state = read_state(path)
     actor = observation_layout(plan.env.obs, plan.env.world)
-    saved = [(s["name"], s["offset"], s["length"]) for s in state.get("observation_layout", [])]
-    current = [(s.name, s.offset, s.length) for s in actor]
-    if saved != current:
-        differ = next(
-            (f"{a} vs {b}" for a, b in zip(saved, current, strict=False) if a != b),
-            f"{len(saved)} slices vs {len(current)}",
-        )
-        raise CheckpointError(
-            f"checkpoint {path} was trained on another observation layout ({differ}; checkpoint "
-            f"{sum(s[2] for s in saved)} values, this config {actor.size}): "
-            "use a config with its env and obs groups"
-        )
-    try:
-        data, params, _ = load_from_zip_file(path, device="cpu", print_system_info=False)
-    except Exception as exc:  # SB3 raises many kinds for a damaged archive
-        raise CheckpointError(f"checkpoint {path} cannot be loaded: {type(exc).__name__}: {exc}") from exc
+    check_layout(path, state, actor, "use a config with its env and obs groups")
+    data, params = load_zip(path)
     slot = slot_size(plan.env)
     shape = getattr(data.get("observation_space") if data else None, "shape", None)
     if shape != (slot,):
@@ -202,7 +188,7 @@ def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
         **policy_kwargs(plan.algo, actor.size),
     )
     try:
-        policy.load_state_dict((params or {})["policy"])
+        policy.load_state_dict(params["policy"])
     except (KeyError, RuntimeError) as exc:
         detail = str(exc).strip().splitlines()
         first = detail[1].strip() if len(detail) > 1 else detail[0] if detail else type(exc).__name__
@@ -362,7 +348,7 @@ def open_train_log(run: RunFolder, checkpoint: Path | None = None) -> McapLogWri
     """The attempt's MCAP log (``train.mcap``, ``train-<n>.mcap`` after resumes) with a first message on
     ``/train/run`` (run id, attempt, the checkpoint it continues from) flushed to disk at once."""
     attempt = run.manifest.attempts
-    name = "train.mcap" if attempt == 1 else f"train-{attempt}.mcap"
+    name = formats.train_log_name(attempt)
     mcap = McapLogWriter(
         run.log_path(name), metadata={"run_id": run.run_id, "attempt": str(attempt)}, overwrite=attempt > 1
     )
@@ -374,7 +360,7 @@ def open_train_log(run: RunFolder, checkpoint: Path | None = None) -> McapLogWri
             agent_steps=int(state.get("agent_steps", 0)),
             next_level=next_level(state, checkpoint) + 1,
         )
-    mcap.write_metrics("/train/run", start, 0.0)
+    mcap.write_metrics(formats.TRAIN_RUN, start, 0.0)
     mcap.flush()
     return mcap
 
@@ -574,14 +560,8 @@ class Trainer:
         return model
 
     def _load_zip(self, path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
-        from stable_baselines3.common.save_util import load_from_zip_file
-
         check_checkpoint(path, self.plan)
-        try:
-            data, params, _ = load_from_zip_file(path, device="cpu", print_system_info=False)
-        except Exception as exc:  # SB3 raises many kinds for a damaged archive
-            raise CheckpointError(f"checkpoint {path} cannot be loaded: {type(exc).__name__}: {exc}") from exc
-        return data or {}, params or {}
+        return load_zip(path)
 
     def _init_weights(self, path: Path) -> None:
         """A new run from another's weights (``init_from``): the policy and the return normaliser's
@@ -755,7 +735,7 @@ class Trainer:
             best_agent_steps=counters["best_agent_steps"],
         )
         if self.mcap is not None:
-            self.mcap.write_metrics(EVAL_TOPIC, message, self.mcap.elapsed_s())
+            self.mcap.write_metrics(formats.TRAIN_EVAL, message, self.mcap.elapsed_s())
         counts = ", ".join(f"{c}: {point.effectiveness[c]:.1f} %" for c in self.plan.train.eval.drone_counts)
         log.info(
             "eval %d at %s agent-steps (%d dev episodes per count, %.0f s): %s%s",
@@ -833,9 +813,7 @@ class Trainer:
                 else self.herding.episodes_started.tolist()
             ),
             "episodes_in_progress": boundary.env is not None,
-            "observation_layout": [
-                {"name": s.name, "offset": s.offset, "length": s.length} for s in self.herding.layout
-            ],
+            "observation_layout": layout_record(self.herding.layout),
             "actor_obs_dim": self.herding.actor_obs_dim,
             "return_rms": (
                 {k: float(boundary.normalizer[k]) for k in ("mean", "var", "count")}
@@ -908,7 +886,7 @@ class Trainer:
         )
         if mcap is not None:
             mcap.write_metrics(
-                "/train/pretrain",
+                formats.TRAIN_PRETRAIN,
                 {
                     "teacher": cfg.teacher,
                     "samples": len(demos.obs),
@@ -951,7 +929,7 @@ class Trainer:
         steps_at_start = self.state["agent_steps"]
         last: Path | None = None
         with TrainingDisplay(plan, mode=plan.train.display) as ui:
-            self.model.set_logger(Logger(folder=None, output_formats=[McapKVWriter(mcap, "/train/sb3")]))
+            self.model.set_logger(Logger(folder=None, output_formats=[McapKVWriter(mcap, formats.TRAIN_SB3)]))
             callback = CurriculumCallback(self, mcap, ui)
             try:
                 if not self.state["pretrained"]:
@@ -1178,7 +1156,7 @@ class CurriculumCallback(BaseCallback):
 
     def _write_trajectory(self) -> None:
         assert self.trajectory is not None
-        topic = f"/train/episodes/{self.episode_count}/scene"
+        topic = formats.train_scene_topic(self.episode_count)
         meta = {"episode": self.episode_count, "level": self.level}
         for t, drones, cows, mask in self.trajectory:
             self.mcap.write_scene(
@@ -1226,6 +1204,6 @@ class CurriculumCallback(BaseCallback):
         ):
             if f"train/{key}" in sb3:
                 metrics[f"loss/{key}"] = float(sb3[f"train/{key}"])
-        self.mcap.write_metrics("/train/metrics", metrics, self.mcap.elapsed_s())
+        self.mcap.write_metrics(formats.TRAIN_METRICS, metrics, self.mcap.elapsed_s())
         self.ui.update(metrics)
         self._reset_window()

@@ -36,12 +36,11 @@ import pybullet
 
 from herdctl.config import DroneConfig, EnvConfig, PybulletConfig
 from herdctl.errors import ConfigError
+from herdctl.metrics import COLLISION_DISTANCE
 from herdctl.world.drones import GRAVITY, OWN_STATE_SIZE, DroneBackend, clip_speed
 from herdctl.world.pybullet.model import CF2X_URDF, QuadrotorModel, matrix_to_euler, quaternion_to_matrix
 from herdctl.world.pybullet.pid import CascadedPID
 
-# Two drones closer than this (centre to centre) count as colliding (FACTS section 2, the authors' code).
-COLLISION_DISTANCE = 0.2  # m
 # The floor touches drones below this altitude only (its contact pairs would dominate the physics step).
 FLOOR_CONTACT_ALTITUDE = 0.15  # m
 
