@@ -1,11 +1,13 @@
 """Benchmark: ``herdctl report`` over 1,000 evaluation episodes (issue 7: at most 30 s).
 
-Writes two synthetic evaluation folders in the exact formats of ``herdctl evaluate``
-(:mod:`herdctl.report.synthetic`): the learned controller and CBF, each over 4, 6, 8, 10 and 12 drones x
-100 episodes of 80 s (series at 10 Hz, scenes of the first 3 episodes of each drone count), i.e. the
-paper's protocol for both controllers. Then times :func:`herdctl.report.build.make_report` over both
+Writes two evaluation folders with ``herdctl eval`` itself (:func:`herdctl.evaluate.command.evaluate`),
+of two scripted controllers that are cheap to step (``rush`` and ``random``, shield off), each over 4, 6,
+8, 10 and 12 drones x 100 episodes of 80 s (series at 10 Hz, scenes of the first 3 episodes of each drone
+count), i.e. the paper's protocol for two controllers: the report reads as many episodes, series and scenes
+as for the learned controller and CBF. Then times :func:`herdctl.report.build.make_report` over both
 (reading ``episodes.csv`` and ``eval.mcap``, every figure and table, HTML, Markdown, the rich tables into a
-buffer), as the median of repeats, and once more phase by phase. Writing the inputs is not timed.
+buffer), as the median of repeats, and once more phase by phase. Writing the inputs is not timed (it takes
+minutes at the full size: ``--episodes`` and ``--duration`` shrink it).
 
 Run: ``.venv/bin/python benchmarks/bench_report.py [--repeats N] [--episodes N] [--duration S]`` (or
 ``main()``).
@@ -28,20 +30,26 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from common import print_table  # noqa: E402
 from rich.console import Console  # noqa: E402
 
+from herdctl.evaluate.command import evaluate  # noqa: E402
 from herdctl.report.build import ReportOptions, compute_report, draw_figures, make_report  # noqa: E402
 from herdctl.report.inputs import load_inputs  # noqa: E402
-from herdctl.report.synthetic import write_synthetic_eval  # noqa: E402
 
 COUNTS = (4, 6, 8, 10, 12)
+CONTROLLERS = ("rush", "random")
 TARGET_S = 30.0
 
 
 def write_inputs(root: Path, episodes: int, duration_s: float) -> list[Path]:
-    """The two evaluation folders: ``2 x len(COUNTS) x episodes`` episodes in all."""
-    kw = {"drone_counts": COUNTS, "episodes": episodes, "duration_s": duration_s, "scene_episodes": 3}
-    return [
-        write_synthetic_eval(root / name, name, chunk_size=256 * 1024, **kw) for name in ("learned", "cbf")
+    """The two evaluation folders, written by ``herdctl eval``: ``2 x len(COUNTS) x episodes`` episodes."""
+    protocol = [
+        f"eval.drone_counts=[{','.join(map(str, COUNTS))}]",
+        f"eval.episodes={episodes}",
+        f"eval.episode_seconds={duration_s}",
+        "eval.trajectory_episodes=3",
+        "shield=off",
     ]
+    quiet = Console(file=io.StringIO())
+    return [evaluate([f"controller={c}", *protocol, f"out={root / c}"], console=quiet) for c in CONTROLLERS]
 
 
 def time_report(folders: Sequence[Path], out: Path, repeats: int) -> list[float]:

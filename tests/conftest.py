@@ -1,10 +1,67 @@
-"""Shared fixtures: small configs that keep the suite fast."""
+"""Shared fixtures: small configs that keep the suite fast, and real run, evaluation and sweep folders
+written once per test session by herdctl's own writers (``herdctl train``, ``herdctl eval``, a sweep), for
+the tests that read such folders (the report's, the faults', the evaluation's).
+
+Session fixtures are made once per xdist worker that needs them; tests must not change them (copy a
+folder to ``tmp_path`` first to damage it on purpose).
+"""
 
 from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
 
 import pytest
 
 from herdctl.config import WorldConfig
+
+# -- scheduling over xdist workers (pyproject addopts: -n 2 --dist loadgroup) ---------------------------
+# Every test gets an xdist group, and a group runs on one worker, so that its module and session fixtures are
+# made once: by default its file (as --dist loadfile would); the tests that read the session's real folders
+# (REAL_FOLDERS) one group across files, so that they are trained and evaluated once; and the tests of
+# SPREAD_FILES one group each (long trainings that share no module fixture), so that two workers share them.
+# Groups then start longest first (SLOW_FIRST, from --durations on this machine), so that no long group is
+# left to the end while the other worker idles.
+REAL_FOLDERS = frozenset({"tiny_evals", "resumed_run", "tiny_sweep"})
+REAL_FOLDERS_GROUP = "real-folders"
+SPREAD_FILES = frozenset({"test_faults.py"})
+SLOW_FIRST = (
+    "test_faults.py",
+    REAL_FOLDERS_GROUP,
+    "test_train_run.py",
+    "test_periodic_eval.py",
+    "test_sweep.py",
+    "test_cattle_presets.py",
+    "test_train_imitation.py",
+)
+
+
+def _group(item: pytest.Item) -> str:
+    if REAL_FOLDERS & set(getattr(item, "fixturenames", ())):
+        return REAL_FOLDERS_GROUP
+    if item.path.name in SPREAD_FILES:
+        return item.nodeid
+    return item.path.name
+
+
+def _rank(group: str, item: pytest.Item) -> int:
+    for rank, name in enumerate(SLOW_FIRST):
+        if group == name or (group == item.nodeid and item.path.name == name):
+            return rank
+    return len(SLOW_FIRST)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark each test with its xdist group, and run the slow groups first (a stable sort: the tests of a
+    file stay in their order, and a file's tests together)."""
+    ranks = {}
+    for item in items:
+        group = _group(item)
+        item.add_marker(pytest.mark.xdist_group(group))
+        ranks[item.nodeid] = _rank(group, item)
+    items.sort(key=lambda item: ranks[item.nodeid])
 
 
 @pytest.fixture
@@ -23,19 +80,127 @@ TINY_TRAIN = (
     "train.checkpoint_every=1500",
 )
 
+# An evaluation small enough for the suite: 2 drone counts x 4 episodes of 6 s, the first 2 of each count
+# with their scenes recorded (herdctl eval's protocol otherwise).
+TINY_EVAL = (
+    "eval.drone_counts=[4,8]",
+    "eval.episodes=4",
+    "eval.episode_seconds=6",
+    "eval.trajectory_episodes=2",
+)
+
+# Evaluation during training, for the runs that log /train/eval: every 1000 agent-steps, 2 episodes of 2 s
+# at 4 and 8 drones (herdctl.train.periodic_eval).
+TINY_PERIODIC_EVAL = (
+    "train.eval.every=1000",
+    "train.eval.episodes=2",
+    "train.eval.episode_seconds=2",
+    "train.eval.drone_counts=[4,8]",
+)
+
+
+@contextmanager
+def working_directory(path: Path) -> Iterator[None]:
+    """Run the body in ``path`` (herdctl writes ``runs/`` under the working directory)."""
+    cwd = os.getcwd()
+    os.chdir(path)
+    try:
+        yield
+    finally:
+        os.chdir(cwd)
+
 
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory: pytest.TempPathFactory):
-    """One tiny training run (folder path), trained once per test session in a temporary runs/ root."""
-    import os
-
+    """One tiny training run (its job outcome), trained once per test session in a temporary runs/ root."""
     from herdctl.train.launch import train_from_args
 
-    root = tmp_path_factory.mktemp("tiny-run")
-    cwd = os.getcwd()
-    os.chdir(root)
-    try:
+    with working_directory(tmp_path_factory.mktemp("tiny-run")):
         (outcome,) = train_from_args(list(TINY_TRAIN))
-    finally:
-        os.chdir(cwd)
     return outcome
+
+
+@pytest.fixture(scope="session")
+def tiny_evals(tiny_run, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """Evaluation folders written by ``herdctl eval`` (:data:`TINY_EVAL`, all on the same scenarios):
+    ``rl``, the tiny run's final policy; ``cbf``, the CBF baseline; ``rl-level2``, the same controller from
+    another checkpoint (the run's level-2 one), as a second training seed's folder would be."""
+    from herdctl.evaluate.command import evaluate
+
+    root = tmp_path_factory.mktemp("tiny-evals")
+    run_dir = Path(tiny_run.output_dir)
+    level2 = run_dir / "checkpoints" / "level-2-formation-2.zip"
+    return {
+        "rl": evaluate([f"run={run_dir}", *TINY_EVAL, f"out={root / 'rl'}"]),
+        "cbf": evaluate(["controller=cbf", *TINY_EVAL, f"out={root / 'cbf'}"]),
+        "rl-level2": evaluate([f"run={level2}", *TINY_EVAL, f"out={root / 'rl-level2'}"]),
+    }
+
+
+# The resumed run's training: short (the smoke curriculum x 0.00005), seed 3, with periodic evaluation:
+# tests/test_periodic_eval.py's run, whose resume test also stops it at its 330th env step.
+RESUMED_TRAIN = (*TINY_TRAIN, "seed=3", "curriculum.budget_scale=0.00005", *TINY_PERIODIC_EVAL)
+
+
+@pytest.fixture(scope="session")
+def resumed_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A run folder as a kill -9 and ``herdctl train resume=...`` leave it: :data:`RESUMED_TRAIN` stopped
+    late in its run, its ``interrupted.zip`` removed (a kill -9 writes none), then resumed from its last
+    periodic checkpoint to the end. So it has two attempts (``train.mcap``, ``train-2.mcap``), the second
+    repeating the updates and the /train/eval points the first made after that checkpoint."""
+    from herdctl.train.launch import train_from_args
+    from herdctl.train.trainer import CurriculumCallback
+
+    root = tmp_path_factory.mktemp("resumed-run")
+    original = CurriculumCallback._on_step
+    calls = {"n": 0}
+
+    def interrupt_later(self: CurriculumCallback) -> bool:
+        calls["n"] += 1
+        if calls["n"] == 330:
+            raise KeyboardInterrupt
+        return original(self)
+
+    with working_directory(root), pytest.MonkeyPatch.context() as patch:
+        patch.setattr(CurriculumCallback, "_on_step", interrupt_later)
+        with pytest.raises(KeyboardInterrupt):
+            train_from_args(list(RESUMED_TRAIN))
+    (run_dir,) = list((root / "runs").glob("*/*-smoke"))
+    (run_dir / "checkpoints" / "interrupted.zip").unlink()
+    with working_directory(root):
+        train_from_args([f"resume={run_dir}"])
+    return run_dir
+
+
+# A sweep's jobs: the smoke experiment cut short, one torch thread per job (two jobs share the 2 cores).
+SWEEP_JOB = (
+    *TINY_TRAIN,
+    "curriculum.budget_scale=0.00005",
+    "train.trajectory_every=0",
+    "algo.torch_threads=1",
+)
+SWEEP_FAILURE = "ConfigError: drones.min=8 is out of range: allowed <= drones.max (4)"
+
+
+@pytest.fixture(scope="session")
+def tiny_sweep(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A sweep folder written by ``herdctl train -m ... seed=0,1`` (joblib: jobs ``0/`` and ``1/``, one
+    configuration, two seeds), its ``sweep.json`` rewritten by the same writer with a third job that failed
+    in its set-up (seed 2, :data:`SWEEP_FAILURE`) and so left no run folder, as a sweep's failing job does."""
+    from herdctl.hydra_app import JobOutcome
+    from herdctl.train.launch import train_from_args, write_sweep_index
+
+    with working_directory(tmp_path_factory.mktemp("tiny-sweep")):
+        outcomes = train_from_args(["-m", *SWEEP_JOB, "seed=0,1"])
+    folder = Path(outcomes[0].output_dir).parent
+    failed = JobOutcome(overrides=["seed=2"], output_dir=str(folder / "2"), ok=False, error=SWEEP_FAILURE)
+    write_sweep_index([*outcomes, failed])
+    return folder
+
+
+def cut_file(path: Path, fraction: float, to: Path | None = None) -> Path:
+    """Cut a file to ``fraction`` of its bytes, as a killed writer leaves it (in place, or into ``to``)."""
+    data = path.read_bytes()
+    target = to or path
+    target.write_bytes(data[: int(len(data) * fraction)])
+    return target

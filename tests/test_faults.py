@@ -26,7 +26,6 @@ from herdctl.configuration import compose, to_container
 from herdctl.errors import ConfigError, HerdctlError
 from herdctl.evaluate.command import evaluate, plan_evaluation
 from herdctl.registry import scan_runs
-from herdctl.report.synthetic import write_synthetic_eval
 from herdctl.tracking import McapLogReader, RunFolder, flatten_metrics
 from herdctl.train.checkpoint import CheckpointError, read_state
 from herdctl.train.launch import train_from_args
@@ -311,13 +310,12 @@ def test_a_world_too_big_for_memory_is_refused_in_one_line(tmp_path: Path, monke
 
 
 # -- report and eval arguments ------------------------------------------------------------------------------
-def test_a_report_of_several_folders_goes_under_runs(tmp_path: Path, monkeypatch) -> None:
+def test_a_report_of_several_folders_goes_under_runs(tiny_evals, tmp_path: Path, monkeypatch) -> None:
     """Fault: herdctl report with several folders wrote reports/ into the working directory (so every later
     manifest of that checkout recorded git_dirty: true)."""
     from herdctl.cli import main
 
-    a = write_synthetic_eval(tmp_path / "a", "learned", drone_counts=(4, 8), episodes=3)
-    b = write_synthetic_eval(tmp_path / "b", "cbf", drone_counts=(4, 8), episodes=3)
+    a, b = tiny_evals["rl"], tiny_evals["cbf"]
     work = tmp_path / "checkout"
     work.mkdir()
     monkeypatch.chdir(work)

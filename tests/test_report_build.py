@@ -1,5 +1,6 @@
-"""herdctl report end to end: every figure file written, the HTML self-contained, tables from the data,
-damaged input reported, and the CLI commands as the lead will register them."""
+"""herdctl report end to end on folders herdctl wrote (the session's evaluations, resumed run and sweep):
+every figure file written, the HTML self-contained, tables from the data, damaged input reported, and the
+CLI commands as the lead will register them."""
 
 from __future__ import annotations
 
@@ -10,27 +11,22 @@ from pathlib import Path
 
 import pytest
 import typer
+from conftest import SWEEP_FAILURE
 from rich.console import Console
 
 from herdctl import cli
 from herdctl.report.build import FIGURE_FILES, ReportOptions, make_report
 from herdctl.report.cli import render_command, report_command
-from herdctl.report.synthetic import write_synthetic_eval, write_synthetic_run, write_synthetic_sweep
+from herdctl.report.inputs import load_training_run, read_scene
+from herdctl.report.render import DEFAULT_FPS, frame_indices
 
 PNG = b"\x89PNG\r\n\x1a\n"
-KW = {"drone_counts": (4, 8), "episodes": 4, "duration_s": 10.0}
-RUN = {"levels": 3, "updates_per_level": 8, "steps_per_update": 1000}
 
 
 @pytest.fixture(scope="module")
-def inputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    root = tmp_path_factory.mktemp("inputs")
-    return {
-        "rl": write_synthetic_eval(root / "rl", "learned", **KW),
-        "cbf": write_synthetic_eval(root / "cbf", "cbf", **KW),
-        "sweep": write_synthetic_sweep(root / "sweep", seeds=(0, 1), failed=1, **RUN),
-        "run": write_synthetic_run(root / "run", seed=5, overrides=["algo.lr=1e-4"], eval_every=4, **RUN),
-    }
+def inputs(tiny_evals: dict[str, Path], tiny_sweep: Path, resumed_run: Path) -> dict[str, Path]:
+    """The learned and CBF evaluations, a sweep (two seeds, a failed job), a resumed run with /train/eval."""
+    return {"rl": tiny_evals["rl"], "cbf": tiny_evals["cbf"], "sweep": tiny_sweep, "run": resumed_run}
 
 
 @pytest.fixture(scope="module")
@@ -55,11 +51,11 @@ def test_the_html_embeds_every_figure_and_the_markdown_links_them(report) -> Non
     md = report.markdown.read_text()
     for name in FIGURE_FILES.values():
         assert f"]({name})" in md
-    assert "\n- sweep job 2 (seed=100) failed: ConfigError: synthetic failure\n" in md
-    assert "<li>sweep job 2 (seed=100) failed" in html
+    assert f"\n- sweep job 2 (seed=2) failed: {SWEEP_FAILURE}\n" in md
+    assert "<li>sweep job 2 (seed=2) failed" in html
 
 
-def test_tables_carry_the_numbers_of_the_figure_data(report) -> None:  # noqa: ANN001
+def test_tables_carry_the_numbers_of_the_figure_data(report, inputs: dict[str, Path]) -> None:  # noqa: ANN001
     tables = {t.title: t for s in report.sections for t in s.tables}
     fig3 = tables["Final effectiveness (%) per drone count (Figure 3)"]
     assert len(fig3.rows) == len(report.data.boxes) == 2 * 2  # 2 controllers x 2 drone counts
@@ -67,28 +63,40 @@ def test_tables_carry_the_numbers_of_the_figure_data(report) -> None:  # noqa: A
         assert row[:3] == (box.label, str(box.drone_count), str(box.stats.n))
         assert row[3] == f"{box.stats.mean:.1f}"
     collisions = tables["Episodes ended by a drone-drone collision"]
-    assert collisions.columns == ("drones", "learned", "cbf", "paper")
+    assert collisions.columns == ("drones", "rl", "cbf", "paper")
     assert [r[-1] for r in collisions.rows] == ["-", "29/100 (RL)"]
     training = tables["Training runs"]
-    assert [r[0] for r in training.rows] == ["sweep/0", "sweep/1", "run"]
+    sweep = inputs["sweep"].name
+    assert [r[0] for r in training.rows] == [f"{sweep}/0", f"{sweep}/1", inputs["run"].name]
     assert "Paired differences on the same scenarios" in tables
 
 
-def test_the_time_to_quality_table_holds_the_best_and_last_evaluation(report) -> None:  # noqa: ANN001
-    """Only the run that logged /train/eval has a curve; 3 levels x 8 updates, one evaluation every 4."""
+def test_the_time_to_quality_table_holds_the_best_and_last_evaluation(
+    report,  # noqa: ANN001
+    inputs: dict[str, Path],
+) -> None:
+    """Only the run that logged /train/eval (every 1000 agent-steps, 2 episodes at 4 and 8 drones) has a
+    curve: its points over both attempts, each once."""
     (quality,) = report.data.quality
-    assert quality.run == "run" and len(quality.steps) == 6 and quality.drone_count == 8
+    points = load_training_run(inputs["run"]).evals
+    assert quality.run == inputs["run"].name and quality.drone_count == 8
+    assert quality.steps.tolist() == [p["agent_steps"] for p in points] and len(points) >= 3
     tables = {t.title: t for s in report.sections for t in s.tables}
     (row,) = tables["Time to quality (periodic evaluation during training)"].rows
     best = quality.best
-    assert best is not None and best == int(quality.effectiveness.argmax()) and 0 < best < 5
-    assert row[:3] == ("run", "8", "6 x 20, dev seed 1000, shield drones")
+    assert best is not None and best == int(quality.effectiveness.argmax())
+    assert row[:3] == (inputs["run"].name, "8", f"{len(points)} x 2, dev seed 1000, shield drones")
     assert row[3:6] == (
         f"{quality.effectiveness[best]:.1f}",
         f"{int(quality.steps[best]):,}",
         f"{quality.wall_s[best]:.0f}",
     )
-    assert row[6] == f"{quality.effectiveness[-1]:.1f}" and row[9] == "3"  # collisions: k % 2 over 6 points
+    assert row[6:9] == (
+        f"{quality.effectiveness[-1]:.1f}",
+        f"{int(quality.steps[-1]):,}",
+        f"{quality.wall_s[-1]:.0f}",
+    )
+    assert row[9] == str(sum(int(p["drones_8/collisions"]) for p in points))
 
 
 def test_seeds_of_one_config_become_one_band(report) -> None:  # noqa: ANN001
@@ -132,7 +140,7 @@ def test_an_eval_folder_without_its_log_still_gives_the_table_figures(
     assert set(report.figures) == {"fig3", "fig4", "fig5"}
     figure = report.data.episode_figure
     assert figure.segments is None and figure.episode is None and figure.bands == {}
-    assert figure.convergence["learned"].size > 0  # (h) comes from episodes.csv
+    assert figure.convergence["rl"].size > 0  # (h) comes from episodes.csv
     notes = report.data.notes
     assert any("has no logs/eval.mcap" in n for n in notes) and any("no scene recorded" in n for n in notes)
 
@@ -156,7 +164,7 @@ def test_the_cli_writes_a_report(
     assert code == 0
     printed = capsys.readouterr().out
     assert f"report: {out / 'report.html'}" in printed and "29/100 (RL)" in printed
-    assert "learned, 4 drones, episode 0" in (out / "report.html").read_text()
+    assert "rl, 4 drones, episode 0" in (out / "report.html").read_text()
 
 
 def test_the_cli_renders_an_episode(
@@ -171,7 +179,9 @@ def test_the_cli_renders_an_episode(
         ["render", str(inputs["rl"]), "--episode", "1", "--drones", "8", "--speed", "4", "--out", str(out)]
     )
     assert code == 0 and out.read_bytes()[:6] == b"GIF89a"
-    assert f"render: {out} (26 frames; learned, 8 drones, episode 1)" in capsys.readouterr().out
+    frames, _ = read_scene(inputs["rl"] / "logs" / "eval.mcap", "/eval/scenes/rl/8/1")
+    shown = frame_indices(frames.times, DEFAULT_FPS, 4.0).size
+    assert f"render: {out} ({shown} frames; rl, 8 drones, episode 1)" in capsys.readouterr().out
 
 
 def test_the_cli_shows_an_empty_folder_as_one_line(

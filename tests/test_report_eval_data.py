@@ -1,4 +1,5 @@
-"""The data behind the evaluation figures, checked against episodes.csv read independently with csv."""
+"""The data behind the evaluation figures, from folders herdctl eval wrote (the session's learned, level-2
+and CBF evaluations), checked against episodes.csv read independently with csv."""
 
 from __future__ import annotations
 
@@ -13,22 +14,16 @@ from herdctl.evaluate.episodes import COLUMNS, summarise
 from herdctl.report import eval_data as ev
 from herdctl.report.errors import ReportInputError
 from herdctl.report.inputs import EvalSource, load_eval_source
-from herdctl.report.synthetic import write_synthetic_eval
 from herdctl.report.table import table_from_rows
 
-COUNTS = (4, 8, 12)
-EPISODES = 6
+COUNTS = (4, 8)  # conftest.TINY_EVAL's
+EPISODES = 4
 
 
 @pytest.fixture(scope="module")
-def folders(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
-    root = tmp_path_factory.mktemp("evals")
-    kw = {"drone_counts": COUNTS, "episodes": EPISODES, "duration_s": 12.0}
-    return [
-        write_synthetic_eval(root / "rl", "learned", **kw),
-        write_synthetic_eval(root / "cbf", "cbf", **kw),
-        write_synthetic_eval(root / "rl-seed1", "learned", variant=1, **kw),
-    ]
+def folders(tiny_evals: dict[str, Path]) -> list[Path]:
+    """The learned controller, CBF, and the learned controller again from another checkpoint."""
+    return [tiny_evals["rl"], tiny_evals["cbf"], tiny_evals["rl-level2"]]
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +43,7 @@ def _combined(sources: list[EvalSource]) -> tuple[list[ev.Label], ev.EpisodeTabl
 
 def test_labels_tell_apart_one_controller_in_several_folders(sources: list[EvalSource]) -> None:
     labels = ev.source_labels(sources)
-    assert [lab.label for lab in labels] == ["learned [rl]", "cbf", "learned [rl-seed1]"]
+    assert [lab.label for lab in labels] == ["rl [rl]", "cbf", "rl [rl-level2]"]
     assert [lab.source for lab in labels] == [0, 1, 2]
 
 
@@ -59,6 +54,7 @@ def test_figure3_has_one_box_per_controller_and_drone_count_with_the_csv_values(
     boxes = ev.effectiveness_boxes(table)
     assert len(boxes) == len(COUNTS) * len(labels)
     assert [b.drone_count for b in boxes[:3]] == [4, 4, 4]  # grouped by drone count, then label
+    assert [b.label for b in boxes[:3]] == [lab.label for lab in labels]
     rows = _csv(folders[1])
     for box in (b for b in boxes if b.label == "cbf"):
         expected = [float(r["final_effectiveness"]) for r in rows if int(r["drone_count"]) == box.drone_count]
@@ -71,16 +67,19 @@ def test_figure4_means_equal_the_evaluation_summary(sources: list[EvalSource], f
     labels, table = _combined(sources)
     timing = ev.timing_means(table)
     assert len(timing) == len(labels) * (len(COUNTS) + 1)  # each count, then all counts pooled
-    raw = _csv(folders[0])
-    typed = table.where(label="learned [rl]").rows()
-    for row in summarise(typed):
-        mine = next(t for t in timing if t.label == "learned [rl]" and t.drone_count == row["drone_count"])
-        assert mine.first_nonzero_mean == pytest.approx(row["first_nonzero_step_mean"])
-        assert mine.peak_mean == pytest.approx(row["peak_step_mean"])
-    pooled = next(t for t in timing if t.label == "learned [rl]" and t.drone_count is None)
-    scored = [int(r["first_nonzero_step"]) for r in raw if int(r["first_nonzero_step"]) >= 0]
-    assert pooled.episodes == len(raw) and pooled.scored == len(scored)
-    assert pooled.first_nonzero_mean == pytest.approx(np.mean(scored))
+    for label, folder in (("rl [rl]", folders[0]), ("cbf", folders[1])):  # (the tiny policy may score 0)
+        raw = _csv(folder)
+        typed = table.where(label=label).rows()
+        for row in summarise(typed):
+            mine = next(t for t in timing if t.label == label and t.drone_count == row["drone_count"])
+            assert mine.first_nonzero_mean == pytest.approx(row["first_nonzero_step_mean"], nan_ok=True)
+            assert mine.peak_mean == pytest.approx(row["peak_step_mean"], nan_ok=True)
+        pooled = next(t for t in timing if t.label == label and t.drone_count is None)
+        scored = [int(r["first_nonzero_step"]) for r in raw if int(r["first_nonzero_step"]) >= 0]
+        assert pooled.episodes == len(raw) and pooled.scored == len(scored)
+        if scored:
+            assert pooled.first_nonzero_mean == pytest.approx(np.mean(scored))
+    assert any(t.scored for t in timing if t.label == "cbf")  # CBF scores within 6 s
 
 
 def test_collision_counts_equal_the_csv_and_the_paper_figure_sits_at_8_drones(
@@ -90,7 +89,7 @@ def test_collision_counts_equal_the_csv_and_the_paper_figure_sits_at_8_drones(
     rows = ev.collision_counts(table)
     assert len(rows) == len(COUNTS) * len(labels)
     raw = _csv(folders[0])
-    for r in (r for r in rows if r.label == "learned [rl]"):
+    for r in (r for r in rows if r.label == "rl [rl]"):
         at = [x for x in raw if int(x["drone_count"]) == r.drone_count]
         assert r.episodes == len(at) and r.collisions == sum(x["collided"] == "True" for x in at)
     assert sum(r.collisions for r in rows if r.label == "cbf") == 0
@@ -129,7 +128,7 @@ def test_paired_differences_match_on_drone_count_and_episode_only() -> None:
     assert again == diffs  # seeded
 
 
-def test_paired_differences_on_the_synthetic_evaluations(sources: list[EvalSource]) -> None:
+def test_paired_differences_on_the_evaluations_of_one_scenario_set(sources: list[EvalSource]) -> None:
     labels, table = _combined(sources)
     pairs, notes = ev.comparable_pairs(sources, labels)
     assert len(pairs) == 3 and not notes  # same evaluation seed: every pair shares its scenarios
@@ -137,7 +136,7 @@ def test_paired_differences_on_the_synthetic_evaluations(sources: list[EvalSourc
     rl = _csv(sources[0].path)
     cbf = {(r["drone_count"], r["episode"]): float(r["final_effectiveness"]) for r in _csv(sources[1].path)}
     expected = np.mean([float(r["final_effectiveness"]) - cbf[(r["drone_count"], r["episode"])] for r in rl])
-    pooled = next(d for d in diffs if (d.a, d.b) == ("learned [rl]", "cbf") and d.drone_count is None)
+    pooled = next(d for d in diffs if (d.a, d.b) == ("rl [rl]", "cbf") and d.drone_count is None)
     assert pooled.ci.n == len(rl) and pooled.ci.mean == pytest.approx(expected)
 
 
@@ -147,13 +146,13 @@ def test_pairs_with_different_evaluation_seeds_are_not_paired(sources: list[Eval
     )
     mixed = [sources[0], other]
     pairs, notes = ev.comparable_pairs(mixed, ev.source_labels(mixed))
-    assert pairs == [] and "seeds 0 and 99 differ" in notes[0]
+    assert pairs == [] and "seeds 1000 and 99 differ" in notes[0]
 
 
 def test_comparison_rows_pool_a_controllers_folders_with_their_spread(sources: list[EvalSource]) -> None:
     labels, table = _combined(sources)
     rows = ev.comparison_rows(table, labels)
-    assert [r.label for r in rows] == ["learned [rl]", "cbf", "learned [rl-seed1]", "learned (2 folders)"]
+    assert [r.label for r in rows] == ["rl [rl]", "cbf", "rl [rl-level2]", "rl (2 folders)"]
     means = [np.mean([float(r["final_effectiveness"]) for r in _csv(sources[i].path)]) for i in (0, 2)]
     pooled = rows[-1]
     assert pooled.folders == 2 and pooled.episodes == 2 * len(COUNTS) * EPISODES
@@ -163,7 +162,7 @@ def test_comparison_rows_pool_a_controllers_folders_with_their_spread(sources: l
 
 
 def test_series_band_is_the_median_over_the_episodes_still_running(sources: list[EvalSource]) -> None:
-    group = ev.group_series(sources[0].series, "learned", 8)
+    group = ev.group_series(sources[0].series, "rl", 8)
     assert [s.episode for s in group] == list(range(EPISODES))
     band = ev.series_band(group, "centroid_distance")
     longest = max(s.series["centroid_distance"].size for s in group)
@@ -189,12 +188,12 @@ def test_figure5_defaults_to_the_learned_controller_at_8_drones_with_a_scene(
 ) -> None:
     labels, table = _combined(sources)
     choice = ev.choose_episode(sources, labels, table)
-    assert (choice.label, choice.drone_count, choice.episode) == ("learned [rl]", 8, 0)
-    cbf = ev.choose_episode(sources, labels, table, label="cbf", drone_count=12, episode=3)
-    assert (cbf.controller, cbf.source, cbf.drone_count, cbf.episode) == ("cbf", 1, 12, 3)
-    with pytest.raises(ReportInputError, match="no controller 'ppo'.*allowed learned \\[rl\\], cbf"):
+    assert (choice.label, choice.drone_count, choice.episode) == ("rl [rl]", 8, 0)
+    cbf = ev.choose_episode(sources, labels, table, label="cbf", drone_count=4, episode=3)
+    assert (cbf.controller, cbf.source, cbf.drone_count, cbf.episode) == ("cbf", 1, 4, 3)
+    with pytest.raises(ReportInputError, match="no controller 'ppo'.*allowed rl \\[rl\\], cbf"):
         ev.choose_episode(sources, labels, table, label="ppo")
-    with pytest.raises(ReportInputError, match="not evaluated with 6 drones: allowed 4, 8, 12"):
+    with pytest.raises(ReportInputError, match="not evaluated with 6 drones: allowed 4, 8"):
         ev.choose_episode(sources, labels, table, drone_count=6)
     with pytest.raises(ReportInputError, match="has no episode 50"):
         ev.choose_episode(sources, labels, table, episode=50)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -10,16 +11,15 @@ from matplotlib import animation
 from PIL import Image
 
 from herdctl.report.errors import RenderError
+from herdctl.report.inputs import read_scene
 from herdctl.report.render import frame_indices, pick_scene, render_episode
-from herdctl.report.synthetic import write_synthetic_eval, write_synthetic_run
 
 
 @pytest.fixture(scope="module")
-def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    root = tmp_path_factory.mktemp("render")
-    return write_synthetic_eval(
-        root / "rl", drone_counts=(4, 8), episodes=3, duration_s=6.0, scene_episodes=2
-    )
+def folder(tiny_evals: dict[str, Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A copy of the session's learned evaluation (scenes of episodes 0 and 1 at 4 and 8 drones): renders
+    are written into it."""
+    return Path(shutil.copytree(tiny_evals["rl"], tmp_path_factory.mktemp("render") / "rl"))
 
 
 def test_frames_are_resampled_to_the_video_rate() -> None:
@@ -49,11 +49,13 @@ def test_a_scene_is_picked_only_when_it_is_unambiguous() -> None:
 def test_an_episode_renders_to_a_gif_of_the_chosen_frames(folder: Path, tmp_path: Path) -> None:
     done = render_episode(folder, 1, drones=4, out=tmp_path / "ep.gif", speed=2.0)
     assert done.path == tmp_path / "ep.gif" and (done.controller, done.drone_count, done.episode) == (
-        "learned",
+        "rl",
         4,
         1,
     )
-    assert done.frames == frame_indices(np.arange(61) * 0.1, 10, 2.0).size == 31
+    frames, _ = read_scene(folder / "logs" / "eval.mcap", "/eval/scenes/rl/4/1")
+    assert frames.times.size > 10  # the recorded scene, sampled at 10 Hz
+    assert done.frames == frame_indices(frames.times, 10, 2.0).size
     with Image.open(done.path) as gif:
         assert gif.format == "GIF" and gif.n_frames == done.frames
         assert gif.info["duration"] == 100  # ms per frame at 10 fps
@@ -61,10 +63,12 @@ def test_an_episode_renders_to_a_gif_of_the_chosen_frames(folder: Path, tmp_path
 
 def test_the_default_output_goes_to_renders(folder: Path) -> None:
     done = render_episode(folder, 0, drones=8, speed=3.0)
-    assert done.path == folder / "renders" / "learned-8drones-episode0.gif" and done.path.is_file()
+    assert done.path == folder / "renders" / "rl-8drones-episode0.gif" and done.path.is_file()
 
 
-def test_refusals_say_what_is_allowed(folder: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_refusals_say_what_is_allowed(
+    folder: Path, tiny_run, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     with pytest.raises(RenderError, match="allowed formats are .gif, .mp4"):
         render_episode(folder, 0, drones=8, out=tmp_path / "ep.avi")
     monkeypatch.setattr(animation.writers, "is_available", lambda name: False)
@@ -72,6 +76,5 @@ def test_refusals_say_what_is_allowed(folder: Path, tmp_path: Path, monkeypatch:
         render_episode(folder, 0, drones=8, out=tmp_path / "ep.mp4")
     with pytest.raises(RenderError, match="recorded 2 times"):
         render_episode(folder, 0)
-    run = write_synthetic_run(tmp_path / "run", levels=1, updates_per_level=2, scene_every=0)
     with pytest.raises(RenderError, match="is a train folder: herdctl render reads evaluation folders"):
-        render_episode(run, 0)
+        render_episode(tiny_run.output_dir, 0)

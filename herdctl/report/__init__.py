@@ -18,8 +18,7 @@ Layers, each using only those above it:
   numbers behind every figure and table (pure functions, tested against ``episodes.csv``);
 - :mod:`~herdctl.report.plots` (matplotlib, Agg), :mod:`~herdctl.report.document` (HTML, Markdown, rich);
 - :mod:`~herdctl.report.build` (``herdctl report``), :mod:`~herdctl.report.render` (``herdctl render``);
-- :mod:`~herdctl.report.cli`: the two Typer commands; :mod:`~herdctl.report.synthetic`: synthetic
-  folders in the same formats, for tests, the benchmark and trying the report out.
+- :mod:`~herdctl.report.cli`: the two Typer commands.
 
 matplotlib is imported only when figures are drawn.
 """
