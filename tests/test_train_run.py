@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch as th
-from conftest import TINY_TRAIN
+from conftest import TINY_TRAIN, working_directory
 from stable_baselines3 import PPO
 
 from herdctl.configuration import compose
@@ -90,31 +90,41 @@ def test_a_curriculum_level_uses_its_overrides() -> None:
     assert max(t.drones.max for t in capped.tasks) == 8
 
 
-def _final_weights(
-    folder: Path, seed: int, monkeypatch: pytest.MonkeyPatch, *overrides: str
-) -> list[th.Tensor]:
+def _final_weights(folder: Path, seed: int, *overrides: str) -> list[th.Tensor]:
+    """The final weights of the smoke run cut to ~1/6 of the tiny budget, trained in ``folder``."""
     folder.mkdir()
-    monkeypatch.chdir(folder)
-    (outcome,) = train_from_args([*TINY_TRAIN, f"seed={seed}", "curriculum.budget_scale=0.00005", *overrides])
+    with working_directory(folder):
+        (outcome,) = train_from_args(
+            [*TINY_TRAIN, f"seed={seed}", "curriculum.budget_scale=0.00005", *overrides]
+        )
     model = PPO.load(Path(outcome.output_dir) / "checkpoints" / "final.zip", device="cpu")
     return [p.detach().clone() for p in model.policy.parameters()]
 
 
-def test_same_seed_same_weights_and_another_seed_differs(tmp_path: Path, monkeypatch) -> None:
-    a = _final_weights(tmp_path / "a", 3, monkeypatch)
-    b = _final_weights(tmp_path / "b", 3, monkeypatch)
-    c = _final_weights(tmp_path / "c", 4, monkeypatch)
-    assert all(th.equal(x, y) for x, y in zip(a, b, strict=True))
-    assert not all(th.equal(x, y) for x, y in zip(a, c, strict=True))
+THREE_WORLDS = ("algo.n_worlds=3",)
 
 
-def test_env_worker_processes_train_the_same_weights_bit_for_bit(tmp_path: Path, monkeypatch) -> None:
-    """Sharding the worlds over processes is a speed setting only (herdctl.env.shards)."""
-    one = _final_weights(tmp_path / "one", 3, monkeypatch, "algo.env_processes=1", "algo.n_worlds=3")
-    two = _final_weights(tmp_path / "two", 3, monkeypatch, "algo.env_processes=2", "algo.n_worlds=3")
-    three = _final_weights(tmp_path / "three", 3, monkeypatch, "algo.env_processes=3", "algo.n_worlds=3")
-    assert all(th.equal(x, y) for x, y in zip(one, two, strict=True))
-    assert all(th.equal(x, y) for x, y in zip(one, three, strict=True))
+@pytest.fixture(scope="module")
+def seed3_in_process(tmp_path_factory: pytest.TempPathFactory) -> list[th.Tensor]:
+    """Seed 3, three worlds stepped in this process: the reference of the determinism tests."""
+    return _final_weights(tmp_path_factory.mktemp("seed3") / "one", 3, "algo.env_processes=1", *THREE_WORLDS)
+
+
+def test_same_seed_same_weights_and_another_seed_differs(seed3_in_process, tmp_path: Path) -> None:
+    """The same seed trains the same weights bit for bit: asserted by the worker-process test below, whose
+    three runs of seed 3 (one in process, two sharded) must agree, so that a second identical run here
+    would assert nothing more. Another seed must give other weights."""
+    other = _final_weights(tmp_path / "c", 4, "algo.env_processes=1", *THREE_WORLDS)
+    assert not all(th.equal(x, y) for x, y in zip(seed3_in_process, other, strict=True))
+
+
+def test_env_worker_processes_train_the_same_weights_bit_for_bit(seed3_in_process, tmp_path: Path) -> None:
+    """Sharding the worlds over processes is a speed setting only (herdctl.env.shards); with the run in
+    process, these are three separate trainings of seed 3, so also the same-seed determinism check."""
+    two = _final_weights(tmp_path / "two", 3, "algo.env_processes=2", *THREE_WORLDS)
+    three = _final_weights(tmp_path / "three", 3, "algo.env_processes=3", *THREE_WORLDS)
+    assert all(th.equal(x, y) for x, y in zip(seed3_in_process, two, strict=True))
+    assert all(th.equal(x, y) for x, y in zip(seed3_in_process, three, strict=True))
 
 
 def _signal_after_first_level(tmp_path: Path, sig: signal.Signals) -> tuple[Path, int]:
@@ -181,18 +191,30 @@ def test_resume_refuses_what_is_not_a_resumable_run(tmp_path: Path, tiny_run) ->
         train_from_args([f"resume={tiny_run.output_dir}", "seed=1"])
 
 
-def test_stop_level_trains_only_up_to_that_level(tmp_path: Path, monkeypatch, tiny_run) -> None:
+def test_a_run_starts_at_any_level_from_any_checkpoint_and_stops_at_another(
+    tmp_path: Path, monkeypatch, tiny_run
+) -> None:
+    """One training for both: start at level 5 (curriculum.start_level=4) from the level-2 checkpoint, stop
+    after level 6 (curriculum.stop_level=5)."""
     monkeypatch.chdir(tmp_path)
     start = Path(tiny_run.output_dir) / "checkpoints" / "level-2-formation-2.zip"
     args = [*TINY_TRAIN, f"init_from={start}", "curriculum.start_level=4", "curriculum.stop_level=5"]
     (outcome,) = train_from_args(args)
     run = RunFolder.open(outcome.output_dir)
     names = sorted(p.name for p in run.checkpoints_dir.glob("level-*.zip"))
-    assert names == ["level-5-approach-2.zip", "level-6-herding-1.zip"]  # level 7 not trained
+    assert names == ["level-5-approach-2.zip", "level-6-herding-1.zip"]  # levels 1-4 skipped, 7 not trained
     assert run.manifest.status.value == "completed" and run.manifest.level == 5
     reader = McapLogReader(run.log_path("train.mcap"))
     assert {flatten_metrics(m.data)["level"] for m in reader.iter_messages("/train/metrics")} == {5, 6}
     assert read_state(run.checkpoints_dir / "final.zip")["next_level"] == 6
+    # The weights started from the checkpoint's, not from a fresh initialisation.
+    fresh = Trainer(plan_training(compose([*TINY_TRAIN, "curriculum.start_level=4"])), run)
+    warm = Trainer(plan_training(compose([*TINY_TRAIN, "curriculum.start_level=4"])), run, init_from=start)
+    given = PPO.load(start, device="cpu").policy.state_dict()
+    assert all(th.equal(given[k], v) for k, v in warm.model.policy.state_dict().items())
+    assert not all(th.equal(given[k], v) for k, v in fresh.model.policy.state_dict().items())
+    with pytest.raises(CheckpointError, match="does not exist"):
+        Trainer(plan_training(compose(list(TINY_TRAIN))), run, init_from=tmp_path / "missing.zip")
 
 
 def test_damaged_checkpoints_are_clear_errors(tmp_path: Path, tiny_run) -> None:
@@ -220,22 +242,3 @@ def test_tracker_state_is_saved_with_each_checkpoint(tiny_run) -> None:
     assert tracker.budget_spent or tracker.mastered
     assert np.isfinite(state["return_rms"]["var"])
     assert json.dumps(state["observation_layout"])
-
-
-def test_any_level_can_start_from_any_checkpoint(tmp_path: Path, monkeypatch, tiny_run) -> None:
-    monkeypatch.chdir(tmp_path)
-    start = Path(tiny_run.output_dir) / "checkpoints" / "level-2-formation-2.zip"
-    (outcome,) = train_from_args([*TINY_TRAIN, f"init_from={start}", "curriculum.start_level=5"])
-    run = RunFolder.open(outcome.output_dir)
-    names = sorted(p.name for p in run.checkpoints_dir.glob("level-*.zip"))
-    assert names == ["level-6-herding-1.zip", "level-7-herding-2.zip"]  # levels 1-5 skipped
-    reader = McapLogReader(run.log_path("train.mcap"))
-    assert {flatten_metrics(m.data)["level"] for m in reader.iter_messages("/train/metrics")} == {6, 7}
-    # The weights started from the checkpoint's, not from a fresh initialisation.
-    fresh = Trainer(plan_training(compose([*TINY_TRAIN, "curriculum.start_level=5"])), run)
-    warm = Trainer(plan_training(compose([*TINY_TRAIN, "curriculum.start_level=5"])), run, init_from=start)
-    given = PPO.load(start, device="cpu").policy.state_dict()
-    assert all(th.equal(given[k], v) for k, v in warm.model.policy.state_dict().items())
-    assert not all(th.equal(given[k], v) for k, v in fresh.model.policy.state_dict().items())
-    with pytest.raises(CheckpointError, match="does not exist"):
-        Trainer(plan_training(compose(list(TINY_TRAIN))), run, init_from=tmp_path / "missing.zip")
