@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import random
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pytest
 import torch as th
-from conftest import TINY_TRAIN
+from conftest import TINY_TRAIN, working_directory
 from stable_baselines3 import PPO
 from stable_baselines3.common.save_util import load_from_zip_file
 
@@ -42,8 +42,7 @@ def _score(policy: Any) -> float:
     return float(np.clip(100.0 * (1.0 + first.detach().double().sum().item()), 0.0, 100.0))
 
 
-@pytest.fixture
-def boundaries(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+def _record_boundaries(monkeypatch: pytest.MonkeyPatch) -> list[int]:
     """The agent-steps of every rollout boundary the runs pass."""
     seen: list[int] = []
     real = Trainer.at_rollout_boundary
@@ -56,8 +55,7 @@ def boundaries(monkeypatch: pytest.MonkeyPatch) -> list[int]:
     return seen
 
 
-@pytest.fixture
-def scored(monkeypatch: pytest.MonkeyPatch) -> list[tuple[dict[str, th.Tensor], float]]:
+def _score_evaluations(monkeypatch: pytest.MonkeyPatch) -> list[tuple[dict[str, th.Tensor], float]]:
     """Every evaluation's policy weights and stand-in score; the real evaluation still runs (its other
     figures are logged as they are)."""
     calls: list[tuple[dict[str, th.Tensor], float]] = []
@@ -74,11 +72,35 @@ def scored(monkeypatch: pytest.MonkeyPatch) -> list[tuple[dict[str, th.Tensor], 
     return calls
 
 
-def _train(folder: Path, monkeypatch: pytest.MonkeyPatch, *overrides: str) -> Path:
+@pytest.fixture
+def scored(monkeypatch: pytest.MonkeyPatch) -> list[tuple[dict[str, th.Tensor], float]]:
+    return _score_evaluations(monkeypatch)
+
+
+def _train(folder: Path, *overrides: str) -> Path:
     folder.mkdir()
-    monkeypatch.chdir(folder)
-    (outcome,) = train_from_args([*RUN, *overrides])
+    with working_directory(folder):
+        (outcome,) = train_from_args([*RUN, *overrides])
     return Path(outcome.output_dir)
+
+
+class EvaluatedRun(NamedTuple):
+    """The run with evaluation on, its evaluations' weights and stand-in scores, its rollout boundaries."""
+
+    path: Path
+    scored: list[tuple[dict[str, th.Tensor], float]]
+    boundaries: list[int]
+
+
+@pytest.fixture(scope="module")
+def evaluated_run(tmp_path_factory: pytest.TempPathFactory) -> EvaluatedRun:
+    """:data:`RUN` with :data:`EVAL`, scored by :func:`_score`: trained once for the points test and as the
+    uninterrupted reference of the resume test."""
+    with pytest.MonkeyPatch.context() as patch:
+        scored = _score_evaluations(patch)
+        boundaries = _record_boundaries(patch)
+        path = _train(tmp_path_factory.mktemp("evaluated") / "on", *EVAL)
+    return EvaluatedRun(path, scored, boundaries)
 
 
 def _messages(run_dir: Path, topic: str) -> list[list[dict[str, Any]]]:
@@ -96,8 +118,8 @@ def _same(a: dict[str, th.Tensor], b: dict[str, th.Tensor]) -> bool:
     return a.keys() == b.keys() and all(th.equal(a[k], b[k]) for k in a)
 
 
-def test_eval_points_best_zip_and_untouched_training(tmp_path: Path, monkeypatch, scored, boundaries) -> None:
-    run_dir = _train(tmp_path / "on", monkeypatch, *EVAL)
+def test_eval_points_best_zip_and_untouched_training(tmp_path: Path, evaluated_run: EvaluatedRun) -> None:
+    run_dir, scored, boundaries = evaluated_run
     (points,) = _messages(run_dir, TOPIC)
     assert len(points) >= 4
     # The last point is the run's end, at the final weights.
@@ -138,7 +160,7 @@ def test_eval_points_best_zip_and_untouched_training(tmp_path: Path, monkeypatch
     assert [p["best_effectiveness"] for p in points] == list(np.maximum.accumulate(scores))
     # Evaluating changed nothing in training: the same final weights as the run without it, whose
     # checkpoints and log carry no trace of it.
-    off_dir = _train(tmp_path / "off", monkeypatch, "train.eval.every=0")
+    off_dir = _train(tmp_path / "off", "train.eval.every=0")
     final = "checkpoints/final.zip"
     assert _same(_weights(run_dir / final), _weights(off_dir / final))
     assert not (off_dir / "checkpoints" / "best.zip").exists()
@@ -148,9 +170,9 @@ def test_eval_points_best_zip_and_untouched_training(tmp_path: Path, monkeypatch
 
 
 def test_resume_across_an_eval_point_gives_the_uninterrupted_points(
-    tmp_path: Path, monkeypatch, scored
+    tmp_path: Path, monkeypatch, scored, evaluated_run: EvaluatedRun
 ) -> None:
-    reference = _train(tmp_path / "ref", monkeypatch, *EVAL)
+    reference = evaluated_run.path
     (expected,) = _messages(reference, TOPIC)
     # Stop late in the run, then resume from the periodic checkpoint before the last evaluations (as after a
     # kill -9: interrupted.zip removed), so the resumed attempt evaluates again at points the first made.
@@ -194,7 +216,7 @@ def test_resume_across_an_eval_point_gives_the_uninterrupted_points(
 
 
 def test_the_evaluator_plays_herdctl_evals_protocol_and_leaves_the_random_streams(tmp_path, monkeypatch):
-    run_dir = _train(tmp_path / "run", monkeypatch, "train.eval.every=0", "curriculum.start_level=6")
+    run_dir = _train(tmp_path / "run", "train.eval.every=0", "curriculum.start_level=6")
     plan = plan_training(compose([*RUN, *EVAL]))
     evaluator = PeriodicEvaluator(plan.env, plan.train.eval)
     checkpoint = run_dir / "checkpoints" / "final.zip"
