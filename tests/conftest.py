@@ -32,8 +32,12 @@ SLOW_FIRST = (
     REAL_FOLDERS_GROUP,
     "test_train_run.py",
     "test_periodic_eval.py",
+    "test_benchmark.py",
     "test_sweep.py",
     "test_cattle_presets.py",
+    "test_env_shards.py",
+    "test_shield.py",
+    "test_cbf.py",
     "test_train_imitation.py",
 )
 
