@@ -45,16 +45,14 @@ SLOW_FIRST = (
 def _group(item: pytest.Item) -> str:
     if REAL_FOLDERS & set(getattr(item, "fixturenames", ())):
         return REAL_FOLDERS_GROUP
-    if item.path.name in SPREAD_FILES:
-        return item.nodeid
+    if item.path.name in SPREAD_FILES:  # the test's id, without the brackets xdist reads as a parameter's
+        return item.nodeid.replace("[", "(").replace("]", ")")
     return item.path.name
 
 
 def _rank(group: str, item: pytest.Item) -> int:
-    for rank, name in enumerate(SLOW_FIRST):
-        if group == name or (group == item.nodeid and item.path.name == name):
-            return rank
-    return len(SLOW_FIRST)
+    name = group if group in (REAL_FOLDERS_GROUP, item.path.name) else item.path.name
+    return SLOW_FIRST.index(name) if name in SLOW_FIRST else len(SLOW_FIRST)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
