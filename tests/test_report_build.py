@@ -24,9 +24,16 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
-def inputs(tiny_evals: dict[str, Path], tiny_sweep: Path, resumed_run: Path) -> dict[str, Path]:
-    """The learned and CBF evaluations, a sweep (two seeds, a failed job), a resumed run with /train/eval."""
-    return {"rl": tiny_evals["rl"], "cbf": tiny_evals["cbf"], "sweep": tiny_sweep, "run": resumed_run}
+def inputs(tiny_evals: dict[str, Path], tiny_sweep: Path, resumed_run: Path, tiny_run) -> dict[str, Path]:
+    """The learned and CBF evaluations, a sweep (two seeds, a failed job), a resumed run with /train/eval,
+    and the tiny run (the one of them that recorded training episodes' scenes)."""
+    return {
+        "rl": tiny_evals["rl"],
+        "cbf": tiny_evals["cbf"],
+        "sweep": tiny_sweep,
+        "run": resumed_run,
+        "tiny": Path(tiny_run.output_dir),
+    }
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +74,8 @@ def test_tables_carry_the_numbers_of_the_figure_data(report, inputs: dict[str, P
     assert [r[-1] for r in collisions.rows] == ["-", "29/100 (RL)"]
     training = tables["Training runs"]
     sweep = inputs["sweep"].name
-    assert [r[0] for r in training.rows] == [f"{sweep}/0", f"{sweep}/1", inputs["run"].name]
+    runs = [f"{sweep}/0", f"{sweep}/1", inputs["run"].name, inputs["tiny"].name]
+    assert [r[0] for r in training.rows] == runs
     assert "Paired differences on the same scenarios" in tables
 
 
@@ -101,9 +109,9 @@ def test_the_time_to_quality_table_holds_the_best_and_last_evaluation(
 
 def test_seeds_of_one_config_become_one_band(report) -> None:  # noqa: ANN001
     groups = report.data.curve_groups
-    assert [len(g.curves) for g in groups] == [2, 1]
+    assert [len(g.curves) for g in groups] == [2, 1, 1]
     band = groups[0].bands["success_rate"]
-    assert band.count.max() == 2 and groups[1].bands == {}
+    assert band.count.max() == 2 and groups[1].bands == groups[2].bands == {}
 
 
 def test_a_truncated_log_is_reported_by_name(inputs: dict[str, Path], tmp_path: Path) -> None:
@@ -117,7 +125,7 @@ def test_a_truncated_log_is_reported_by_name(inputs: dict[str, Path], tmp_path: 
     assert [log.path for log in report.data.incomplete] == [log]
     for text in (report.html.read_text(), report.markdown.read_text(), console.export_text()):
         assert "Incomplete MCAP files" in text and str(log) in text
-    assert set(report.figures) == {"learning_curves", "train_episode", "time_to_quality"}
+    assert set(report.figures) == {"learning_curves", "time_to_quality"}  # (this run recorded no scene)
 
 
 def test_the_default_output_folder_of_one_folder_is_inside_it(
