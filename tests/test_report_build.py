@@ -26,13 +26,14 @@ PNG = b"\x89PNG\r\n\x1a\n"
 @pytest.fixture(scope="module")
 def inputs(tiny_evals: dict[str, Path], tiny_sweep: Path, resumed_run: Path, tiny_run) -> dict[str, Path]:
     """The learned and CBF evaluations, a sweep (two seeds, a failed job), a resumed run with /train/eval,
-    and the tiny run (the one of them that recorded training episodes' scenes)."""
+    and the tiny run first among the runs (the report draws the first run's sampled training episode, and
+    only the tiny run's short levels end episodes that get their scenes recorded)."""
     return {
         "rl": tiny_evals["rl"],
         "cbf": tiny_evals["cbf"],
+        "tiny": Path(tiny_run.output_dir),
         "sweep": tiny_sweep,
         "run": resumed_run,
-        "tiny": Path(tiny_run.output_dir),
     }
 
 
@@ -74,7 +75,7 @@ def test_tables_carry_the_numbers_of_the_figure_data(report, inputs: dict[str, P
     assert [r[-1] for r in collisions.rows] == ["-", "29/100 (RL)"]
     training = tables["Training runs"]
     sweep = inputs["sweep"].name
-    runs = [f"{sweep}/0", f"{sweep}/1", inputs["run"].name, inputs["tiny"].name]
+    runs = [inputs["tiny"].name, f"{sweep}/0", f"{sweep}/1", inputs["run"].name]
     assert [r[0] for r in training.rows] == runs
     assert "Paired differences on the same scenarios" in tables
 
@@ -109,9 +110,9 @@ def test_the_time_to_quality_table_holds_the_best_and_last_evaluation(
 
 def test_seeds_of_one_config_become_one_band(report) -> None:  # noqa: ANN001
     groups = report.data.curve_groups
-    assert [len(g.curves) for g in groups] == [2, 1, 1]
-    band = groups[0].bands["success_rate"]
-    assert band.count.max() == 2 and groups[1].bands == groups[2].bands == {}
+    assert [len(g.curves) for g in groups] == [1, 2, 1]  # the tiny run, the sweep's seeds, the resumed run
+    band = groups[1].bands["success_rate"]
+    assert band.count.max() == 2 and groups[0].bands == groups[2].bands == {}
 
 
 def test_a_truncated_log_is_reported_by_name(inputs: dict[str, Path], tmp_path: Path) -> None:
