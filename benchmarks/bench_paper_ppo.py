@@ -29,7 +29,7 @@ from bench_train import train_once  # noqa: E402
 from common import print_table  # noqa: E402
 
 from herdctl.configuration import compose  # noqa: E402
-from herdctl.train.trainer import plan_training  # noqa: E402
+from herdctl.train.plan import plan_training  # noqa: E402
 
 # (name, overrides, n_steps of the full-size variant)
 VARIANTS: tuple[tuple[str, tuple[str, ...], int], ...] = (

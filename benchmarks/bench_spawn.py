@@ -47,7 +47,8 @@ def capture_rows() -> list[tuple[object, ...]]:
 
     from herdctl.configuration import compose
     from herdctl.tracking import RunFolder
-    from herdctl.train.trainer import Trainer, plan_training
+    from herdctl.train.plan import plan_training
+    from herdctl.train.trainer import Trainer
 
     class _Nothing(BaseCallback):
         def _on_step(self) -> bool:

@@ -54,7 +54,7 @@ def level_plan(level: str, overrides: list[str], steps: int, seed: int) -> Any:
     """The default config's :class:`TrainingPlan` cut to one level, ``level``, trained for ``steps``
     agent-steps whatever its success rate."""
     from herdctl.configuration import compose
-    from herdctl.train.trainer import plan_training
+    from herdctl.train.plan import plan_training
 
     cfg = compose(["train.trajectory_every=0", "train.display=plain", f"seed={seed}", *overrides])
     plan = plan_training(cfg)
@@ -78,7 +78,8 @@ def train_once(level: str, overrides: list[str], steps: int, seed: int) -> dict[
     cpu_main_s, cpu_workers_s}`` (CPU seconds, user and system, of this process's threads and of the
     environment's worker processes)."""
     from herdctl.tracking import RunFolder
-    from herdctl.train.trainer import CurriculumCallback, Trainer
+    from herdctl.train.callback import CurriculumCallback
+    from herdctl.train.trainer import Trainer
 
     plan = level_plan(level, overrides, steps, seed)
     with tempfile.TemporaryDirectory() as tmp:

@@ -86,7 +86,7 @@ def config_command(overrides: OverridesArg = None) -> None:
     from omegaconf import OmegaConf
 
     from herdctl.configuration import compose, world_config
-    from herdctl.train.trainer import plan_training
+    from herdctl.train.plan import plan_training
 
     cfg = compose(overrides or [])
     world_config(cfg)

@@ -82,7 +82,8 @@ def test_a_pybullet_checkpoint_keeps_the_scenario_counters_and_restarts_the_epis
     replaced by the next scenarios of the sequence; weights, streams and counters are restored as ever."""
     from herdctl.tracking import RunFolder
     from herdctl.train.checkpoint import read_arrays, read_state
-    from herdctl.train.trainer import Trainer, plan_training
+    from herdctl.train.plan import plan_training
+    from herdctl.train.trainer import Trainer
 
     args = [*CONFIG, "env.backend=pybullet", "algo.n_worlds=1", "algo.env_processes=1", "drones.max=4"]
     plan = plan_training(compose(args))

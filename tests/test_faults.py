@@ -28,9 +28,10 @@ from herdctl.evaluate.command import evaluate, plan_evaluation
 from herdctl.registry import scan_runs
 from herdctl.report.synthetic import write_synthetic_eval
 from herdctl.tracking import McapLogReader, RunFolder, flatten_metrics
+from herdctl.train.callback import CurriculumCallback
 from herdctl.train.checkpoint import CheckpointError, read_state
 from herdctl.train.launch import train_from_args
-from herdctl.train.trainer import CurriculumCallback, plan_training
+from herdctl.train.plan import plan_training
 
 SMALL_EVAL = [
     "eval.drone_counts=[4]",

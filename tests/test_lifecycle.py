@@ -16,7 +16,7 @@ from herdctl.errors import ConfigError
 from herdctl.hydra_app import job_logging
 from herdctl.memory import GIB, MemoryEstimate, memory_limit, require_memory
 from herdctl.tracking.signals import deferred_stops, stop_signals
-from herdctl.train.trainer import plan_training, training_memory
+from herdctl.train.plan import plan_training, training_memory
 
 
 def test_a_stop_signal_inside_a_deferred_block_is_raised_at_its_end() -> None:

@@ -29,7 +29,7 @@ from herdctl.env.terminations import success_condition
 from herdctl.errors import ConfigError
 from herdctl.train.curriculum import SuccessConfig, episode_success
 from herdctl.train.launch import train_from_args
-from herdctl.train.trainer import plan_training
+from herdctl.train.plan import plan_training
 from herdctl.world.scenario import drone_grid, sample_scenarios
 
 ONLY = {

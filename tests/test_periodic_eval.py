@@ -20,10 +20,12 @@ from herdctl.errors import ConfigError
 from herdctl.evaluate.episodes import episode_rows
 from herdctl.evaluate.protocol import run_protocol
 from herdctl.tracking import McapLogReader, RunFolder, flatten_metrics
+from herdctl.train.callback import CurriculumCallback
 from herdctl.train.checkpoint import read_state
 from herdctl.train.launch import train_from_args
 from herdctl.train.periodic_eval import TOPIC, PeriodicEvaluator
-from herdctl.train.trainer import CurriculumCallback, Trainer, plan_training
+from herdctl.train.plan import plan_training
+from herdctl.train.trainer import Trainer
 
 EVERY = 1000
 EVAL = (

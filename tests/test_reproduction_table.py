@@ -14,7 +14,7 @@ import yaml
 
 from herdctl.config import to_dict
 from herdctl.configuration import compose, to_container
-from herdctl.train.trainer import plan_training
+from herdctl.train.plan import plan_training
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "reproduction.md"
 HEADER = [

@@ -14,9 +14,11 @@ from herdctl.control import CBFController
 from herdctl.env.config import env_config
 from herdctl.errors import ConfigError
 from herdctl.tracking import McapLogReader, RunFolder
+from herdctl.train.callback import CurriculumCallback
 from herdctl.train.checkpoint import read_state
 from herdctl.train.imitation import Demonstrations, clone_actor, collect_demonstrations
-from herdctl.train.trainer import CurriculumCallback, Trainer, plan_training
+from herdctl.train.plan import plan_training
+from herdctl.train.trainer import Trainer
 
 
 def test_demonstrations_are_the_teachers_commands_on_local_observations():

@@ -13,7 +13,8 @@ from stable_baselines3.common.logger import configure
 
 from herdctl.configuration import compose
 from herdctl.tracking import RunFolder
-from herdctl.train.trainer import Trainer, plan_training
+from herdctl.train.plan import plan_training
+from herdctl.train.trainer import Trainer
 
 pytestmark = pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
 

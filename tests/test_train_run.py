@@ -24,7 +24,8 @@ from herdctl.tracking import McapLogReader, RunFolder, RunFolderError, flatten_m
 from herdctl.train.checkpoint import CheckpointError, read_state
 from herdctl.train.curriculum import PromotionTracker
 from herdctl.train.launch import train_from_args
-from herdctl.train.trainer import Trainer, plan_training, resume
+from herdctl.train.plan import plan_training
+from herdctl.train.trainer import Trainer, resume
 
 LEVELS = ["formation-1", "formation-2", "formation-3", "approach-1", "approach-2", "herding-1", "herding-2"]
 

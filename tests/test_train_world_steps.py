@@ -22,8 +22,9 @@ from stable_baselines3.common.logger import configure
 from herdctl.configuration import compose
 from herdctl.tracking import RunFolder
 from herdctl.train.buffer import MaskedRolloutBuffer, WorldStepRolloutBuffer
+from herdctl.train.plan import plan_training
 from herdctl.train.policy import SharedActorCentralCriticPolicy
-from herdctl.train.trainer import Trainer, plan_training
+from herdctl.train.trainer import Trainer
 
 pytestmark = pytest.mark.filterwarnings("ignore:You have specified a mini-batch size")
 

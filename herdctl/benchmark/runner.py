@@ -70,7 +70,7 @@ class BenchmarkPlan:
 def _curriculum_budget(overrides: Sequence[str]) -> float:
     """The sum of the level budgets (agent-steps, ``budget_scale`` applied) a training config composes to."""
     from herdctl.configuration import compose
-    from herdctl.train.trainer import plan_training
+    from herdctl.train.plan import plan_training
 
     plan = plan_training(compose(list(overrides)))
     return float(sum(level.promotion.max_timesteps for level in plan.curriculum.levels))

@@ -6,14 +6,15 @@ evaluate on fixed dev-split scenarios every ``train.eval.every`` agent-steps
 (:mod:`herdctl.train.periodic_eval`).
 Checkpoints are taken at rollout boundaries and hold everything that decides the run's future, so that
 ``resume`` continues a run exactly as it would have gone on (:class:`Trainer`); everything that can fail is
-checked before a run folder is made (:func:`validate_training`).
+checked before a run folder is made (:func:`validate_training`). The plan (the validated config, each level's
+task, the estimated memory) is :mod:`herdctl.train.plan`; what runs inside ``PPO.learn`` (agent-steps,
+promotion, logging) is :mod:`herdctl.train.callback`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import copy
-import dataclasses
 import logging
 import random
 import sys
@@ -26,27 +27,21 @@ from typing import Any
 
 import numpy as np
 import torch as th
-import yaml
 from gymnasium import spaces
-from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import OmegaConfBaseException
+from omegaconf import DictConfig
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
 
-from herdctl.config import DronesConfig, from_mapping
-from herdctl.configuration import to_container
 from herdctl.env import HerdingVecEnv
-from herdctl.env.config import HerdingEnvConfig, TaskConfig, env_config
 from herdctl.env.layout import observation_layout
-from herdctl.env.memory import slot_size, world_memory
-from herdctl.env.terminations import ENDINGS, FAILURES
+from herdctl.env.memory import slot_size
 from herdctl.errors import ConfigError
-from herdctl.memory import MemoryEstimate, array_bytes, gib, memory_limit, require_memory
+from herdctl.memory import require_memory
 from herdctl.tracking import McapLogWriter, RunFolder
 from herdctl.tracking.sb3 import McapKVWriter
 from herdctl.tracking.signals import deferred_stops, stop_signals
 from herdctl.train.buffer import WorldStepRolloutBuffer
+from herdctl.train.callback import CurriculumCallback
 from herdctl.train.checkpoint import (
     CheckpointError,
     checkpoints_by_recency,
@@ -56,19 +51,20 @@ from herdctl.train.checkpoint import (
     remove_partial_writes,
     save_checkpoint,
 )
-from herdctl.train.config import AlgoConfig, TrainConfig
-from herdctl.train.curriculum import (
-    CurriculumConfig,
-    LevelConfig,
-    PromotionTracker,
-    check_reward_preset,
-    curriculum_config,
-    episode_success,
-)
+from herdctl.train.config import AlgoConfig
+from herdctl.train.curriculum import PromotionTracker
 from herdctl.train.display import TrainingDisplay
 from herdctl.train.normalize import ReturnNormalizer
 from herdctl.train.periodic_eval import TOPIC as EVAL_TOPIC
 from herdctl.train.periodic_eval import PeriodicEvaluator
+from herdctl.train.plan import (
+    SIZE_KEYS,
+    TrainingPlan,
+    plan_training,
+    policy_kwargs,
+    training_memory,
+    training_memory_line,
+)
 from herdctl.train.policy import SharedActorCentralCriticPolicy
 from herdctl.train.ppo import HerdingPPO
 from herdctl.world.drones import StateNotRestorable
@@ -76,93 +72,7 @@ from herdctl.world.drones import StateNotRestorable
 log = logging.getLogger("herdctl.train")
 
 
-@dataclass(frozen=True)
-class TrainingPlan:
-    """Everything a training run needs, validated: the composed config and its typed parts."""
-
-    config: dict[str, Any]
-    env: HerdingEnvConfig
-    curriculum: CurriculumConfig
-    algo: AlgoConfig
-    train: TrainConfig
-    tasks: tuple[TaskConfig, ...]  # one per curriculum level
-
-    @property
-    def seed(self) -> int:
-        return int(self.config["seed"])
-
-    @property
-    def name(self) -> str:
-        return str(self.config.get("name", "run"))
-
-
-def plan_training(cfg: DictConfig | dict[str, Any]) -> TrainingPlan:
-    """Validate a composed config for training; :class:`ConfigError` names the first bad key."""
-    data = to_container(cfg)
-    for group in ("algo", "train", "curriculum"):
-        if not isinstance(data.get(group), dict):
-            raise ConfigError(f"the config has no {group!r} group: conf/config.yaml must list one")
-    algo = from_mapping(AlgoConfig, data["algo"], "algo")
-    algo.validate()
-    train = from_mapping(TrainConfig, data["train"], "train")
-    train.validate()
-    curriculum = curriculum_config(data["curriculum"])
-    env = env_config(data)
-    check_reward_preset(curriculum, env.task.reward.preset)
-    tasks = tuple(level_task(data, level, env, curriculum.episode_scale) for level in curriculum.levels)
-    train = dataclasses.replace(train, eval=train.eval.resolve(env.world.drones.max))
-    seed = data.get("seed")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"seed={seed!r} is out of range: allowed a non-negative integer")
-    return TrainingPlan(data, env, curriculum, algo, train, tasks)
-
-
-def level_task(
-    data: dict[str, Any], level: LevelConfig, env: HerdingEnvConfig, episode_scale: float = 1.0
-) -> TaskConfig:
-    """The task of a curriculum level: the run's config with the level's overrides applied.
-
-    The level's drone range is clipped to the run's (``drones.min``/``drones.max``), so a sweep over
-    ``drones.max`` is honoured in every level; its episode length is scaled by ``episode_scale``
-    (``curriculum.episode_scale``).
-    """
-    merged = OmegaConf.create(data)
-    OmegaConf.set_struct(merged, True)
-    for override in level.overrides:
-        key, _, text = override.partition("=")
-        try:
-            OmegaConf.update(merged, key.strip(), yaml.safe_load(text), merge=False)
-        except OmegaConfBaseException as exc:
-            raise ConfigError(f"curriculum level {level.name!r}: cannot apply {override!r} ({exc})") from exc
-    try:
-        task = env_config(merged).task
-    except ConfigError as exc:
-        raise ConfigError(f"curriculum level {level.name!r}: {exc}") from exc
-    run = env.world.drones
-    hi = min(task.drones.max, run.max)
-    lo = min(max(task.drones.min, run.min), hi)
-    task = dataclasses.replace(task, drones=DronesConfig(min=lo, max=hi))
-    if episode_scale != 1.0:
-        seconds = task.termination.episode_seconds * episode_scale
-        task = dataclasses.replace(
-            task, termination=dataclasses.replace(task.termination, episode_seconds=seconds)
-        )
-    task.validate(env.world)
-    return task
-
-
 # -- checks before anything is made ------------------------------------------------------------------------
-def policy_kwargs(algo: AlgoConfig, actor_obs_dim: int) -> dict[str, Any]:
-    """The policy's constructor arguments for a run of ``algo`` (also what a checkpoint must fit)."""
-    return {
-        "actor_obs_dim": actor_obs_dim,
-        "net_arch": {"pi": list(algo.actor_net), "vf": list(algo.critic_net)},
-        "activation_fn": th.nn.Tanh if algo.activation == "tanh" else th.nn.ReLU,
-        "log_std_init": algo.log_std_init,
-        "ortho_init": algo.ortho_init,
-    }
-
-
 def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
     """The state of checkpoint ``path`` if it can start or continue a run of ``plan``: readable, of the same
     observation layout, and with networks of the config's shapes. :class:`CheckpointError` names the
@@ -214,40 +124,13 @@ def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
     return state
 
 
-def training_memory(plan: TrainingPlan) -> MemoryEstimate:
-    """Estimated memory of a run of ``plan``: its worlds (:func:`herdctl.env.memory.world_memory`), the
-    rollout buffer (SB3's arrays, their flattened copies and the minibatch tensors of the flying rows:
-    three times the observations), the networks with their gradients and Adam's moments, and the copy of
-    the last observations a rollout boundary keeps."""
-    a = plan.algo
-    slots = a.n_worlds * plan.env.world.drones.max
-    slot = slot_size(plan.env)
-    actor = observation_layout(plan.env.obs, plan.env.world).size
-    weights = 0
-    for sizes, inputs in ((a.actor_net, actor), (a.critic_net, slot)):
-        for size in sizes:
-            weights += (inputs + 1) * size
-            inputs = size
-        weights += inputs + 1
-    return world_memory(plan.env, a.n_worlds, vec_env=True) + MemoryEstimate(
-        (
-            ("rollout buffer", 3 * array_bytes(a.n_steps, slots, slot + 10, itemsize=4)),
-            ("networks", 4 * array_bytes(weights, itemsize=4)),
-            ("rollout boundary", array_bytes(slots, slot, itemsize=4)),
-        )
-    )
-
-
-_SIZE_KEYS = ("env.cattle.count", "drones.max", "algo.n_worlds", "algo.n_steps")
-
-
 def validate_training(cfg: DictConfig | dict[str, Any]) -> TrainingPlan:
     """Everything a new run checks before its folder is made: the config (:func:`plan_training`), an
     ``init_from`` checkpoint (:func:`check_checkpoint`) and the memory it needs."""
     plan = plan_training(cfg)
     if not plan.env.obs.active_flag:
         raise ConfigError("obs.active_flag=false: training needs the active flag to mask padded slots")
-    require_memory(training_memory(plan), "this training run", plan.config, _SIZE_KEYS)
+    require_memory(training_memory(plan), "this training run", plan.config, SIZE_KEYS)
     init_from = plan.config.get("init_from")
     if init_from:
         check_checkpoint(init_from, plan)
@@ -306,7 +189,7 @@ def resume(run_dir: str | Path, force: bool = False) -> TrainResult:
     folder = RunFolder.open(run_dir)
     folder.check_resumable(force=force)
     plan = plan_training(folder.load_config())
-    require_memory(training_memory(plan), "this training run", plan.config, _SIZE_KEYS)
+    require_memory(training_memory(plan), "this training run", plan.config, SIZE_KEYS)
     skipped: list[str] = []
     checkpoint = None
     for path, state in checkpoints_by_recency(folder.checkpoints_dir):
@@ -348,14 +231,6 @@ def resume(run_dir: str | Path, force: bool = False) -> TrainResult:
             )
         log.info("run %s: %s", run.path, training_memory_line(plan))
         return Trainer(plan, run, resume_from=checkpoint, mcap=mcap).run()
-
-
-def training_memory_line(plan: TrainingPlan) -> str:
-    """A log line: the run's estimated memory and the limit it was checked against."""
-    estimate = training_memory(plan)
-    limit, source = memory_limit(plan.config)
-    bound = "no known limit" if limit is None else f"{gib(limit)} {source}"
-    return f"memory estimate {gib(estimate.total)} ({estimate.describe()}) of {bound}"
 
 
 def open_train_log(run: RunFolder, checkpoint: Path | None = None) -> McapLogWriter:
@@ -1051,181 +926,3 @@ class _LocalActor(th.nn.Module):
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
         return self.head(self.body(obs[..., : self.actor_obs_dim]))
-
-
-class CurriculumCallback(BaseCallback):
-    """Per step: count agent-steps, judge finished episodes, note when a periodic checkpoint is due; per
-    rollout: let the trainer keep the boundary and checkpoint; per update: log; stop a level when its
-    promotion rule says so. Its counters live in the trainer's ``counters`` (checkpointed)."""
-
-    def __init__(self, trainer: Trainer, mcap: McapLogWriter, ui: TrainingDisplay) -> None:
-        super().__init__()
-        self.trainer = trainer
-        self.mcap = mcap
-        self.ui = ui
-        self.tracker: PromotionTracker | None = None
-        self.level = 0
-        self.trajectory: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] | None = None
-        self._reset_window()
-
-    @property
-    def episode_count(self) -> int:
-        return int(self.trainer.counters["episode_count"])
-
-    @episode_count.setter
-    def episode_count(self, value: int) -> None:
-        self.trainer.counters["episode_count"] = int(value)
-
-    @property
-    def updates(self) -> int:
-        return int(self.trainer.counters["updates"])
-
-    @updates.setter
-    def updates(self, value: int) -> None:
-        self.trainer.counters["updates"] = int(value)
-
-    def start_level(self, level: int, tracker: PromotionTracker) -> None:
-        self.level = level
-        self.tracker = tracker
-
-    def _reset_window(self) -> None:
-        self.window_started = time.perf_counter()
-        self.window_steps = 0
-        self.term_sums: dict[str, float] = {}
-        self.episodes = 0
-        self.successes = 0
-        self.endings: dict[str, int] = {}
-        self.final_effectiveness: list[float] = []
-
-    def _on_rollout_start(self) -> None:
-        assert self.tracker is not None
-        self.trainer.state["tracker"] = self.tracker.state()
-        self.trainer.at_rollout_boundary()
-
-    def _on_step(self) -> bool:
-        trainer = self.trainer
-        herding = trainer.herding
-        # The transition's mask is the one of the observations the actions answered.
-        mask = self.locals["obs_tensor"][:, trainer.herding.active_flag_index].numpy() > 0.5
-        active = int(mask.sum())
-        trainer.state["agent_steps"] += active
-        self.window_steps += active
-        assert self.tracker is not None
-        self.tracker.add_steps(active)
-        for name, term in herding.reward_terms.items():
-            self.term_sums[name] = self.term_sums.get(name, 0.0) + float(term[mask].sum())
-        self._sample_trajectory()
-        terminal = herding.last_terminal
-        if terminal is not None and terminal.worlds.size:
-            level = trainer.plan.curriculum.levels[self.level]
-            d_star = herding.reward_model.desired_spacing(
-                terminal.drone_xy, terminal.cattle_xy, terminal.drone_mask
-            )
-            ok = episode_success(
-                level.success,
-                terminal.failed,
-                terminal.drone_xy,
-                terminal.cattle_xy,
-                terminal.drone_mask,
-                d_star,
-                succeeded=np.array([reason == "success" for reason in terminal.reasons], dtype=bool),
-            )
-            self.tracker.record(ok)
-            self.episodes += int(terminal.worlds.size)
-            self.successes += int(ok.sum())
-            for reason in terminal.reasons:
-                self.endings[reason] = self.endings.get(reason, 0) + 1
-            self.final_effectiveness.extend(terminal.effectiveness.tolist())
-        every = trainer.plan.train.checkpoint_every
-        counters = trainer.counters
-        if every and trainer.state["agent_steps"] >= counters["next_checkpoint"]:
-            counters["checkpoint_due"] = True  # written at the next rollout boundary
-            while counters["next_checkpoint"] <= trainer.state["agent_steps"]:
-                counters["next_checkpoint"] += every
-        if trainer.evaluator is not None and trainer.state["agent_steps"] >= counters["next_eval"]:
-            counters["eval_due"] = True  # evaluated at the next rollout boundary
-            eval_every = trainer.plan.train.eval.every
-            while counters["next_eval"] <= trainer.state["agent_steps"]:
-                counters["next_eval"] += eval_every
-        return not self.tracker.done
-
-    def _sample_trajectory(self) -> None:
-        """World 0's every n-th episode goes to the MCAP log at ``trajectory_hz``."""
-        cfg = self.trainer.plan.train
-        if not cfg.trajectory_every:
-            return
-        herding = self.trainer.herding
-        env = self.trainer.plan.env.world.env
-        terminal = herding.last_terminal
-        ended = terminal is not None and bool((terminal.worlds == 0).any())
-        if self.trajectory is not None:
-            self.trajectory_step += 1
-            t = self.trajectory_step * env.dt
-            if ended:  # world 0 has been reset already: its last frame is in the snapshot
-                i = int(np.flatnonzero(terminal.worlds == 0)[0])
-                self.trajectory.append(
-                    (t, terminal.drone_xy[i], terminal.cattle_xy[i], terminal.drone_mask[i])
-                )
-                self._write_trajectory()
-            elif self.trajectory_step % max(1, round(env.control_hz / cfg.trajectory_hz)) == 0:
-                self.trajectory.append((t, *herding.frame(0)))
-        if ended:
-            self.episode_count += 1
-            if self.episode_count % cfg.trajectory_every == 0:
-                self.trajectory = [(0.0, *herding.frame(0))]
-                self.trajectory_step = 0
-                self.trajectory_start = self.mcap.elapsed_s()
-
-    def _write_trajectory(self) -> None:
-        assert self.trajectory is not None
-        topic = f"/train/episodes/{self.episode_count}/scene"
-        meta = {"episode": self.episode_count, "level": self.level}
-        for t, drones, cows, mask in self.trajectory:
-            self.mcap.write_scene(
-                topic, self.trajectory_start + t, drones, cows, drone_mask=mask, metadata=meta
-            )
-        self.trajectory = None
-
-    def _on_rollout_end(self) -> None:
-        trainer = self.trainer
-        if trainer.actor_frozen_updates > 0:  # the update about to run is one with the actor held
-            trainer.actor_frozen_updates -= 1
-        elif trainer.actor_held:
-            trainer._hold_actor(False)
-        self.updates += 1
-        if self.updates % self.trainer.plan.train.log_every:
-            return
-        elapsed = max(time.perf_counter() - self.window_started, 1e-9)
-        n = max(self.window_steps, 1)
-        sb3 = self.model.logger.name_to_value  # the previous update's losses, not yet dumped
-        tracker = self.tracker
-        assert tracker is not None
-        metrics: dict[str, Any] = {
-            "level": self.level + 1,
-            "level_name": self.trainer.plan.curriculum.levels[self.level].name,
-            "agent_steps": self.trainer.state["agent_steps"],
-            "agent_steps_per_s": self.window_steps / elapsed,
-            "success_rate": tracker.success_rate,
-            "level_episodes": tracker.episodes,
-            "episodes": self.episodes,
-            "effectiveness": float(np.mean(self.final_effectiveness)) if self.final_effectiveness else None,
-            "collisions": self.endings.get("collision", 0),
-            "failures": sum(self.endings.get(name, 0) for name in FAILURES),
-        }
-        for name in ENDINGS:  # how the window's episodes ended, by reason
-            metrics[f"endings/{name}"] = self.endings.get(name, 0)
-        for name, total in self.term_sums.items():
-            metrics[f"reward/{name}"] = total / n
-        for key in (
-            "policy_gradient_loss",
-            "value_loss",
-            "entropy_loss",
-            "approx_kl",
-            "clip_fraction",
-            "explained_variance",
-        ):
-            if f"train/{key}" in sb3:
-                metrics[f"loss/{key}"] = float(sb3[f"train/{key}"])
-        self.mcap.write_metrics("/train/metrics", metrics, self.mcap.elapsed_s())
-        self.ui.update(metrics)
-        self._reset_window()

@@ -1,0 +1,196 @@
+"""The SB3 callback that runs the curriculum inside ``PPO.learn``: agent-steps, episode outcomes, promotion,
+checkpoint and evaluation due dates, sampled trajectories and the per-update metrics."""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from herdctl.env.terminations import ENDINGS, FAILURES
+from herdctl.tracking import McapLogWriter
+from herdctl.train.curriculum import PromotionTracker, episode_success
+from herdctl.train.display import TrainingDisplay
+
+if TYPE_CHECKING:
+    from herdctl.train.trainer import Trainer
+
+
+class CurriculumCallback(BaseCallback):
+    """Per step: count agent-steps, judge finished episodes, note when a periodic checkpoint is due; per
+    rollout: let the trainer keep the boundary and checkpoint; per update: log; stop a level when its
+    promotion rule says so. Its counters live in the trainer's ``counters`` (checkpointed)."""
+
+    def __init__(self, trainer: Trainer, mcap: McapLogWriter, ui: TrainingDisplay) -> None:
+        super().__init__()
+        self.trainer = trainer
+        self.mcap = mcap
+        self.ui = ui
+        self.tracker: PromotionTracker | None = None
+        self.level = 0
+        self.trajectory: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] | None = None
+        self._reset_window()
+
+    @property
+    def episode_count(self) -> int:
+        return int(self.trainer.counters["episode_count"])
+
+    @episode_count.setter
+    def episode_count(self, value: int) -> None:
+        self.trainer.counters["episode_count"] = int(value)
+
+    @property
+    def updates(self) -> int:
+        return int(self.trainer.counters["updates"])
+
+    @updates.setter
+    def updates(self, value: int) -> None:
+        self.trainer.counters["updates"] = int(value)
+
+    def start_level(self, level: int, tracker: PromotionTracker) -> None:
+        self.level = level
+        self.tracker = tracker
+
+    def _reset_window(self) -> None:
+        self.window_started = time.perf_counter()
+        self.window_steps = 0
+        self.term_sums: dict[str, float] = {}
+        self.episodes = 0
+        self.successes = 0
+        self.endings: dict[str, int] = {}
+        self.final_effectiveness: list[float] = []
+
+    def _on_rollout_start(self) -> None:
+        assert self.tracker is not None
+        self.trainer.state["tracker"] = self.tracker.state()
+        self.trainer.at_rollout_boundary()
+
+    def _on_step(self) -> bool:
+        trainer = self.trainer
+        herding = trainer.herding
+        # The transition's mask is the one of the observations the actions answered.
+        mask = self.locals["obs_tensor"][:, trainer.herding.active_flag_index].numpy() > 0.5
+        active = int(mask.sum())
+        trainer.state["agent_steps"] += active
+        self.window_steps += active
+        assert self.tracker is not None
+        self.tracker.add_steps(active)
+        for name, term in herding.reward_terms.items():
+            self.term_sums[name] = self.term_sums.get(name, 0.0) + float(term[mask].sum())
+        self._sample_trajectory()
+        terminal = herding.last_terminal
+        if terminal is not None and terminal.worlds.size:
+            level = trainer.plan.curriculum.levels[self.level]
+            d_star = herding.reward_model.desired_spacing(
+                terminal.drone_xy, terminal.cattle_xy, terminal.drone_mask
+            )
+            ok = episode_success(
+                level.success,
+                terminal.failed,
+                terminal.drone_xy,
+                terminal.cattle_xy,
+                terminal.drone_mask,
+                d_star,
+                succeeded=np.array([reason == "success" for reason in terminal.reasons], dtype=bool),
+            )
+            self.tracker.record(ok)
+            self.episodes += int(terminal.worlds.size)
+            self.successes += int(ok.sum())
+            for reason in terminal.reasons:
+                self.endings[reason] = self.endings.get(reason, 0) + 1
+            self.final_effectiveness.extend(terminal.effectiveness.tolist())
+        every = trainer.plan.train.checkpoint_every
+        counters = trainer.counters
+        if every and trainer.state["agent_steps"] >= counters["next_checkpoint"]:
+            counters["checkpoint_due"] = True  # written at the next rollout boundary
+            while counters["next_checkpoint"] <= trainer.state["agent_steps"]:
+                counters["next_checkpoint"] += every
+        if trainer.evaluator is not None and trainer.state["agent_steps"] >= counters["next_eval"]:
+            counters["eval_due"] = True  # evaluated at the next rollout boundary
+            eval_every = trainer.plan.train.eval.every
+            while counters["next_eval"] <= trainer.state["agent_steps"]:
+                counters["next_eval"] += eval_every
+        return not self.tracker.done
+
+    def _sample_trajectory(self) -> None:
+        """World 0's every n-th episode goes to the MCAP log at ``trajectory_hz``."""
+        cfg = self.trainer.plan.train
+        if not cfg.trajectory_every:
+            return
+        herding = self.trainer.herding
+        env = self.trainer.plan.env.world.env
+        terminal = herding.last_terminal
+        ended = terminal is not None and bool((terminal.worlds == 0).any())
+        if self.trajectory is not None:
+            self.trajectory_step += 1
+            t = self.trajectory_step * env.dt
+            if ended:  # world 0 has been reset already: its last frame is in the snapshot
+                i = int(np.flatnonzero(terminal.worlds == 0)[0])
+                self.trajectory.append(
+                    (t, terminal.drone_xy[i], terminal.cattle_xy[i], terminal.drone_mask[i])
+                )
+                self._write_trajectory()
+            elif self.trajectory_step % max(1, round(env.control_hz / cfg.trajectory_hz)) == 0:
+                self.trajectory.append((t, *herding.frame(0)))
+        if ended:
+            self.episode_count += 1
+            if self.episode_count % cfg.trajectory_every == 0:
+                self.trajectory = [(0.0, *herding.frame(0))]
+                self.trajectory_step = 0
+                self.trajectory_start = self.mcap.elapsed_s()
+
+    def _write_trajectory(self) -> None:
+        assert self.trajectory is not None
+        topic = f"/train/episodes/{self.episode_count}/scene"
+        meta = {"episode": self.episode_count, "level": self.level}
+        for t, drones, cows, mask in self.trajectory:
+            self.mcap.write_scene(
+                topic, self.trajectory_start + t, drones, cows, drone_mask=mask, metadata=meta
+            )
+        self.trajectory = None
+
+    def _on_rollout_end(self) -> None:
+        trainer = self.trainer
+        if trainer.actor_frozen_updates > 0:  # the update about to run is one with the actor held
+            trainer.actor_frozen_updates -= 1
+        elif trainer.actor_held:
+            trainer._hold_actor(False)
+        self.updates += 1
+        if self.updates % self.trainer.plan.train.log_every:
+            return
+        elapsed = max(time.perf_counter() - self.window_started, 1e-9)
+        n = max(self.window_steps, 1)
+        sb3 = self.model.logger.name_to_value  # the previous update's losses, not yet dumped
+        tracker = self.tracker
+        assert tracker is not None
+        metrics: dict[str, Any] = {
+            "level": self.level + 1,
+            "level_name": self.trainer.plan.curriculum.levels[self.level].name,
+            "agent_steps": self.trainer.state["agent_steps"],
+            "agent_steps_per_s": self.window_steps / elapsed,
+            "success_rate": tracker.success_rate,
+            "level_episodes": tracker.episodes,
+            "episodes": self.episodes,
+            "effectiveness": float(np.mean(self.final_effectiveness)) if self.final_effectiveness else None,
+            "collisions": self.endings.get("collision", 0),
+            "failures": sum(self.endings.get(name, 0) for name in FAILURES),
+        }
+        for name in ENDINGS:  # how the window's episodes ended, by reason
+            metrics[f"endings/{name}"] = self.endings.get(name, 0)
+        for name, total in self.term_sums.items():
+            metrics[f"reward/{name}"] = total / n
+        for key in (
+            "policy_gradient_loss",
+            "value_loss",
+            "entropy_loss",
+            "approx_kl",
+            "clip_fraction",
+            "explained_variance",
+        ):
+            if f"train/{key}" in sb3:
+                metrics[f"loss/{key}"] = float(sb3[f"train/{key}"])
+        self.mcap.write_metrics("/train/metrics", metrics, self.mcap.elapsed_s())
+        self.ui.update(metrics)
+        self._reset_window()
