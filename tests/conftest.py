@@ -26,7 +26,8 @@ TINY_TRAIN = (
 
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory: pytest.TempPathFactory):
-    """One tiny training run (folder path), trained once per test session in a temporary runs/ root."""
+    """One tiny training run (folder path), trained once per test session in a temporary runs/ root, its
+    metrics also in SB3's TensorBoard and CSV formats (train.log.formats)."""
     import os
 
     from herdctl.train.launch import train_from_args
@@ -35,7 +36,7 @@ def tiny_run(tmp_path_factory: pytest.TempPathFactory):
     cwd = os.getcwd()
     os.chdir(root)
     try:
-        (outcome,) = train_from_args(list(TINY_TRAIN))
+        (outcome,) = train_from_args([*TINY_TRAIN, "train.log.formats=[mcap,tensorboard,csv]"])
     finally:
         os.chdir(cwd)
     return outcome

@@ -4,7 +4,12 @@ keep_checkpoints: 3        # [-] periodic checkpoints kept, newest first
 trajectory_every: 100      # [episodes] world 0's every n-th episode goes to logs/train.mcap (0: off)
 trajectory_hz: 10.0        # [Hz] steps per simulated second in a logged trajectory
 log_every: 1               # [updates] metrics written every n-th PPO update
-display: auto              # auto (live panel on a terminal, else log lines) | live | plain
+display: auto              # auto (live panel on a terminal, else log lines) | live | plain (herdctl.train.display)
+display_every: 5.0         # [s] between plain progress lines (one per PPO update at most)
+log:                       # where the metrics of every update and periodic evaluation go, at agent-steps
+  formats: [mcap]          # mcap (always: logs/train.mcap, read by herdctl report) and any of SB3's own
+                           #   formats beside it: tensorboard (logs/tensorboard/: tensorboard --logdir runs),
+                           #   csv (logs/train.csv, logs/eval.csv), stdout (SB3's key-value table)
 pretrain:                  # imitation warm start before the curriculum (herdctl.train.imitation; herdctl)
   teacher: null            # null: off (the paper trains from scratch) | cbf: imitate the rule-based CBF herder
   worlds: 64               # [worlds] flown by the teacher at once, drone counts drawn from the drones group

@@ -191,6 +191,11 @@ class CurriculumCallback(BaseCallback):
         ):
             if f"train/{key}" in sb3:
                 metrics[f"loss/{key}"] = float(sb3[f"train/{key}"])
+        now = trainer.snapshot(tracker.timesteps)
+        metrics.update(level_agent_steps=tracker.timesteps, wall_s=now.wall_s)
+        eta = self.ui.update(now, metrics)
+        metrics["eta_s"] = eta.seconds  # an upper bound (herdctl.train.display)
         self.mcap.write_metrics("/train/metrics", metrics, self.mcap.elapsed_s())
-        self.ui.update(metrics)
+        if trainer.outputs is not None:
+            trainer.outputs.write("train", metrics, now.agent_steps)
         self._reset_window()

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 from herdctl.config import MAX_DRONES, MIN_DRONES, require
 from herdctl.errors import ConfigError
+from herdctl.progress import DISPLAY_MODES
 from herdctl.world.scenario import SPLITS
 
 ACTIVATIONS = ("tanh", "relu")
@@ -166,6 +167,34 @@ class PeriodicEvalConfig:
         return dataclasses.replace(self, drone_counts=tuple(counts), best_at=best)
 
 
+# The formats herdctl's training metrics go to (herdctl.tracking.sb3.LOG_FORMATS; not imported here, as
+# that module imports Stable-Baselines3 and torch): the MCAP log, and SB3's own output formats beside it.
+LOG_FORMATS: tuple[str, ...] = ("mcap", "tensorboard", "csv", "stdout")
+
+
+@dataclass(frozen=True)
+class LogConfig:
+    """Where training metrics go (``train.log``): every update's ``/train/metrics`` and every periodic
+    evaluation's ``/train/eval``, at agent-steps."""
+
+    formats: tuple[str, ...] = ("mcap",)  # mcap (always: herdctl report reads it), tensorboard, csv, stdout
+
+    def validate(self, prefix: str = "train.log") -> None:
+        formats = list(self.formats)
+        unknown = [f for f in formats if f not in LOG_FORMATS]
+        if unknown:
+            raise ConfigError(
+                f"{prefix}.formats: {unknown[0]!r} is unknown: allowed {', '.join(LOG_FORMATS)}"
+            )
+        if "mcap" not in formats:
+            raise ConfigError(
+                f"{prefix}.formats={formats} lacks mcap: the MCAP log is always written (herdctl report "
+                f"reads it); list the others beside it, e.g. [mcap, tensorboard]"
+            )
+        if len(set(formats)) != len(formats):
+            raise ConfigError(f"{prefix}.formats={formats} names a format twice")
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """The training run's own settings (``conf/train/``): checkpoints, logs, display."""
@@ -176,6 +205,8 @@ class TrainConfig:
     trajectory_hz: float = 10.0  # [Hz] steps of a logged trajectory per simulated second
     log_every: int = 1  # [updates] metrics written every n-th PPO update
     display: str = "auto"  # live rich display on a terminal (auto), always (live) or plain log lines
+    display_every: float = 5.0  # [s] between plain progress lines
+    log: LogConfig = field(default_factory=LogConfig)
     pretrain: PretrainConfig = field(default_factory=PretrainConfig)
     eval: PeriodicEvalConfig = field(default_factory=PeriodicEvalConfig)
 
@@ -185,8 +216,11 @@ class TrainConfig:
         require(self.trajectory_every >= 0, f"{prefix}.trajectory_every", self.trajectory_every, ">= 0")
         require(self.trajectory_hz > 0, f"{prefix}.trajectory_hz", self.trajectory_hz, "> 0 Hz")
         require(self.log_every >= 1, f"{prefix}.log_every", self.log_every, ">= 1")
-        if self.display not in ("auto", "live", "plain"):
-            raise ConfigError(f"{prefix}.display={self.display!r} is unknown: allowed auto, live, plain")
+        if self.display not in DISPLAY_MODES:
+            allowed = ", ".join(DISPLAY_MODES)
+            raise ConfigError(f"{prefix}.display={self.display!r} is unknown: allowed {allowed}")
+        require(self.display_every > 0, f"{prefix}.display_every", self.display_every, "> 0 s")
+        self.log.validate(f"{prefix}.log")
         self.pretrain.validate(f"{prefix}.pretrain")
         self.eval.validate(f"{prefix}.eval")
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import dataclasses
 import logging
 import random
 import sys
@@ -38,7 +39,7 @@ from herdctl.env.memory import slot_size
 from herdctl.errors import ConfigError
 from herdctl.memory import require_memory
 from herdctl.tracking import McapLogWriter, RunFolder
-from herdctl.tracking.sb3 import McapKVWriter
+from herdctl.tracking.sb3 import McapKVWriter, SB3Outputs
 from herdctl.tracking.signals import deferred_stops, stop_signals
 from herdctl.train.buffer import WorldStepRolloutBuffer
 from herdctl.train.callback import CurriculumCallback
@@ -53,7 +54,7 @@ from herdctl.train.checkpoint import (
 )
 from herdctl.train.config import AlgoConfig
 from herdctl.train.curriculum import PromotionTracker
-from herdctl.train.display import TrainingDisplay
+from herdctl.train.display import Snapshot, TrainingDisplay
 from herdctl.train.normalize import ReturnNormalizer
 from herdctl.train.periodic_eval import TOPIC as EVAL_TOPIC
 from herdctl.train.periodic_eval import PeriodicEvaluator
@@ -324,6 +325,8 @@ class Trainer:
         self.plan = plan
         self.run_folder = run
         self.mcap = mcap
+        self.ui: TrainingDisplay | None = None  # the progress display, while the curriculum runs
+        self.outputs: SB3Outputs | None = None  # SB3's output formats (train.log.formats), while it runs
         th.set_num_threads(plan.algo.torch_threads)
         # Each slot's observation is [the drone's own observation | its world's global state]: the actor
         # reads the first part only, the centralised critic all of it (herdctl.train.policy).
@@ -368,6 +371,7 @@ class Trainer:
             "checkpoint_due": False,  # one is due at the next rollout boundary
             "episode_count": 0,  # episodes world 0 finished (which ones the log samples)
             "updates": 0,  # PPO updates (which ones are logged)
+            "wall_s": 0.0,  # training wall seconds at the boundary, summed over attempts
         }
         # Evaluation during training (train.eval): its counters are checkpointed with the others, so a
         # resumed run evaluates at the same points and keeps the same best.
@@ -380,7 +384,6 @@ class Trainer:
                 evals=0,  # evaluations so far
                 best_effectiveness=None,  # the best mean effectiveness at train.eval.best_at drones
                 best_agent_steps=None,  # agent-steps of that evaluation (best.zip)
-                wall_s=0.0,  # training wall seconds at the boundary, summed over attempts
                 evals_wall_s=0.0,  # of which spent in evaluations
                 last_eval_steps=-1,  # agent-steps of the last evaluation (the run's end gets one if not)
             )
@@ -536,8 +539,7 @@ class Trainer:
     def _capture(self) -> Boundary:
         """The state now (call it at a rollout boundary), copied."""
         model = self.model
-        if self.evaluator is not None:
-            self.counters["wall_s"] = self.wall_s
+        self.counters["wall_s"] = self.wall_s
         attrs = {}
         for name in _MODEL_ATTRS:
             value = getattr(model, name, None)
@@ -578,6 +580,18 @@ class Trainer:
         for name, value in boundary.model.items():
             setattr(model, name, value)
 
+    def snapshot(self, level_steps: int) -> Snapshot:
+        """Where the run stands now, for the display: the level, its agent-steps (``level_steps``, the
+        promotion tally's), the run's agent-steps and wall seconds over all attempts."""
+        return Snapshot(
+            level=int(self.state["level"]),
+            level_steps=int(level_steps),
+            agent_steps=int(self.state["agent_steps"]),
+            wall_s=self.wall_s,
+            evals_wall_s=float(self.counters.get("evals_wall_s", 0.0)),
+            evals=int(self.counters.get("evals", 0)),
+        )
+
     @property
     def wall_s(self) -> float:
         """Training wall seconds so far, over all attempts (each resumed attempt adds its own to the seconds
@@ -607,7 +621,14 @@ class Trainer:
         assert self.evaluator is not None
         counters = self.counters
         wall, spent = self.wall_s, float(counters["evals_wall_s"])  # as the weights stand, before this one
+        if self.ui is not None:
+            self.ui.set_status(
+                f"evaluating: {self.plan.train.eval.episodes} dev episodes at each of "
+                f"{list(self.plan.train.eval.drone_counts or ())} drones"
+            )
         point = self.evaluator.evaluate(self.model.policy)
+        if self.ui is not None:
+            self.ui.set_status("")
         counters["evals"] += 1
         counters["evals_wall_s"] = spent + point.eval_s
         counters["last_eval_steps"] = int(self.state["agent_steps"])
@@ -631,6 +652,8 @@ class Trainer:
         )
         if self.mcap is not None:
             self.mcap.write_metrics(EVAL_TOPIC, message, self.mcap.elapsed_s())
+        if self.outputs is not None:
+            self.outputs.write("eval", message, int(self.state["agent_steps"]), keep_namespaces=False)
         counts = ", ".join(f"{c}: {point.effectiveness[c]:.1f} %" for c in self.plan.train.eval.drone_counts)
         log.info(
             "eval %d at %s agent-steps (%d dev episodes per count, %.0f s): %s%s",
@@ -823,10 +846,20 @@ class Trainer:
         plan, run = self.plan, self.run_folder
         levels = plan.curriculum.levels
         started = time.perf_counter()
-        steps_at_start = self.state["agent_steps"]
         last: Path | None = None
-        with TrainingDisplay(plan, mode=plan.train.display) as ui:
-            self.model.set_logger(Logger(folder=None, output_formats=[McapKVWriter(mcap, "/train/sb3")]))
+        start = dataclasses.replace(
+            self.snapshot(int((self.state["tracker"] or {}).get("timesteps", 0))),
+            level=min(int(self.state["next_level"]), len(levels) - 1),
+        )
+        display = TrainingDisplay(
+            plan, run.path, start, mode=plan.train.display, interval_s=plan.train.display_every
+        )
+        attempt = run.manifest.attempts
+        outputs = SB3Outputs(plan.train.log.formats, run.logs_dir, "" if attempt == 1 else f"-{attempt}")
+        with display as ui, outputs:
+            self.ui, self.outputs = ui, outputs
+            sb3 = McapKVWriter(mcap, "/train/sb3", agent_steps=lambda: int(self.state["agent_steps"]))
+            self.model.set_logger(Logger(folder=None, output_formats=[sb3]))
             callback = CurriculumCallback(self, mcap, ui)
             try:
                 if not self.state["pretrained"]:
@@ -848,6 +881,12 @@ class Trainer:
                         callback=callback,
                         reset_num_timesteps=False,
                         progress_bar=False,
+                    )
+                    ui.level_ended(
+                        self.snapshot(tracker.timesteps),
+                        tracker.mastered,
+                        tracker.success_rate,
+                        tracker.episodes,
                     )
                     # The level is over: its outcome goes to the manifest first (a kill -9 before the
                     # checkpoint replays the level's end from the last boundary and records the same), then
@@ -893,14 +932,20 @@ class Trainer:
                     )
                 raise
             finally:
+                # The manifest's wall time is the run's, over all attempts (each resumed attempt adds its
+                # own to the seconds its checkpoint recorded), beside this attempt's own.
                 wall = time.perf_counter() - started
-                done = self.state["agent_steps"] - steps_at_start
+                total = self.wall_s
                 with deferred_stops():
                     run.update(
                         timesteps=self.boundary.state["agent_steps"],
-                        extra={"agent_steps_per_s": done / wall if wall > 0 else 0.0, "wall_s": wall},
+                        extra={
+                            "agent_steps_per_s": self.state["agent_steps"] / total if total > 0 else 0.0,
+                            "wall_s": total,
+                            "attempt_wall_s": wall,
+                        },
                     )
-        return TrainResult(run.path, self.state["level"], self.state["agent_steps"], wall, last)
+        return TrainResult(run.path, self.state["level"], self.state["agent_steps"], total, last)
 
 
 def _clone_optimizer_state(state: dict[str, Any]) -> dict[str, Any]:

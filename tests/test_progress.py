@@ -1,0 +1,134 @@
+"""What a person sees while training runs: the ETA's arithmetic, the compact plain line every few seconds, the
+live panel, and the line at a level's end."""
+
+from __future__ import annotations
+
+import io
+import logging
+
+import pytest
+from conftest import TINY_TRAIN
+from rich.console import Console
+
+from herdctl.configuration import compose
+from herdctl.progress import Ticker, format_count, format_duration, format_percent, live_display
+from herdctl.train.display import CurriculumClock, Snapshot, TrainingDisplay
+from herdctl.train.plan import plan_training
+
+
+def test_durations_counts_and_percentages_read_at_a_glance() -> None:
+    assert [format_duration(s) for s in (7.4, 723, 3723, 100_000)] == ["0:07", "12:03", "1:02:03", "27:46:40"]
+    assert format_duration(None) == "-" and format_duration(float("inf")) == "-"
+    counts = [format_count(n) for n in (950, 12_340, 1_234_567, 110_000_000)]
+    assert counts == ["950", "12.3 k", "1.23 M", "110 M"]
+    assert format_percent(0.125) == "12.5 %" and format_percent(None) == "-"
+
+
+def test_a_ticker_is_due_first_and_then_once_per_interval() -> None:
+    now = [0.0]
+    ticker = Ticker(5.0, clock=lambda: now[0])
+    due = []
+    for t in (0.0, 1.0, 4.9, 5.0, 6.0, 10.1, 10.2):
+        now[0] = t
+        due.append(ticker.due())
+    assert due == [True, False, False, True, False, True, False]
+    with pytest.raises(ValueError, match="interval_s"):
+        Ticker(0.0)
+
+
+def test_live_only_on_a_terminal_unless_asked() -> None:
+    class Tty(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    assert live_display("auto", Tty()) and not live_display("auto", io.StringIO())
+    assert live_display("live", io.StringIO()) and not live_display("plain", Tty())
+
+
+def test_the_eta_runs_every_level_left_to_its_budget_at_this_attempts_rate() -> None:
+    start = Snapshot(level=0, level_steps=0, agent_steps=0, wall_s=0.0)
+    clock = CurriculumClock([100, 200, 300], end=3, eval_every=0, start=start)
+    assert clock.remaining_steps(0, 40) == 60 + 200 + 300
+    assert clock.remaining_steps(1, 250) == 300  # a level past its budget (the last rollout overshoots)
+    assert clock.estimate(start).seconds is None  # no rate before the first update
+    now = Snapshot(level=0, level_steps=40, agent_steps=40, wall_s=4.0)
+    eta = clock.estimate(now)
+    assert eta.rate == pytest.approx(10.0) and eta.seconds == pytest.approx(56.0)
+    assert "every level left runs to its budget" in eta.assumes()
+    # stop_level: levels past the end do not count.
+    assert CurriculumClock([100, 200, 300], end=2, eval_every=0, start=start).remaining_steps(0, 0) == 300
+
+
+def test_the_eta_excludes_evaluations_from_the_rate_and_adds_those_left() -> None:
+    # A resumed attempt: the rate is its own (steps and seconds since it started), evaluations excluded.
+    start = Snapshot(level=1, level_steps=0, agent_steps=1000, wall_s=500.0, evals_wall_s=100.0, evals=1)
+    clock = CurriculumClock([1000, 2000, 3000], end=3, eval_every=1500, start=start)
+    now = Snapshot(level=1, level_steps=500, agent_steps=1500, wall_s=600.0, evals_wall_s=150.0, evals=2)
+    eta = clock.estimate(now)
+    assert eta.rate == pytest.approx(500 / 50.0)  # 100 s, of which 50 evaluating
+    assert eta.remaining_steps == 1500 + 3000
+    # Multiples of 1500 in (1500, 6000]: 3000, 4500, 6000; plus the run's final evaluation.
+    assert eta.evaluations == 4 and eta.eval_s == pytest.approx(50.0)
+    assert eta.seconds == pytest.approx(4500 / 10.0 + 4 * 50.0)
+    assert "+ 4 evaluations (50 s each)" in eta.assumes()
+
+
+@pytest.fixture(scope="module")
+def plan():
+    return plan_training(compose(list(TINY_TRAIN)))
+
+
+def test_plain_mode_logs_one_compact_line_every_few_seconds(plan, caplog) -> None:
+    now = [0.0]
+    start = Snapshot(0, 0, 0, 0.0)
+    ui = TrainingDisplay(plan, "runs/x", start, mode="plain", interval_s=5.0, clock=lambda: now[0])
+    budget = plan.curriculum.levels[0].promotion.max_timesteps
+    metrics = {"success_rate": 0.25, "effectiveness": 12.5, "collisions": 3, "reward/centroid": 0.1}
+    caplog.set_level(logging.INFO, logger="herdctl.train")
+    with ui:
+        for t in range(12):  # an update every second
+            now[0] = float(t)
+            steps = 100 * (t + 1)
+            ui.update(Snapshot(0, steps, steps, float(t + 1)), metrics)
+    lines = [r.getMessage() for r in caplog.records]
+    assert len(lines) == 3  # at 0, 5 and 10 s
+    line = lines[-1]
+    assert len(line) < 160 and "reward" not in line  # not every reward term
+    assert line.startswith(f"level 1/7 formation-1 1.1 k/{format_count(budget)}")
+    assert "success 25.0 %" in line and "eff 12.5 %" in line and "3 coll" in line
+    assert "100/s" in line and "0:11 elapsed" in line and "ETA <= " in line
+
+
+def test_the_live_panel_shows_the_run_folder_bars_rate_and_eta(plan) -> None:
+    out = io.StringIO()
+    console = Console(file=out, width=150, force_terminal=True, color_system=None)
+    start = Snapshot(0, 0, 0, 0.0)
+    ui = TrainingDisplay(plan, "runs/2026-12-15/14-00-00-smoke", start, mode="live", console=console)
+    metrics = {"success_rate": 0.5, "effectiveness": 40.0, "episodes": 7, "reward/centroid": 0.25}
+    ui.update(Snapshot(1, 300, 1300, 10.0), metrics)
+    console.print(ui)
+    text = out.getvalue()
+    for expected in (
+        "runs/2026-12-15/14-00-00-smoke",
+        "level 2/7 formation-2",
+        "curriculum",
+        "success 50.0 % (promotes at",
+        "130 agent-steps/s",
+        "ETA <= ",
+        "every level left runs to its budget",
+        "final effectiveness 40.0 %",
+        "centroid",
+    ):
+        assert expected in text, expected
+
+
+def test_a_level_end_is_one_line_with_how_it_ended_and_the_eta(plan, caplog) -> None:
+    ui = TrainingDisplay(plan, "runs/x", Snapshot(0, 0, 0, 0.0), mode="plain")
+    caplog.set_level(logging.INFO, logger="herdctl.train")
+    eta = ui.level_ended(Snapshot(1, 900, 2000, 20.0), mastered=False, success_rate=0.125, episodes=40)
+    (line,) = [r.getMessage() for r in caplog.records]
+    assert line.startswith("level 2/7 formation-2 done (budget spent): success 12.5 %")
+    assert "2,000 agent-steps" in line and "0:20 elapsed" in line
+    budgets = [lv.promotion.max_timesteps for lv in plan.curriculum.levels]
+    assert eta.remaining_steps == sum(budgets[2:])  # level 3 on, from its start
+    assert eta.seconds == pytest.approx(sum(budgets[2:]) / 100.0)
