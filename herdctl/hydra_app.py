@@ -60,11 +60,14 @@ class SweepRecorder(Callback):
     :param token: the :func:`run_hydra` call it reports to.
     """
 
-    def __init__(self, token: str) -> None:
+    def __init__(self, token: str, jobs: int | None = None) -> None:
         self.token = token
+        self.jobs = jobs
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         _sweep_dirs[self.token] = str(config.hydra.sweep.dir)
+        count = "" if self.jobs is None else f"{self.jobs} jobs "
+        logging.getLogger("herdctl").info("sweep of %sin %s", count, config.hydra.sweep.dir)
 
 
 @dataclass(frozen=True)
@@ -131,6 +134,34 @@ def sweep_variants(overrides: Sequence[str]) -> list[list[str]]:
     return variants
 
 
+def sweep_size(overrides: Sequence[str]) -> int | None:
+    """How many jobs a multirun of ``overrides`` makes (the product of every sweep's values, as Hydra's
+    basic sweeper composes them), or None where a sweep's values are not known in advance (``glob``)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(list(overrides))
+        jobs = 1
+        for override in parsed:
+            if override.is_sweep_override():
+                jobs *= len(list(override.sweep_string_iterator()))
+    except Exception:  # Hydra's parser and a glob's iterator raise their own kinds
+        return None
+    return jobs
+
+
+def _note_job_done(sweep_dir: Path, total: int | None, outcome: JobOutcome) -> None:
+    """One line per finished job of a sweep: how many of its jobs are done (the outcomes its jobs left,
+    whichever process ran them) and how this one ended."""
+    folder = sweep_dir / OUTCOMES_DIR
+    done = len(list(folder.glob("*.json"))) if folder.is_dir() else 0
+    of = "" if total is None else f" of {total}"
+    how = "completed" if outcome.ok else f"failed: {outcome.error}"
+    logging.getLogger("herdctl").info(
+        "sweep: %d%s jobs done; %s %s (%s)", done, of, " ".join(outcome.overrides), how, outcome.output_dir
+    )
+
+
 def prevalidate(overrides: Sequence[str], validate: Callable[[DictConfig], None], multirun: bool) -> None:
     """Compose and validate before Hydra makes a folder (Hydra's own settings are left to Hydra)."""
     own = [o for o in overrides if not o.lstrip("+~").startswith("hydra")]
@@ -165,6 +196,7 @@ def run_hydra(
     if parsed.print_config is None:
         prevalidate(parsed.overrides, validate, parsed.multirun)
     outcomes: list[JobOutcome] = []
+    jobs = sweep_size([o for o in parsed.overrides if not o.lstrip("+~").startswith("hydra")])
 
     def job(cfg: DictConfig) -> None:
         runtime = HydraConfig.get()
@@ -189,6 +221,7 @@ def run_hydra(
             sys.argv = hydra_argv
         if parsed.multirun:  # the job may run in another process: its outcome goes through a file
             _write_outcome(Path(runtime.sweep.dir), int(runtime.job.num), outcome)
+            _note_job_done(Path(runtime.sweep.dir), jobs, outcome)
         else:
             outcomes.append(outcome)
 
@@ -201,6 +234,7 @@ def run_hydra(
     recorder = [
         f"++hydra.callbacks.herdctl_sweep._target_={SweepRecorder.__module__}.{SweepRecorder.__qualname__}",
         f"++hydra.callbacks.herdctl_sweep.token={token}",
+        f"++hydra.callbacks.herdctl_sweep.jobs={'null' if jobs is None else jobs}",
     ]
     own = recorder if parsed.multirun and parsed.print_config is None else []
     sys.argv = [saved_argv[0] if saved_argv else "herdctl", *parsed.overrides, *own, *parsed.passthrough]

@@ -151,10 +151,15 @@ def test_ctrl_c_mid_rollout_then_resume_ends_with_the_uninterrupted_weights(
     list(reader.iter_messages())
     assert reader.complete  # closed properly on Ctrl-C
 
+    first_wall = saved["counters"]["wall_s"]  # the first attempt's seconds, at the boundary resumed from
+    assert 0 < first_wall <= run.manifest.extra["wall_s"]
+
     monkeypatch.setattr(CurriculumCallback, "_on_step", original)
     train_from_args([f"resume={run_dir}"])
     manifest = RunFolder.open(run_dir).manifest
     assert manifest.status.value == "completed" and manifest.attempts == 2 and manifest.level == 6
+    # The wall time is the run's: the first attempt's seconds to its checkpoint plus the second's.
+    assert manifest.extra["wall_s"] >= first_wall + manifest.extra["attempt_wall_s"]
     _assert_same_end(run_dir, Path(tiny_run.output_dir))
     _nothing_running(tmp_path / "runs")
 

@@ -132,3 +132,29 @@ def test_a_level_end_is_one_line_with_how_it_ended_and_the_eta(plan, caplog) -> 
     budgets = [lv.promotion.max_timesteps for lv in plan.curriculum.levels]
     assert eta.remaining_steps == sum(budgets[2:])  # level 3 on, from its start
     assert eta.seconds == pytest.approx(sum(budgets[2:]) / 100.0)
+
+
+def test_eval_progress_counts_episodes_per_drone_count_and_prints_lines_when_piped() -> None:
+    from herdctl.evaluate.display import EvalProgress
+    from herdctl.evaluate.protocol import BatchProgress
+
+    now = [0.0]
+    out = io.StringIO()
+    clock = lambda: now[0]  # noqa: E731
+    ui = EvalProgress("cbf", [4, 8], 3, horizon=10, mode="plain", interval_s=5.0, stream=out, clock=clock)
+    with ui:
+        for count in (4, 8):
+            for first, size in ((0, 2), (2, 1)):  # batches of 2 and 1 episodes
+                for t in range(1, 11):
+                    now[0] += 1.0
+                    ended = size if t == 10 else (1 if count == 8 and first == 0 and t >= 5 else 0)
+                    ui.step(BatchProgress(count, first, size, t, 10, ended))
+                    if count == 4 and first == 0 and t == 5:
+                        assert ui.fraction() == pytest.approx(10 / 60)  # 2 episodes x 5 of 6 x 10 steps
+                        assert ui.eta_s() == pytest.approx(now[0] * 5)
+    lines = out.getvalue().splitlines()
+    assert lines[-1].startswith("eval cbf: 8 drones 3/3 episodes | all 6/6 episodes (100 %)")
+    assert "ETA 0:00" in lines[-1]
+    assert any("4 drones 2/3 episodes" in line for line in lines)  # a line at every batch's end
+    assert any("(batch of 2 at step" in line and "8 drones 1/3" in line for line in lines)  # one ended early
+    assert 6 <= len(lines) < 60 / 5 + 4 + 1  # every 5 s and at each batch's end, not every step

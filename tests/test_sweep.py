@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -54,6 +55,15 @@ def test_a_joblib_sweep_runs_jobs_apart_and_a_failing_job_loses_none(
     assert Path(ok["result"]["checkpoint"]).is_file()
     assert "drones.min=8 is out of range" in failed["error"]
     assert not (sweep / "3").exists()  # the failed job left no half-made run folder
+
+    # Each job's log says how many of the sweep's jobs are done (whichever worker ran the others).
+    done = []
+    for k in range(3):
+        text = (sweep / str(k) / "herdctl.log").read_text()
+        found = re.search(r"sweep: (\d) of 4 jobs done; (.*) completed", text)
+        assert found and "drones.max=" in found.group(2), k
+        done.append(int(found.group(1)))
+    assert len(set(done)) == 3 and max(done) <= 4
 
     good = RunFolder.open(sweep / "0")
     assert good.manifest.pid != os.getpid()  # joblib ran the job in a worker process
@@ -167,7 +177,7 @@ def test_the_slurm_launcher_config_reaches_sbatch(tmp_path: Path, monkeypatch: p
         assert f"#SBATCH {line}\n" in sbatch, sbatch
 
 
-def test_sweep_jobs_get_one_torch_thread_and_one_env_process_unless_told(
+def test_sweep_jobs_get_one_torch_thread_one_env_process_and_plain_progress_unless_told(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     import herdctl.train.launch as launch
@@ -177,6 +187,7 @@ def test_sweep_jobs_get_one_torch_thread_and_one_env_process_unless_told(
     launch.train_from_args(["-m", "seed=0,1"])
     launch.train_from_args(["-m", "seed=0,1", "algo.torch_threads=2", "algo.env_processes=2"])
     launch.train_from_args(["seed=0"])
-    assert seen[0] == ["-m", "seed=0,1", "algo.torch_threads=1", "algo.env_processes=1"]
-    assert seen[1] == ["-m", "seed=0,1", "algo.torch_threads=2", "algo.env_processes=2"]
+    plain = "train.display=plain"
+    assert seen[0] == ["-m", "seed=0,1", "algo.torch_threads=1", "algo.env_processes=1", plain]
+    assert seen[1] == ["-m", "seed=0,1", "algo.torch_threads=2", "algo.env_processes=2", plain]
     assert seen[2] == ["seed=0"]  # a single run keeps the config's threads and processes

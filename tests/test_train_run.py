@@ -71,6 +71,47 @@ def test_train_mcap_has_metrics_per_update_and_trajectories(tiny_run) -> None:
     assert len(times) >= 2 and all(b > a for a, b in zip(times, times[1:], strict=False))  # played in order
 
 
+def test_tensorboard_and_csv_hold_every_metric_at_agent_steps(tiny_run) -> None:
+    """train.log.formats=[mcap,tensorboard,csv] (the tiny run's): read with tensorboard's own reader and the
+    csv module, every metric of /train/metrics is there, at the same agent-steps, never SB3's padded count."""
+    import csv
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    run_dir = Path(tiny_run.output_dir)
+    logged = [flatten_metrics(m.data) for m in McapLogReader(run_dir / "logs" / "train.mcap").iter_messages()]
+    metrics = [m for m in logged if "level_name" in m]
+    acc = EventAccumulator(str(run_dir / "logs" / "tensorboard"))
+    acc.Reload()
+    tags = set(acc.Tags()["scalars"])
+    for tag in (
+        "reward/centroid",
+        "reward/drone_drone",
+        "train/effectiveness",
+        "train/success_rate",
+        "train/collisions",
+        "endings/collision",
+        "loss/value_loss",
+        "loss/entropy_loss",
+        "loss/approx_kl",
+        "loss/explained_variance",
+        "train/eta_s",
+    ):
+        assert tag in tags, tag
+    steps = [m["agent_steps"] for m in metrics]
+    assert [e.step for e in acc.Scalars("train/success_rate")] == steps
+    num_timesteps = PPO.load(run_dir / "checkpoints" / "final.zip", device="cpu").num_timesteps
+    assert steps[-1] < num_timesteps  # SB3 counts padded slots too; herdctl's axis is agent-steps
+    sb3 = [m for m in logged if "train.value_loss" in m or "time.iterations" in m]
+    assert sb3 and all("agent_steps" in m and "step" not in m and "time.fps" not in m for m in sb3)
+    with open(run_dir / "logs" / "train.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(float(r["train/agent_steps"])) for r in rows] == steps
+    rates = [float(r["train/success_rate"]) for r in rows]
+    assert rates == pytest.approx([m["success_rate"] for m in metrics])
+    assert {"reward/centroid", "loss/value_loss"} <= set(rows[0])
+
+
 def test_a_curriculum_level_uses_its_overrides() -> None:
     plan = plan_training(
         compose([*TINY_TRAIN, "curriculum=paper", "reward=paper", "curriculum.episode_scale=1"])

@@ -10,3 +10,5 @@ batch_size: 100         # [worlds] stepped together
 series_hz: 10.0         # [Hz] per-episode series kept in eval.mcap and fragmentation sampling
 trajectory_episodes: 5  # [episodes] per drone count whose trajectories go to eval.mcap (Foxglove scenes)
 min_cow_distance: 0.5   # [m] a drone closer than this to a cow is an unsafe state (CBF safety distance)
+display: auto           # progress on stderr: auto (live bars on a terminal, else lines) | live | plain
+display_every: 5.0      # [s] between plain progress lines (herdctl.evaluate.display)

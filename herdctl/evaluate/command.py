@@ -34,7 +34,6 @@ import numpy as np
 import yaml
 from omegaconf import OmegaConf
 from rich.console import Console
-from rich.progress import Progress
 from rich.table import Table
 
 from herdctl.config import DronesConfig, from_mapping, to_dict
@@ -53,6 +52,7 @@ from herdctl.env.config import HerdingEnvConfig, env_config
 from herdctl.env.memory import world_memory
 from herdctl.errors import ConfigError, HerdctlError
 from herdctl.evaluate.config import CONTROLLERS, EvalConfig
+from herdctl.evaluate.display import EvalProgress
 from herdctl.evaluate.episodes import COLUMNS, SHIELD_COLUMNS, episode_rows, summarise
 from herdctl.evaluate.protocol import SERIES, BatchResult, ControllerFactory, run_protocol
 from herdctl.memory import MemoryEstimate, array_bytes, require_memory
@@ -333,9 +333,16 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
             folder = stack.enter_context(_output_folder(plan, force, argv, _split(args)[2]))
             mcap = stack.enter_context(McapLogWriter(folder.log_path("eval.mcap")))
         mcap.register_json_channel("/eval/episodes", EPISODE_SCHEMA, "herdctl.eval.Episode")
-        batches = len(ev.drone_counts) * -(-ev.episodes // ev.batch_size)
-        with Progress(console=console, transient=True) as progress:
-            bar = progress.add_task(f"eval {plan.controller}", total=batches)
+        display = EvalProgress(
+            plan.controller,
+            ev.drone_counts,
+            ev.episodes,
+            task.episode_steps(plan.env.world),
+            mode=ev.display,
+            interval_s=ev.display_every,
+            console=console,
+        )
+        with display:
             for batch in run_protocol(
                 factory,
                 plan.env,
@@ -346,11 +353,11 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
                 series_hz=ev.series_hz,
                 trajectory_episodes=ev.trajectory_episodes,
                 split=ev.split,
+                progress=display.step,
             ):
                 new = episode_rows(batch, plan.controller, task.collision_distance, ev.min_cow_distance)
                 rows.extend(new)
                 _log_batch(mcap, batch, new, plan.controller, ev)
-                progress.advance(bar)
         summary = summarise(rows)
         _write_table(folder.path / "episodes.csv", rows)
         wall = time.perf_counter() - started

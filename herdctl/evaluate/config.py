@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 from herdctl.config import MAX_DRONES, MIN_DRONES, require
 from herdctl.errors import ConfigError
+from herdctl.progress import DISPLAY_MODES
 from herdctl.world.scenario import EVAL_SPLITS, SPLITS
 
 CONTROLLERS = ("rl", "cbf", "random", "rush", "strombom")
@@ -26,6 +27,8 @@ class EvalConfig:
     series_hz: float = 10.0
     trajectory_episodes: int = 5
     min_cow_distance: float = 0.5
+    display: str = "auto"  # progress: live bars on a terminal (auto), always (live) or plain lines
+    display_every: float = 5.0  # [s] between plain progress lines
 
     def validate(self, prefix: str = "eval") -> None:
         require(
@@ -62,3 +65,7 @@ class EvalConfig:
             self.trajectory_episodes >= 0, f"{prefix}.trajectory_episodes", self.trajectory_episodes, ">= 0"
         )
         require(self.min_cow_distance >= 0, f"{prefix}.min_cow_distance", self.min_cow_distance, ">= 0 m")
+        if self.display not in DISPLAY_MODES:
+            allowed = ", ".join(DISPLAY_MODES)
+            raise ConfigError(f"{prefix}.display={self.display!r} is unknown: allowed {allowed}")
+        require(self.display_every > 0, f"{prefix}.display_every", self.display_every, "> 0 s")

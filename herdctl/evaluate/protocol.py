@@ -76,6 +76,30 @@ class BatchResult:
 ControllerFactory = Callable[[HerdingEnvCore], Controller]
 
 
+@dataclass(frozen=True)
+class BatchProgress:
+    """Where a batch stands after a step (what a progress display shows).
+
+    Attributes:
+        drone_count: drones of the batch.
+        first: index of its first episode among the drone count's (0-based).
+        size: episodes in the batch.
+        step: control steps played.
+        horizon: the time limit, control steps (episodes that end sooner leave the batch shorter).
+        ended: episodes of the batch that have ended.
+    """
+
+    drone_count: int
+    first: int
+    size: int
+    step: int
+    horizon: int
+    ended: int
+
+
+ProgressCallback = Callable[[BatchProgress], None]
+
+
 def eval_env_config(env: HerdingEnvConfig, drone_count: int) -> HerdingEnvConfig:
     """The environment of one drone count: that many drones always, success endings off (episodes run to
     their end or a failure, as in the paper)."""
@@ -96,8 +120,11 @@ def run_batch(
     seed: int,
     series_hz: float = 10.0,
     record_trajectories: bool = False,
+    progress: ProgressCallback | None = None,
+    first: int = 0,
 ) -> BatchResult:
-    """Play the scenarios ``scenario_ids`` with ``drone_count`` drones under one controller."""
+    """Play the scenarios ``scenario_ids`` with ``drone_count`` drones under one controller; ``progress``
+    (if given) hears after every step where the batch stands (``first``: the batch's first episode index)."""
     ids = np.asarray(scenario_ids, dtype=np.int64)
     k = len(ids)
     core = HerdingEnvCore(eval_env_config(env, drone_count), k, seed)
@@ -152,8 +179,10 @@ def run_batch(
                 steps[w] = t
                 ending[w] = next(name for name, fired in result.endings.items() if fired[w])
             alive &= ~ended
-            if not alive.any():
-                break
+        if progress is not None:
+            progress(BatchProgress(drone_count, first, k, t, horizon, int(k - alive.sum())))
+        if not alive.any():
+            break
     extra = {}
     stats = getattr(controller, "stats", None)
     if stats is not None and dataclasses.is_dataclass(stats):
@@ -194,9 +223,11 @@ def run_protocol(
     series_hz: float = 10.0,
     trajectory_episodes: int = 0,
     split: str = "dev",
+    progress: ProgressCallback | None = None,
 ) -> Iterator[BatchResult]:
     """Every drone count x the first ``episodes`` scenarios of ``split``, ``batch_size`` worlds at a time;
-    yields each batch. Trajectories are kept for the split's first ``trajectory_episodes`` episodes."""
+    yields each batch. Trajectories are kept for the split's first ``trajectory_episodes`` episodes;
+    ``progress`` hears after every step where the batch stands (:class:`BatchProgress`)."""
     for count in drone_counts:
         for start in range(0, episodes, batch_size):
             ids = split_ids(split, min(batch_size, episodes - start), first=start)
@@ -208,4 +239,6 @@ def run_protocol(
                 seed,
                 series_hz=series_hz,
                 record_trajectories=start < trajectory_episodes,
+                progress=progress,
+                first=start,
             )

@@ -56,9 +56,10 @@ def train_from_args(args: Sequence[str]) -> list[JobOutcome]:
         # Jobs run side by side, one per core: with several torch threads each, OpenMP barriers stall when
         # the other cores are taken (a 2-job sweep here trained 8x slower with 2 threads a job than with 1);
         # and a job's environment worker would take a core from the next job.
-        for key in ("algo.torch_threads", "algo.env_processes"):
+        # Jobs side by side cannot share one live display: each logs plain progress lines instead.
+        for key, value in (("algo.torch_threads", 1), ("algo.env_processes", 1), ("train.display", "plain")):
             if not any(a.lstrip("+").startswith(f"{key}=") for a in args):
-                args = [*args, f"{key}=1"]
+                args = [*args, f"{key}={value}"]
     outcomes = run_hydra(_task, args, _validate)
     if split_args(args).multirun and outcomes:
         write_sweep_index(outcomes)

@@ -1,0 +1,143 @@
+"""What a person sees while ``herdctl eval`` runs: episodes done of the total per drone count and overall,
+elapsed time and an ETA, as live bars on a terminal and as one compact line every few seconds elsewhere (a
+pipe, a log file), on stderr so that stdout keeps the summary table.
+
+Work is counted in episode-steps (episodes x control steps): a batch's share is its episodes times its time
+limit, so the ETA assumes every episode left runs to its time limit (those that end sooner make it shorter).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Sequence
+from types import TracebackType
+from typing import TextIO
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
+
+from herdctl.evaluate.protocol import BatchProgress
+from herdctl.progress import Ticker, format_duration, live_display
+
+
+class EvalProgress:
+    """Progress of one controller's evaluation over its drone counts.
+
+    Args:
+        controller: the controller's name.
+        drone_counts: the counts, in the order they are played.
+        episodes: episodes per count.
+        horizon: control steps of an episode's time limit.
+        mode: ``auto`` (live on a terminal), ``live`` or ``plain``.
+        interval_s: seconds between plain lines.
+        stream: where plain lines go (default: stderr).
+        console: where live bars draw (default: stderr).
+        clock: seconds, monotonic (tests pass their own).
+    """
+
+    def __init__(
+        self,
+        controller: str,
+        drone_counts: Sequence[int],
+        episodes: int,
+        horizon: int,
+        mode: str = "auto",
+        interval_s: float = 5.0,
+        stream: TextIO | None = None,
+        console: Console | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.controller = controller
+        self.counts = list(drone_counts)
+        self.episodes = int(episodes)
+        self.horizon = max(1, int(horizon))
+        self.stream = stream if stream is not None else sys.stderr
+        self.console = console or Console(stderr=True)
+        self.live = live_display(mode, self.console.file if console is not None else sys.stderr)
+        self.ticker = Ticker(interval_s, clock)
+        self.clock = clock
+        self.started = clock()
+        self.done = dict.fromkeys(self.counts, 0)  # episodes finished per count (whole batches)
+        self.current: BatchProgress | None = None
+        self._progress: Progress | None = None
+        self._tasks: dict[int, TaskID] = {}
+
+    @property
+    def total(self) -> int:
+        return self.episodes * len(self.counts)
+
+    def __enter__(self) -> EvalProgress:
+        if self.live:
+            self._progress = Progress(
+                TextColumn("{task.description}"),
+                BarColumn(),
+                TextColumn("{task.fields[episodes]}"),
+                TimeElapsedColumn(),
+                TextColumn("ETA {task.fields[eta]}"),
+                console=self.console,
+                transient=True,
+            )
+            self._progress.__enter__()
+            for count in self.counts:
+                self._tasks[count] = self._progress.add_task(
+                    f"eval {self.controller}, {count} drones",
+                    total=self.episodes * self.horizon,
+                    episodes=f"0/{self.episodes} episodes",
+                    eta="-",
+                )
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        if self._progress is not None:
+            self._progress.__exit__(exc_type, exc, tb)
+            self._progress = None
+
+    def fraction(self) -> float:
+        """Share of the evaluation's episode-steps played (finished batches whole, the current one so far)."""
+        work = sum(self.done.values()) * self.horizon
+        if self.current is not None:
+            work += self.current.size * self.current.step
+        return min(1.0, work / (self.total * self.horizon)) if self.total else 1.0
+
+    def eta_s(self) -> float | None:
+        f, elapsed = self.fraction(), self.clock() - self.started
+        return elapsed * (1.0 - f) / f if f > 0 else None
+
+    def step(self, now: BatchProgress) -> None:
+        """After every step of a batch (:func:`herdctl.evaluate.protocol.run_protocol`'s ``progress``)."""
+        self.current = now
+        if now.ended == now.size or now.step >= now.horizon:
+            self.done[now.drone_count] += now.size
+            self.current = None
+        if self._progress is not None:
+            count = now.drone_count
+            done = self.done[count] + (now.ended if self.current is not None else 0)
+            played = self.done[count] * self.horizon + (now.size * now.step if self.current else 0)
+            self._progress.update(
+                self._tasks[count],
+                completed=played,
+                episodes=f"{done}/{self.episodes} episodes",
+                eta=format_duration(self.eta_s()),
+            )
+        elif self.ticker.due() or self.current is None:
+            print(self.line(now), file=self.stream, flush=True)
+
+    def line(self, now: BatchProgress) -> str:
+        """E.g. ``eval cbf: 8 drones 37/100 episodes (batch at 40.0 of 80 s) | all 237/500 (47 %) | 0:35
+        elapsed | ETA 0:39``."""
+        count = now.drone_count
+        in_batch = now.ended if self.current is not None else 0
+        done_here = self.done[count] + in_batch
+        parts = [f"eval {self.controller}: {count} drones {done_here}/{self.episodes} episodes"]
+        if self.current is not None:
+            parts[0] += f" (batch of {now.size} at step {now.step:,}/{now.horizon:,})"
+        all_done = sum(self.done.values()) + in_batch
+        parts += [
+            f"all {all_done}/{self.total} episodes ({100.0 * self.fraction():.0f} %)",
+            f"{format_duration(self.clock() - self.started)} elapsed",
+            f"ETA {format_duration(self.eta_s())}",
+        ]
+        return " | ".join(parts)
