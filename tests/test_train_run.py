@@ -79,8 +79,8 @@ def test_tensorboard_and_csv_hold_every_metric_at_agent_steps(tiny_run) -> None:
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     run_dir = Path(tiny_run.output_dir)
-    logged = [flatten_metrics(m.data) for m in McapLogReader(run_dir / "logs" / "train.mcap").iter_messages()]
-    metrics = [m for m in logged if "level_name" in m]
+    reader = McapLogReader(run_dir / "logs" / "train.mcap")
+    metrics = [flatten_metrics(m.data) for m in reader.iter_messages("/train/metrics")]
     acc = EventAccumulator(str(run_dir / "logs" / "tensorboard"))
     acc.Reload()
     tags = set(acc.Tags()["scalars"])
@@ -102,8 +102,9 @@ def test_tensorboard_and_csv_hold_every_metric_at_agent_steps(tiny_run) -> None:
     assert [e.step for e in acc.Scalars("train/success_rate")] == steps
     num_timesteps = PPO.load(run_dir / "checkpoints" / "final.zip", device="cpu").num_timesteps
     assert steps[-1] < num_timesteps  # SB3 counts padded slots too; herdctl's axis is agent-steps
-    sb3 = [m for m in logged if "train.value_loss" in m or "time.iterations" in m]
-    assert sb3 and all("agent_steps" in m and "step" not in m and "time.fps" not in m for m in sb3)
+    sb3 = [m.data for m in McapLogReader(run_dir / "logs" / "train.mcap").iter_messages("/train/sb3")]
+    assert sb3 and all("agent_steps" in m and "step" not in m for m in sb3)
+    assert not any({"fps", "total_timesteps"} & set(m.get("time", {})) for m in sb3)
     with open(run_dir / "logs" / "train.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert [int(float(r["train/agent_steps"])) for r in rows] == steps
