@@ -165,6 +165,7 @@ class TrainingDisplay:
         self.now = start
         self.seen_at = clock()
         self.metrics: dict[str, Any] = {}
+        self.eta: Eta | None = None
         self.status = ""
         self._live: Live | None = None
 
@@ -246,7 +247,7 @@ class TrainingDisplay:
     def __rich__(self) -> Group:
         """The live panel, redrawn twice a second (the elapsed time runs on between updates)."""
         now, metrics = self.now, self.metrics
-        eta = getattr(self, "eta", None) or self.eta_clock.estimate(now)
+        eta = self.eta or self.eta_clock.estimate(now)
         since = max(0.0, self.clock() - self.seen_at)
         level = self.levels[min(now.level, len(self.levels) - 1)]
         budget = level.promotion.max_timesteps
