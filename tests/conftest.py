@@ -114,11 +114,12 @@ def working_directory(path: Path) -> Iterator[None]:
 
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory: pytest.TempPathFactory):
-    """One tiny training run (its job outcome), trained once per test session in a temporary runs/ root."""
+    """One tiny training run (its job outcome), trained once per test session in a temporary runs/ root, its
+    metrics also in SB3's TensorBoard and CSV formats (train.log.formats)."""
     from herdctl.train.launch import train_from_args
 
     with working_directory(tmp_path_factory.mktemp("tiny-run")):
-        (outcome,) = train_from_args(list(TINY_TRAIN))
+        (outcome,) = train_from_args([*TINY_TRAIN, "train.log.formats=[mcap,tensorboard,csv]"])
     return outcome
 
 
@@ -150,8 +151,8 @@ def resumed_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     late in its run, its ``interrupted.zip`` removed (a kill -9 writes none), then resumed from its last
     periodic checkpoint to the end. So it has two attempts (``train.mcap``, ``train-2.mcap``), the second
     repeating the updates and the /train/eval points the first made after that checkpoint."""
+    from herdctl.train.callback import CurriculumCallback
     from herdctl.train.launch import train_from_args
-    from herdctl.train.trainer import CurriculumCallback
 
     root = tmp_path_factory.mktemp("resumed-run")
     original = CurriculumCallback._on_step

@@ -25,7 +25,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("config",),
     ("configuration",),
     ("hydra_app",),
-    ("memory", "metrics", "tracking"),
+    ("memory", "metrics", "progress", "tracking"),
     ("world",),
     ("env",),
     ("rewards",),

@@ -22,9 +22,11 @@ from herdctl.protocol.play import run_protocol
 from herdctl.tracking import McapLogReader, RunFolder, flatten_metrics
 from herdctl.tracking.checkpoint import read_state
 from herdctl.tracking.formats import TRAIN_EVAL
+from herdctl.train.callback import CurriculumCallback
 from herdctl.train.launch import train_from_args
 from herdctl.train.periodic_eval import PeriodicEvaluator
-from herdctl.train.trainer import CurriculumCallback, Trainer, plan_training
+from herdctl.train.plan import plan_training
+from herdctl.train.trainer import Trainer
 
 EVERY = 1000
 EVAL = (

@@ -6,7 +6,9 @@ evaluate on fixed dev-split scenarios every ``train.eval.every`` agent-steps
 (:mod:`herdctl.train.periodic_eval`).
 Checkpoints are taken at rollout boundaries and hold everything that decides the run's future, so that
 ``resume`` continues a run exactly as it would have gone on (:class:`Trainer`); everything that can fail is
-checked before a run folder is made (:func:`validate_training`).
+checked before a run folder is made (:func:`validate_training`). The plan (the validated config, each level's
+task, the estimated memory) is :mod:`herdctl.train.plan`; what runs inside ``PPO.learn`` (agent-steps,
+promotion, logging) is :mod:`herdctl.train.callback`.
 """
 
 from __future__ import annotations
@@ -26,23 +28,16 @@ from typing import Any
 
 import numpy as np
 import torch as th
-import yaml
 from gymnasium import spaces
-from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import OmegaConfBaseException
+from omegaconf import DictConfig
 from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
 
-from herdctl.config import DronesConfig, from_mapping
-from herdctl.configuration import to_container
 from herdctl.env import HerdingVecEnv
-from herdctl.env.config import HerdingEnvConfig, TaskConfig, env_config
 from herdctl.env.layout import observation_layout
-from herdctl.env.memory import slot_size, world_memory
-from herdctl.env.terminations import ENDINGS, FAILURES
+from herdctl.env.memory import slot_size
 from herdctl.errors import ConfigError
-from herdctl.memory import MemoryEstimate, array_bytes, gib, memory_limit, require_memory
+from herdctl.memory import require_memory
 from herdctl.tracking import McapLogWriter, RunFolder, formats
 from herdctl.tracking.checkpoint import (
     CheckpointError,
@@ -56,21 +51,23 @@ from herdctl.tracking.checkpoint import (
     remove_partial_writes,
     save_checkpoint,
 )
-from herdctl.tracking.sb3 import McapKVWriter
+from herdctl.tracking.sb3 import McapKVWriter, SB3Outputs
 from herdctl.tracking.signals import deferred_stops, stop_signals
 from herdctl.train.buffer import WorldStepRolloutBuffer
-from herdctl.train.config import AlgoConfig, TrainConfig
-from herdctl.train.curriculum import (
-    CurriculumConfig,
-    LevelConfig,
-    PromotionTracker,
-    check_reward_preset,
-    curriculum_config,
-    episode_success,
-)
-from herdctl.train.display import TrainingDisplay
+from herdctl.train.callback import CurriculumCallback
+from herdctl.train.config import AlgoConfig
+from herdctl.train.curriculum import PromotionTracker
+from herdctl.train.display import Snapshot, TrainingDisplay
 from herdctl.train.normalize import ReturnNormalizer
 from herdctl.train.periodic_eval import PeriodicEvaluator
+from herdctl.train.plan import (
+    SIZE_KEYS,
+    TrainingPlan,
+    plan_training,
+    policy_kwargs,
+    training_memory,
+    training_memory_line,
+)
 from herdctl.train.policy import SharedActorCentralCriticPolicy
 from herdctl.train.ppo import HerdingPPO
 from herdctl.world.drones import StateNotRestorable
@@ -78,93 +75,7 @@ from herdctl.world.drones import StateNotRestorable
 log = logging.getLogger("herdctl.train")
 
 
-@dataclass(frozen=True)
-class TrainingPlan:
-    """Everything a training run needs, validated: the composed config and its typed parts."""
-
-    config: dict[str, Any]
-    env: HerdingEnvConfig
-    curriculum: CurriculumConfig
-    algo: AlgoConfig
-    train: TrainConfig
-    tasks: tuple[TaskConfig, ...]  # one per curriculum level
-
-    @property
-    def seed(self) -> int:
-        return int(self.config["seed"])
-
-    @property
-    def name(self) -> str:
-        return str(self.config.get("name", "run"))
-
-
-def plan_training(cfg: DictConfig | dict[str, Any]) -> TrainingPlan:
-    """Validate a composed config for training; :class:`ConfigError` names the first bad key."""
-    data = to_container(cfg)
-    for group in ("algo", "train", "curriculum"):
-        if not isinstance(data.get(group), dict):
-            raise ConfigError(f"the config has no {group!r} group: conf/config.yaml must list one")
-    algo = from_mapping(AlgoConfig, data["algo"], "algo")
-    algo.validate()
-    train = from_mapping(TrainConfig, data["train"], "train")
-    train.validate()
-    curriculum = curriculum_config(data["curriculum"])
-    env = env_config(data)
-    check_reward_preset(curriculum, env.task.reward.preset)
-    tasks = tuple(level_task(data, level, env, curriculum.episode_scale) for level in curriculum.levels)
-    train = dataclasses.replace(train, eval=train.eval.resolve(env.world.drones.max))
-    seed = data.get("seed")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"seed={seed!r} is out of range: allowed a non-negative integer")
-    return TrainingPlan(data, env, curriculum, algo, train, tasks)
-
-
-def level_task(
-    data: dict[str, Any], level: LevelConfig, env: HerdingEnvConfig, episode_scale: float = 1.0
-) -> TaskConfig:
-    """The task of a curriculum level: the run's config with the level's overrides applied.
-
-    The level's drone range is clipped to the run's (``drones.min``/``drones.max``), so a sweep over
-    ``drones.max`` is honoured in every level; its episode length is scaled by ``episode_scale``
-    (``curriculum.episode_scale``).
-    """
-    merged = OmegaConf.create(data)
-    OmegaConf.set_struct(merged, True)
-    for override in level.overrides:
-        key, _, text = override.partition("=")
-        try:
-            OmegaConf.update(merged, key.strip(), yaml.safe_load(text), merge=False)
-        except OmegaConfBaseException as exc:
-            raise ConfigError(f"curriculum level {level.name!r}: cannot apply {override!r} ({exc})") from exc
-    try:
-        task = env_config(merged).task
-    except ConfigError as exc:
-        raise ConfigError(f"curriculum level {level.name!r}: {exc}") from exc
-    run = env.world.drones
-    hi = min(task.drones.max, run.max)
-    lo = min(max(task.drones.min, run.min), hi)
-    task = dataclasses.replace(task, drones=DronesConfig(min=lo, max=hi))
-    if episode_scale != 1.0:
-        seconds = task.termination.episode_seconds * episode_scale
-        task = dataclasses.replace(
-            task, termination=dataclasses.replace(task.termination, episode_seconds=seconds)
-        )
-    task.validate(env.world)
-    return task
-
-
 # -- checks before anything is made ------------------------------------------------------------------------
-def policy_kwargs(algo: AlgoConfig, actor_obs_dim: int) -> dict[str, Any]:
-    """The policy's constructor arguments for a run of ``algo`` (also what a checkpoint must fit)."""
-    return {
-        "actor_obs_dim": actor_obs_dim,
-        "net_arch": {"pi": list(algo.actor_net), "vf": list(algo.critic_net)},
-        "activation_fn": th.nn.Tanh if algo.activation == "tanh" else th.nn.ReLU,
-        "log_std_init": algo.log_std_init,
-        "ortho_init": algo.ortho_init,
-    }
-
-
 def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
     """The state of checkpoint ``path`` if it can start or continue a run of ``plan``: readable, of the same
     observation layout, and with networks of the config's shapes. :class:`CheckpointError` names the
@@ -200,40 +111,13 @@ def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
     return state
 
 
-def training_memory(plan: TrainingPlan) -> MemoryEstimate:
-    """Estimated memory of a run of ``plan``: its worlds (:func:`herdctl.env.memory.world_memory`), the
-    rollout buffer (SB3's arrays, their flattened copies and the minibatch tensors of the flying rows:
-    three times the observations), the networks with their gradients and Adam's moments, and the copy of
-    the last observations a rollout boundary keeps."""
-    a = plan.algo
-    slots = a.n_worlds * plan.env.world.drones.max
-    slot = slot_size(plan.env)
-    actor = observation_layout(plan.env.obs, plan.env.world).size
-    weights = 0
-    for sizes, inputs in ((a.actor_net, actor), (a.critic_net, slot)):
-        for size in sizes:
-            weights += (inputs + 1) * size
-            inputs = size
-        weights += inputs + 1
-    return world_memory(plan.env, a.n_worlds, vec_env=True) + MemoryEstimate(
-        (
-            ("rollout buffer", 3 * array_bytes(a.n_steps, slots, slot + 10, itemsize=4)),
-            ("networks", 4 * array_bytes(weights, itemsize=4)),
-            ("rollout boundary", array_bytes(slots, slot, itemsize=4)),
-        )
-    )
-
-
-_SIZE_KEYS = ("env.cattle.count", "drones.max", "algo.n_worlds", "algo.n_steps")
-
-
 def validate_training(cfg: DictConfig | dict[str, Any]) -> TrainingPlan:
     """Everything a new run checks before its folder is made: the config (:func:`plan_training`), an
     ``init_from`` checkpoint (:func:`check_checkpoint`) and the memory it needs."""
     plan = plan_training(cfg)
     if not plan.env.obs.active_flag:
         raise ConfigError("obs.active_flag=false: training needs the active flag to mask padded slots")
-    require_memory(training_memory(plan), "this training run", plan.config, _SIZE_KEYS)
+    require_memory(training_memory(plan), "this training run", plan.config, SIZE_KEYS)
     init_from = plan.config.get("init_from")
     if init_from:
         check_checkpoint(init_from, plan)
@@ -292,7 +176,7 @@ def resume(run_dir: str | Path, force: bool = False) -> TrainResult:
     folder = RunFolder.open(run_dir)
     folder.check_resumable(force=force)
     plan = plan_training(folder.load_config())
-    require_memory(training_memory(plan), "this training run", plan.config, _SIZE_KEYS)
+    require_memory(training_memory(plan), "this training run", plan.config, SIZE_KEYS)
     skipped: list[str] = []
     checkpoint = None
     for path, state in checkpoints_by_recency(folder.checkpoints_dir):
@@ -334,14 +218,6 @@ def resume(run_dir: str | Path, force: bool = False) -> TrainResult:
             )
         log.info("run %s: %s", run.path, training_memory_line(plan))
         return Trainer(plan, run, resume_from=checkpoint, mcap=mcap).run()
-
-
-def training_memory_line(plan: TrainingPlan) -> str:
-    """A log line: the run's estimated memory and the limit it was checked against."""
-    estimate = training_memory(plan)
-    limit, source = memory_limit(plan.config)
-    bound = "no known limit" if limit is None else f"{gib(limit)} {source}"
-    return f"memory estimate {gib(estimate.total)} ({estimate.describe()}) of {bound}"
 
 
 def open_train_log(run: RunFolder, checkpoint: Path | None = None) -> McapLogWriter:
@@ -435,6 +311,8 @@ class Trainer:
         self.plan = plan
         self.run_folder = run
         self.mcap = mcap
+        self.ui: TrainingDisplay | None = None  # the progress display, while the curriculum runs
+        self.outputs: SB3Outputs | None = None  # SB3's output formats (train.log.formats), while it runs
         th.set_num_threads(plan.algo.torch_threads)
         # Each slot's observation is [the drone's own observation | its world's global state]: the actor
         # reads the first part only, the centralised critic all of it (herdctl.train.policy).
@@ -479,6 +357,7 @@ class Trainer:
             "checkpoint_due": False,  # one is due at the next rollout boundary
             "episode_count": 0,  # episodes world 0 finished (which ones the log samples)
             "updates": 0,  # PPO updates (which ones are logged)
+            "wall_s": 0.0,  # training wall seconds at the boundary, summed over attempts
         }
         # Evaluation during training (train.eval): its counters are checkpointed with the others, so a
         # resumed run evaluates at the same points and keeps the same best.
@@ -491,7 +370,6 @@ class Trainer:
                 evals=0,  # evaluations so far
                 best_effectiveness=None,  # the best mean effectiveness at train.eval.best_at drones
                 best_agent_steps=None,  # agent-steps of that evaluation (best.zip)
-                wall_s=0.0,  # training wall seconds at the boundary, summed over attempts
                 evals_wall_s=0.0,  # of which spent in evaluations
                 last_eval_steps=-1,  # agent-steps of the last evaluation (the run's end gets one if not)
             )
@@ -641,8 +519,7 @@ class Trainer:
     def _capture(self) -> Boundary:
         """The state now (call it at a rollout boundary), copied."""
         model = self.model
-        if self.evaluator is not None:
-            self.counters["wall_s"] = self.wall_s
+        self.counters["wall_s"] = self.wall_s
         attrs = {}
         for name in _MODEL_ATTRS:
             value = getattr(model, name, None)
@@ -683,6 +560,18 @@ class Trainer:
         for name, value in boundary.model.items():
             setattr(model, name, value)
 
+    def snapshot(self, level_steps: int) -> Snapshot:
+        """Where the run stands now, for the display: the level, its agent-steps (``level_steps``, the
+        promotion tally's), the run's agent-steps and wall seconds over all attempts."""
+        return Snapshot(
+            level=int(self.state["level"]),
+            level_steps=int(level_steps),
+            agent_steps=int(self.state["agent_steps"]),
+            wall_s=self.wall_s,
+            evals_wall_s=float(self.counters.get("evals_wall_s", 0.0)),
+            evals=int(self.counters.get("evals", 0)),
+        )
+
     @property
     def wall_s(self) -> float:
         """Training wall seconds so far, over all attempts (each resumed attempt adds its own to the seconds
@@ -712,7 +601,14 @@ class Trainer:
         assert self.evaluator is not None
         counters = self.counters
         wall, spent = self.wall_s, float(counters["evals_wall_s"])  # as the weights stand, before this one
+        if self.ui is not None:
+            self.ui.set_status(
+                f"evaluating: {self.plan.train.eval.episodes} dev episodes at each of "
+                f"{list(self.plan.train.eval.drone_counts or ())} drones"
+            )
         point = self.evaluator.evaluate(self.model.policy)
+        if self.ui is not None:
+            self.ui.set_status("")
         counters["evals"] += 1
         counters["evals_wall_s"] = spent + point.eval_s
         counters["last_eval_steps"] = int(self.state["agent_steps"])
@@ -736,6 +632,8 @@ class Trainer:
         )
         if self.mcap is not None:
             self.mcap.write_metrics(formats.TRAIN_EVAL, message, self.mcap.elapsed_s())
+        if self.outputs is not None:
+            self.outputs.write("eval", message, int(self.state["agent_steps"]), keep_namespaces=False)
         counts = ", ".join(f"{c}: {point.effectiveness[c]:.1f} %" for c in self.plan.train.eval.drone_counts)
         log.info(
             "eval %d at %s agent-steps (%d dev episodes per count, %.0f s): %s%s",
@@ -926,10 +824,20 @@ class Trainer:
         plan, run = self.plan, self.run_folder
         levels = plan.curriculum.levels
         started = time.perf_counter()
-        steps_at_start = self.state["agent_steps"]
         last: Path | None = None
-        with TrainingDisplay(plan, mode=plan.train.display) as ui:
-            self.model.set_logger(Logger(folder=None, output_formats=[McapKVWriter(mcap, formats.TRAIN_SB3)]))
+        start = dataclasses.replace(
+            self.snapshot(int((self.state["tracker"] or {}).get("timesteps", 0))),
+            level=min(int(self.state["next_level"]), len(levels) - 1),
+        )
+        display = TrainingDisplay(
+            plan, run.path, start, mode=plan.train.display, interval_s=plan.train.display_every
+        )
+        attempt = run.manifest.attempts
+        outputs = SB3Outputs(plan.train.log.formats, run.logs_dir, "" if attempt == 1 else f"-{attempt}")
+        with display as ui, outputs:
+            self.ui, self.outputs = ui, outputs
+            sb3 = McapKVWriter(mcap, formats.TRAIN_SB3, agent_steps=lambda: int(self.state["agent_steps"]))
+            self.model.set_logger(Logger(folder=None, output_formats=[sb3]))
             callback = CurriculumCallback(self, mcap, ui)
             try:
                 if not self.state["pretrained"]:
@@ -951,6 +859,12 @@ class Trainer:
                         callback=callback,
                         reset_num_timesteps=False,
                         progress_bar=False,
+                    )
+                    ui.level_ended(
+                        self.snapshot(tracker.timesteps),
+                        tracker.mastered,
+                        tracker.success_rate,
+                        tracker.episodes,
                     )
                     # The level is over: its outcome goes to the manifest first (a kill -9 before the
                     # checkpoint replays the level's end from the last boundary and records the same), then
@@ -996,14 +910,20 @@ class Trainer:
                     )
                 raise
             finally:
+                # The manifest's wall time is the run's, over all attempts (each resumed attempt adds its
+                # own to the seconds its checkpoint recorded), beside this attempt's own.
                 wall = time.perf_counter() - started
-                done = self.state["agent_steps"] - steps_at_start
+                total = self.wall_s
                 with deferred_stops():
                     run.update(
                         timesteps=self.boundary.state["agent_steps"],
-                        extra={"agent_steps_per_s": done / wall if wall > 0 else 0.0, "wall_s": wall},
+                        extra={
+                            "agent_steps_per_s": self.state["agent_steps"] / total if total > 0 else 0.0,
+                            "wall_s": total,
+                            "attempt_wall_s": wall,
+                        },
                     )
-        return TrainResult(run.path, self.state["level"], self.state["agent_steps"], wall, last)
+        return TrainResult(run.path, self.state["level"], self.state["agent_steps"], total, last)
 
 
 def _clone_optimizer_state(state: dict[str, Any]) -> dict[str, Any]:
@@ -1029,181 +949,3 @@ class _LocalActor(th.nn.Module):
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
         return self.head(self.body(obs[..., : self.actor_obs_dim]))
-
-
-class CurriculumCallback(BaseCallback):
-    """Per step: count agent-steps, judge finished episodes, note when a periodic checkpoint is due; per
-    rollout: let the trainer keep the boundary and checkpoint; per update: log; stop a level when its
-    promotion rule says so. Its counters live in the trainer's ``counters`` (checkpointed)."""
-
-    def __init__(self, trainer: Trainer, mcap: McapLogWriter, ui: TrainingDisplay) -> None:
-        super().__init__()
-        self.trainer = trainer
-        self.mcap = mcap
-        self.ui = ui
-        self.tracker: PromotionTracker | None = None
-        self.level = 0
-        self.trajectory: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] | None = None
-        self._reset_window()
-
-    @property
-    def episode_count(self) -> int:
-        return int(self.trainer.counters["episode_count"])
-
-    @episode_count.setter
-    def episode_count(self, value: int) -> None:
-        self.trainer.counters["episode_count"] = int(value)
-
-    @property
-    def updates(self) -> int:
-        return int(self.trainer.counters["updates"])
-
-    @updates.setter
-    def updates(self, value: int) -> None:
-        self.trainer.counters["updates"] = int(value)
-
-    def start_level(self, level: int, tracker: PromotionTracker) -> None:
-        self.level = level
-        self.tracker = tracker
-
-    def _reset_window(self) -> None:
-        self.window_started = time.perf_counter()
-        self.window_steps = 0
-        self.term_sums: dict[str, float] = {}
-        self.episodes = 0
-        self.successes = 0
-        self.endings: dict[str, int] = {}
-        self.final_effectiveness: list[float] = []
-
-    def _on_rollout_start(self) -> None:
-        assert self.tracker is not None
-        self.trainer.state["tracker"] = self.tracker.state()
-        self.trainer.at_rollout_boundary()
-
-    def _on_step(self) -> bool:
-        trainer = self.trainer
-        herding = trainer.herding
-        # The transition's mask is the one of the observations the actions answered.
-        mask = self.locals["obs_tensor"][:, trainer.herding.active_flag_index].numpy() > 0.5
-        active = int(mask.sum())
-        trainer.state["agent_steps"] += active
-        self.window_steps += active
-        assert self.tracker is not None
-        self.tracker.add_steps(active)
-        for name, term in herding.reward_terms.items():
-            self.term_sums[name] = self.term_sums.get(name, 0.0) + float(term[mask].sum())
-        self._sample_trajectory()
-        terminal = herding.last_terminal
-        if terminal is not None and terminal.worlds.size:
-            level = trainer.plan.curriculum.levels[self.level]
-            d_star = herding.reward_model.desired_spacing(
-                terminal.drone_xy, terminal.cattle_xy, terminal.drone_mask
-            )
-            ok = episode_success(
-                level.success,
-                terminal.failed,
-                terminal.drone_xy,
-                terminal.cattle_xy,
-                terminal.drone_mask,
-                d_star,
-                succeeded=np.array([reason == "success" for reason in terminal.reasons], dtype=bool),
-            )
-            self.tracker.record(ok)
-            self.episodes += int(terminal.worlds.size)
-            self.successes += int(ok.sum())
-            for reason in terminal.reasons:
-                self.endings[reason] = self.endings.get(reason, 0) + 1
-            self.final_effectiveness.extend(terminal.effectiveness.tolist())
-        every = trainer.plan.train.checkpoint_every
-        counters = trainer.counters
-        if every and trainer.state["agent_steps"] >= counters["next_checkpoint"]:
-            counters["checkpoint_due"] = True  # written at the next rollout boundary
-            while counters["next_checkpoint"] <= trainer.state["agent_steps"]:
-                counters["next_checkpoint"] += every
-        if trainer.evaluator is not None and trainer.state["agent_steps"] >= counters["next_eval"]:
-            counters["eval_due"] = True  # evaluated at the next rollout boundary
-            eval_every = trainer.plan.train.eval.every
-            while counters["next_eval"] <= trainer.state["agent_steps"]:
-                counters["next_eval"] += eval_every
-        return not self.tracker.done
-
-    def _sample_trajectory(self) -> None:
-        """World 0's every n-th episode goes to the MCAP log at ``trajectory_hz``."""
-        cfg = self.trainer.plan.train
-        if not cfg.trajectory_every:
-            return
-        herding = self.trainer.herding
-        env = self.trainer.plan.env.world.env
-        terminal = herding.last_terminal
-        ended = terminal is not None and bool((terminal.worlds == 0).any())
-        if self.trajectory is not None:
-            self.trajectory_step += 1
-            t = self.trajectory_step * env.dt
-            if ended:  # world 0 has been reset already: its last frame is in the snapshot
-                i = int(np.flatnonzero(terminal.worlds == 0)[0])
-                self.trajectory.append(
-                    (t, terminal.drone_xy[i], terminal.cattle_xy[i], terminal.drone_mask[i])
-                )
-                self._write_trajectory()
-            elif self.trajectory_step % max(1, round(env.control_hz / cfg.trajectory_hz)) == 0:
-                self.trajectory.append((t, *herding.frame(0)))
-        if ended:
-            self.episode_count += 1
-            if self.episode_count % cfg.trajectory_every == 0:
-                self.trajectory = [(0.0, *herding.frame(0))]
-                self.trajectory_step = 0
-                self.trajectory_start = self.mcap.elapsed_s()
-
-    def _write_trajectory(self) -> None:
-        assert self.trajectory is not None
-        topic = formats.train_scene_topic(self.episode_count)
-        meta = {"episode": self.episode_count, "level": self.level}
-        for t, drones, cows, mask in self.trajectory:
-            self.mcap.write_scene(
-                topic, self.trajectory_start + t, drones, cows, drone_mask=mask, metadata=meta
-            )
-        self.trajectory = None
-
-    def _on_rollout_end(self) -> None:
-        trainer = self.trainer
-        if trainer.actor_frozen_updates > 0:  # the update about to run is one with the actor held
-            trainer.actor_frozen_updates -= 1
-        elif trainer.actor_held:
-            trainer._hold_actor(False)
-        self.updates += 1
-        if self.updates % self.trainer.plan.train.log_every:
-            return
-        elapsed = max(time.perf_counter() - self.window_started, 1e-9)
-        n = max(self.window_steps, 1)
-        sb3 = self.model.logger.name_to_value  # the previous update's losses, not yet dumped
-        tracker = self.tracker
-        assert tracker is not None
-        metrics: dict[str, Any] = {
-            "level": self.level + 1,
-            "level_name": self.trainer.plan.curriculum.levels[self.level].name,
-            "agent_steps": self.trainer.state["agent_steps"],
-            "agent_steps_per_s": self.window_steps / elapsed,
-            "success_rate": tracker.success_rate,
-            "level_episodes": tracker.episodes,
-            "episodes": self.episodes,
-            "effectiveness": float(np.mean(self.final_effectiveness)) if self.final_effectiveness else None,
-            "collisions": self.endings.get("collision", 0),
-            "failures": sum(self.endings.get(name, 0) for name in FAILURES),
-        }
-        for name in ENDINGS:  # how the window's episodes ended, by reason
-            metrics[f"endings/{name}"] = self.endings.get(name, 0)
-        for name, total in self.term_sums.items():
-            metrics[f"reward/{name}"] = total / n
-        for key in (
-            "policy_gradient_loss",
-            "value_loss",
-            "entropy_loss",
-            "approx_kl",
-            "clip_fraction",
-            "explained_variance",
-        ):
-            if f"train/{key}" in sb3:
-                metrics[f"loss/{key}"] = float(sb3[f"train/{key}"])
-        self.mcap.write_metrics(formats.TRAIN_METRICS, metrics, self.mcap.elapsed_s())
-        self.ui.update(metrics)
-        self._reset_window()
