@@ -135,9 +135,8 @@ def test_a_level_end_is_one_line_with_how_it_ended_and_the_eta(plan, caplog) -> 
 
 
 def test_eval_progress_counts_episodes_per_drone_count_and_prints_lines_when_piped() -> None:
-    from herdctl.evaluate.protocol import BatchProgress
-
     from herdctl.evaluate.display import EvalProgress
+    from herdctl.protocol.play import BatchProgress
 
     now = [0.0]
     out = io.StringIO()

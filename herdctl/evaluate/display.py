@@ -17,8 +17,8 @@ from typing import TextIO
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
 
-from herdctl.evaluate.protocol import BatchProgress
 from herdctl.progress import Ticker, format_duration, live_display
+from herdctl.protocol.play import BatchProgress
 
 
 class EvalProgress:
@@ -107,7 +107,7 @@ class EvalProgress:
         return elapsed * (1.0 - f) / f if f > 0 else None
 
     def step(self, now: BatchProgress) -> None:
-        """After every step of a batch (:func:`herdctl.evaluate.protocol.run_protocol`'s ``progress``)."""
+        """After every step of a batch (:func:`herdctl.protocol.play.run_protocol`'s ``progress``)."""
         self.current = now
         if now.ended == now.size or now.step >= now.horizon:
             self.done[now.drone_count] += now.size
