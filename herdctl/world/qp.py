@@ -121,21 +121,16 @@ def project_planar(
     inside = problem.feasible(problem.px[:, None], problem.py[:, None])[:, 0]
     feasible |= inside
     open_ = np.flatnonzero(~inside)
-    # 1 active: the projection onto one broken constraint.
-    if open_.size:
+    # 1 active (the projection onto one broken constraint), then 2 (where two boundaries cross): each stage
+    # settles the problems it finds a feasible candidate for and hands the rest on.
+    for candidates in (_Planar.single, _Planar.pairs):
+        if open_.size == 0:
+            break
         sub = problem.take(open_)
-        ux, uy, ok = sub.single()
-        x, y, found = _nearest(sub, ux, uy, ok)
-        u[open_[found], 0], u[open_[found], 1] = x[found], y[found]
+        found, x, y = _nearest(sub, *candidates(sub))
+        u[open_[found], 0], u[open_[found], 1] = x, y
         feasible[open_[found]] = True
-        open_ = open_[~found]
-    # 2 active: where two boundaries cross.
-    if open_.size:
-        sub = problem.take(open_)
-        ux, uy, ok = sub.pairs()
-        x, y, found = _nearest(sub, ux, uy, ok)
-        u[open_[found], 0], u[open_[found], 1] = x[found], y[found]
-        feasible[open_[found]] = True
+        open_ = np.delete(open_, found)
     return u, feasible
 
 
@@ -161,6 +156,17 @@ class _Planar:
         for k in range(self.r.shape[1]):
             dx, dy = ux - self.cx[:, k : k + 1], uy - self.cy[:, k : k + 1]
             reach = self.r[:, k : k + 1] + self.tol
+            ok &= dx * dx + dy * dy <= reach * reach
+        return ok
+
+    def feasible_at(self, owner: np.ndarray, ux: np.ndarray, uy: np.ndarray) -> np.ndarray:
+        """``(K,)`` bool: the candidates ``(ux, uy)`` ``(K,)`` of the problems ``owner (K,)`` break none of
+        their problem's constraints by over ``tol`` (the same test as :meth:`feasible`, flattened)."""
+        nx, ny, lv = self.nx[owner], self.ny[owner], self.lv[owner]  # (K, m)
+        ok = (nx * ux[:, None] + ny * uy[:, None] <= lv + self.tol).all(1)
+        for k in range(self.r.shape[1]):
+            dx, dy = ux - self.cx[owner, k], uy - self.cy[owner, k]
+            reach = self.r[owner, k] + self.tol
             ok &= dx * dx + dy * dy <= reach * reach
         return ok
 
@@ -239,17 +245,26 @@ class _Planar:
 def _nearest(
     problem: _Planar, ux: np.ndarray, uy: np.ndarray, usable: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Of the candidates ``(P, N)``, each problem's feasible one nearest its point: ``(x, y, found)``."""
-    if ux.shape[1] == 0:
-        return problem.px.copy(), problem.py.copy(), np.zeros(ux.shape[0], dtype=bool)
-    fine = usable & problem.feasible(ux, uy)
-    dx, dy = ux - problem.px[:, None], uy - problem.py[:, None]
-    cost = np.where(fine, dx * dx + dy * dy, np.inf)
-    # Exact ties go to the smallest x, then y: the answer never depends on the candidates' order.
-    tied = cost == cost.min(-1, keepdims=True)
-    low_x = np.where(tied, ux, np.inf)
-    tied &= low_x == low_x.min(-1, keepdims=True)
-    best = np.where(tied, uy, np.inf).argmin(-1)[:, None]
-    x = np.take_along_axis(ux, best, axis=1)[:, 0]
-    y = np.take_along_axis(uy, best, axis=1)[:, 0]
-    return x, y, fine.any(-1)
+    """Of the candidates ``(P, N)``, each problem's feasible one nearest its point: ``(found, x, y)``, the
+    problems (indices, ascending) that have one and its coordinates.
+
+    Where few candidates are usable (the one-active stage: only the broken constraints of each problem's
+    ``N``), those are checked flattened, at a cost of their number times the constraints' rather than
+    ``P N`` times; where most are, all are checked in place. Both make the same test."""
+    if 3 * int(usable.sum()) < usable.size:
+        owner, column = np.nonzero(usable)
+        x, y = ux[owner, column], uy[owner, column]
+        fine = problem.feasible_at(owner, x, y)
+        owner, x, y = owner[fine], x[fine], y[fine]
+    else:
+        owner, column = np.nonzero(usable & problem.feasible(ux, uy))
+        x, y = ux[owner, column], uy[owner, column]
+    dx, dy = x - problem.px[owner], y - problem.py[owner]
+    # Per problem, the least (cost, x, y): exact ties go to the smallest x, then y, so that the answer never
+    # depends on the candidates' order.
+    order = np.lexsort((y, x, dx * dx + dy * dy, owner))
+    owner = owner[order]
+    first = np.ones(owner.size, dtype=bool)
+    first[1:] = owner[1:] != owner[:-1]
+    best = order[first]
+    return owner[first], x[best], y[best]
