@@ -187,39 +187,48 @@ class _Planar:
         )
 
     def pairs(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Every crossing of two boundaries that can hold the solution: line-line pairs with at least one
-        line the point breaks (a solution whose active constraints the point all meets would be the point
-        itself), line-circle and circle-circle crossings. ``(ux, uy, usable)``."""
+        """Every crossing of two boundaries that can hold the solution: line-line, line-circle and
+        circle-circle crossings, of pairs with at least one constraint the point breaks. ``(ux, uy, usable)``.
+
+        Only those can: the solution ``u`` is also the projection onto the intersection of its active
+        constraints alone (a convex set holding the feasible one), so were ``p`` inside all of them, ``u``
+        would be ``p`` itself. Each problem's broken rows are put first, and a batch in which no point
+        breaks a disc has its line-disc crossings computed only for as many rows as the most any problem
+        breaks."""
         xs: list[np.ndarray] = []
         ys: list[np.ndarray] = []
         oks: list[np.ndarray] = []
         P, m = self.lv.shape
         q = self.r.shape[1]
+        ex, ey = self.px[:, None] - self.cx, self.py[:, None] - self.cy
+        outside = ex * ex + ey * ey > self.r * self.r  # (P, q): the point breaks the disc
+        broken = self.valid & (self.nx * self.px[:, None] + self.ny * self.py[:, None] > self.lv)
+        order = np.argsort(~broken, axis=1, kind="stable")  # each problem's broken rows first
+        nx, ny, lv, valid, broken = (
+            np.take_along_axis(a, order, axis=1) for a in (self.nx, self.ny, self.lv, self.valid, broken)
+        )
+        first = max(int(broken.sum(1).max(initial=0)), 1)
         if m >= 2:
-            broken = self.valid & (self.nx * self.px[:, None] + self.ny * self.py[:, None] > self.lv)
-            order = np.argsort(~broken, axis=1, kind="stable")  # each problem's broken rows first
-            nx, ny, lv, valid = (
-                np.take_along_axis(a, order, axis=1) for a in (self.nx, self.ny, self.lv, self.valid)
-            )
-            first = max(int(broken.sum(1).max()), 1)
             i, j = (a.ravel() for a in np.meshgrid(np.arange(first), np.arange(m), indexing="ij"))
             i, j = i[i < j], j[i < j]
             ax, ay, bx, by = nx[:, i], ny[:, i], nx[:, j], ny[:, j]
             det = ax * by - ay * bx
-            ok = valid[:, i] & valid[:, j] & (np.abs(det) > _PARALLEL)
+            ok = broken[:, i] & valid[:, j] & (np.abs(det) > _PARALLEL)
             safe = np.where(ok, det, 1.0)
             ci, cj = np.where(ok, lv[:, i], 0.0), np.where(ok, lv[:, j], 0.0)
             xs.append((ci * by - cj * ay) / safe)
             ys.append((ax * cj - bx * ci) / safe)
             oks.append(ok)
         for k in range(q):
+            cut = m if outside[:, k].any() else first
+            lx, ly, ll, lvalid, lbroken = (a[:, :cut] for a in (nx, ny, lv, valid, broken))
             cx, cy, r = self.cx[:, k : k + 1], self.cy[:, k : k + 1], self.r[:, k : k + 1]
-            off = np.where(self.valid, self.lv, 0.0) - (self.nx * cx + self.ny * cy)
-            fx, fy = cx + off * self.nx, cy + off * self.ny  # the foot of the perpendicular from the centre
+            off = np.where(lvalid, ll, 0.0) - (lx * cx + ly * cy)
+            fx, fy = cx + off * lx, cy + off * ly  # the foot of the perpendicular from the centre
             half = r * r - off * off
-            ok = self.valid & (half >= 0)
+            ok = lvalid & (half >= 0) & (lbroken | outside[:, k : k + 1])
             chord = np.sqrt(np.maximum(half, 0.0))
-            tx, ty = -self.ny * chord, self.nx * chord
+            tx, ty = -ly * chord, lx * chord
             xs += [fx + tx, fx - tx]
             ys += [fy + ty, fy - ty]
             oks += [ok, ok]
@@ -227,7 +236,7 @@ class _Planar:
             gx, gy = self.cx[:, o] - self.cx[:, k], self.cy[:, o] - self.cy[:, k]
             r1, r2 = self.r[:, k], self.r[:, o]
             d = np.sqrt(gx * gx + gy * gy)
-            ok = (d > 0) & (d <= r1 + r2) & (d >= np.abs(r1 - r2))
+            ok = (d > 0) & (d <= r1 + r2) & (d >= np.abs(r1 - r2)) & (outside[:, k] | outside[:, o])
             d_safe = np.where(ok, d, 1.0)
             along = (r1 * r1 - r2 * r2 + d_safe * d_safe) / (2.0 * d_safe)
             height = np.sqrt(np.maximum(r1 * r1 - along * along, 0.0))
