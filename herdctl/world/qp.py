@@ -127,10 +127,10 @@ def project_planar(
         if open_.size == 0:
             break
         sub = problem.take(open_)
-        found, x, y = _nearest(sub, *candidates(sub))
-        u[open_[found], 0], u[open_[found], 1] = x, y
+        x, y, found = _nearest(sub, *candidates(sub))
+        u[open_[found], 0], u[open_[found], 1] = x[found], y[found]
         feasible[open_[found]] = True
-        open_ = np.delete(open_, found)
+        open_ = open_[~found]
     return u, feasible
 
 
@@ -159,23 +159,18 @@ class _Planar:
             ok &= dx * dx + dy * dy <= reach * reach
         return ok
 
-    def feasible_at(self, owner: np.ndarray, ux: np.ndarray, uy: np.ndarray) -> np.ndarray:
-        """``(K,)`` bool: the candidates ``(ux, uy)`` ``(K,)`` of the problems ``owner (K,)`` break none of
-        their problem's constraints by over ``tol`` (the same test as :meth:`feasible`, flattened)."""
-        nx, ny, lv = self.nx[owner], self.ny[owner], self.lv[owner]  # (K, m)
-        ok = (nx * ux[:, None] + ny * uy[:, None] <= lv + self.tol).all(1)
-        for k in range(self.r.shape[1]):
-            dx, dy = ux - self.cx[owner, k], uy - self.cy[owner, k]
-            reach = self.r[owner, k] + self.tol
-            ok &= dx * dx + dy * dy <= reach * reach
-        return ok
-
     def single(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The projections onto each broken constraint alone: ``(ux, uy, usable)`` ``(P, m + q)``."""
-        excess = np.where(self.valid, self.nx * self.px[:, None] + self.ny * self.py[:, None] - self.lv, 0.0)
-        lx = self.px[:, None] - excess * self.nx
-        ly = self.py[:, None] - excess * self.ny
+        """The projections onto each broken constraint alone: ``(ux, uy, usable)`` ``(P, b + q)``, ``b`` the
+        most half-planes any point breaks (each problem's broken ones first: a point breaks few of them)."""
+        nx, ny = self.nx, self.ny
+        excess = np.where(self.valid, nx * self.px[:, None] + ny * self.py[:, None] - self.lv, 0.0)
         broken = self.valid & (excess > 0)
+        width = int(broken.sum(1).max(initial=0))
+        if width < broken.shape[1]:
+            order = np.argsort(~broken, axis=1, kind="stable")[:, :width]
+            nx, ny, excess, broken = (np.take_along_axis(a, order, axis=1) for a in (nx, ny, excess, broken))
+        lx = self.px[:, None] - excess * nx
+        ly = self.py[:, None] - excess * ny
         dx, dy = self.px[:, None] - self.cx, self.py[:, None] - self.cy
         dist = np.sqrt(dx * dx + dy * dy)
         scale = self.r / np.maximum(dist, 1e-300)
@@ -254,26 +249,17 @@ class _Planar:
 def _nearest(
     problem: _Planar, ux: np.ndarray, uy: np.ndarray, usable: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Of the candidates ``(P, N)``, each problem's feasible one nearest its point: ``(found, x, y)``, the
-    problems (indices, ascending) that have one and its coordinates.
-
-    Where few candidates are usable (the one-active stage: only the broken constraints of each problem's
-    ``N``), those are checked flattened, at a cost of their number times the constraints' rather than
-    ``P N`` times; where most are, all are checked in place. Both make the same test."""
-    if 3 * int(usable.sum()) < usable.size:
-        owner, column = np.nonzero(usable)
-        x, y = ux[owner, column], uy[owner, column]
-        fine = problem.feasible_at(owner, x, y)
-        owner, x, y = owner[fine], x[fine], y[fine]
-    else:
-        owner, column = np.nonzero(usable & problem.feasible(ux, uy))
-        x, y = ux[owner, column], uy[owner, column]
-    dx, dy = x - problem.px[owner], y - problem.py[owner]
-    # Per problem, the least (cost, x, y): exact ties go to the smallest x, then y, so that the answer never
-    # depends on the candidates' order.
-    order = np.lexsort((y, x, dx * dx + dy * dy, owner))
-    owner = owner[order]
-    first = np.ones(owner.size, dtype=bool)
-    first[1:] = owner[1:] != owner[:-1]
-    best = order[first]
-    return owner[first], x[best], y[best]
+    """Of the candidates ``(P, N)``, each problem's feasible one nearest its point: ``(x, y, found)``."""
+    if ux.shape[1] == 0:
+        return problem.px.copy(), problem.py.copy(), np.zeros(ux.shape[0], dtype=bool)
+    fine = usable & problem.feasible(ux, uy)
+    dx, dy = ux - problem.px[:, None], uy - problem.py[:, None]
+    cost = np.where(fine, dx * dx + dy * dy, np.inf)
+    # Exact ties go to the smallest x, then y: the answer never depends on the candidates' order.
+    tied = cost == cost.min(-1, keepdims=True)
+    low_x = np.where(tied, ux, np.inf)
+    tied &= low_x == low_x.min(-1, keepdims=True)
+    best = np.where(tied, uy, np.inf).argmin(-1)[:, None]
+    x = np.take_along_axis(ux, best, axis=1)[:, 0]
+    y = np.take_along_axis(uy, best, axis=1)[:, 0]
+    return x, y, fine.any(-1)
