@@ -29,10 +29,10 @@ PROPERTY = settings(max_examples=150, deadline=None, suppress_health_check=[Heal
 
 # -- the planar projection --------------------------------------------------------------------------------
 @st.composite
-def planar_problems(draw):
-    """One projection problem: a point, up to 6 half-planes (unit normals) and up to 2 discs."""
+def planar_problems(draw, discs=None):
+    """One projection problem: a point, up to 6 half-planes (unit normals) and up to 2 discs (or `discs`)."""
     m = draw(st.integers(0, 6))
-    q = draw(st.integers(0, 2))
+    q = draw(st.integers(0, 2)) if discs is None else discs
     point = draw(arrays(float, 2, elements=st.floats(-3, 3, **finite)))
     angles = draw(arrays(float, m, elements=st.floats(0, 2 * np.pi, **finite)))
     offsets = draw(arrays(float, m, elements=st.floats(-2, 2, **finite)))
@@ -99,6 +99,37 @@ def test_projection_agrees_with_daqp_on_polygons(problem, sides):
         # Only a problem whose feasible set is (nearly) a single point may be judged differently.
         slack = b - A @ (u if ok else x[0])
         assert slack.min() > -1e-6 and np.sort(slack)[:3].max() < 1e-6
+
+
+@st.composite
+def planar_batches(draw):
+    """2-5 projection problems with the same number of discs, and a number of padding rows."""
+    q = draw(st.integers(0, 2))
+    return draw(st.lists(planar_problems(discs=q), min_size=2, max_size=5)), draw(st.integers(0, 3))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(planar_batches())
+def test_projection_of_each_problem_is_the_same_alone_and_in_any_batch(batch):
+    """Bit for bit: the candidates a batch computes depend on its widest problem (rows to pair, line-disc
+    crossings of the broken-first rows), but which ones a problem may use never does; invalid padding rows
+    change nothing either."""
+    problems, padding = batch
+    m = max(len(p[2]) for p in problems) + padding
+    P = len(problems)
+    point = np.stack([p[0] for p in problems])
+    normals = np.tile([1.0, 0.0], (P, m, 1))
+    offsets = np.full((P, m), -50.0)  # invalid rows: these would make every problem infeasible
+    valid = np.zeros((P, m), bool)
+    for k, (_, n, c, _, _) in enumerate(problems):
+        normals[k, : len(c)], offsets[k, : len(c)], valid[k, : len(c)] = n, c, True
+    centres = np.stack([p[3] for p in problems])
+    radii = np.stack([p[4] for p in problems])
+    together, ok = project_planar(point, normals, offsets, valid, centres, radii)
+    for k, problem in enumerate(problems):
+        (alone,), (alone_ok,) = _project(*problem)
+        assert ok[k] == alone_ok
+        np.testing.assert_array_equal(together[k], alone)
 
 
 def test_projection_of_a_batch_with_invalid_rows():
