@@ -103,39 +103,31 @@ class BarrierRows(NamedTuple):
     def compact(self) -> BarrierRows:
         """The same rows, the valid ones first and the columns no drone uses dropped (fewer candidates)."""
         r, c = np.nonzero(self.valid)
-        counts = np.bincount(r, minlength=self.valid.shape[0])
-        width = int(counts.max()) if r.size else 0
-        column = np.arange(r.size) - (np.cumsum(counts) - counts)[r]
-        shape = (self.valid.shape[0], width)
-        out = BarrierRows(
-            np.zeros(shape),
-            np.zeros(shape),
-            np.full(shape, np.inf),
-            np.zeros(shape, bool),
-            np.zeros(shape, bool),
-        )
-        for target, source in zip(out, self, strict=True):
-            target[r, column] = source[r, c]
-        return out
+        rows = (self.nx[r, c], self.ny[r, c], self.offset[r, c])
+        return _scatter(self.valid.shape[0], r, rows, self.cow[r, c])
 
     def breach(self, ux: np.ndarray, uy: np.ndarray) -> np.ndarray:
         """``(F, m)`` how far the commands ``(ux, uy)`` ``(F,)`` break each row, m/s (-inf where invalid)."""
         return np.where(self.valid, self.nx * ux[:, None] + self.ny * uy[:, None] - self.offset, -np.inf)
 
 
-def _scatter(count: int, owner: np.ndarray, rows: tuple[np.ndarray, ...], cow: bool) -> BarrierRows:
+def _scatter(
+    count: int, owner: np.ndarray, rows: tuple[np.ndarray, ...], cow: bool | np.ndarray
+) -> BarrierRows:
     """Per-pair rows ``(nx, ny, offset)`` ``(k,)`` of drones ``owner (k,)`` (sorted, as ``np.nonzero`` gives
-    them) laid out as ``(count, widest)`` blocks, each drone's rows first."""
+    them), drone-cow where ``cow`` (one flag or ``(k,)``), laid out as ``(count, widest)`` blocks, each
+    drone's rows first (the rest invalid, not cow)."""
     counts = np.bincount(owner, minlength=count)
     width = int(counts.max()) if owner.size else 0
     column = np.arange(owner.size) - (np.cumsum(counts) - counts)[owner]
     shape = (count, width)
     out = BarrierRows(
-        np.zeros(shape), np.zeros(shape), np.full(shape, np.inf), np.zeros(shape, bool), np.full(shape, cow)
+        np.zeros(shape), np.zeros(shape), np.full(shape, np.inf), np.zeros(shape, bool), np.zeros(shape, bool)
     )
     for target, source in zip(out[:3], rows, strict=True):
         target[owner, column] = source
     out.valid[owner, column] = True
+    out.cow[owner, column] = cow
     return out
 
 
