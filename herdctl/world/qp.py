@@ -17,11 +17,14 @@ projection of a point of the plane onto an intersection of half-planes and discs
 
 for every problem of a batch at once, by enumeration. The feasible set is convex, so the projection is
 unique, and it lies either at ``p`` (no constraint active), at the projection of ``p`` onto one constraint's
-boundary (one active), or where two boundaries meet (two or more active). Every such candidate is computed
-for every problem with array operations, those outside the feasible set (within a tolerance) are dropped,
-and the nearest one left is the solution (exact ties to the smallest coordinates, so the order of
-candidates, which a batch's padding changes, never matters); none left means the problem is infeasible.
-Exact up to rounding, with no iterations, and the discs exact rather than polygons.
+boundary (one active), or where two boundaries meet (two or more active), and at least one of its active
+constraints is one that ``p`` breaks (else the projection onto them alone, which it also is, would be ``p``).
+Every such candidate is computed for every problem with array operations, those outside the feasible set
+(within a tolerance) are dropped, and the nearest one left is the solution (exact ties to the smallest
+coordinates, so the order of candidates, which a batch's padding changes, never matters, and which
+candidates a problem may use is decided per problem: its answer does not depend on its batch); none left
+means the problem is infeasible. Exact up to rounding, with no iterations, and the discs exact rather than
+polygons.
 """
 
 from __future__ import annotations
