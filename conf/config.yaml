@@ -17,6 +17,7 @@ defaults:
   - eval: paper
   - controller: rl
   - shield: drones   # safety shield on every controller's commands: off | drones | full (conf/shield/)
+  - task: encircle   # encircle: the paper's task; drive: bring the herd into a goal paddock (conf/task/)
   # -m sweeps run their jobs in parallel on this machine, as many at once as there are cores
   # (hydra.launcher.n_jobs=N to change). Clusters: hydra/launcher=submitit_slurm (conf/hydra/launcher/).
   - override hydra/launcher: joblib

@@ -428,6 +428,41 @@ class ShieldConfig:
         )
 
 
+# Tasks (``task=<name>``, conf/task/): encirclement (the paper's) or driving the herd to a goal paddock.
+TASKS: tuple[str, ...] = ("encircle", "drive")
+# Where the goal paddock lies from the herd's spawn centre (``env.goal.bearing``).
+GOAL_BEARINGS: tuple[str, ...] = ("away", "random")
+
+
+@dataclass(frozen=True)
+class GoalConfig:
+    """The drive task's goal paddock (issue 16; ``conf/task/drive.yaml``): a circle of ``radius`` whose
+    centre lies ``distance`` from the herd's spawn centre. ``bearing: away`` puts it on the ray from the
+    origin (the drones' spawn area) through the herd's centre, beyond the herd, so the drones start on the
+    herd's far side from the goal; ``random`` draws the bearing per scenario. Off (``task=encircle``): no
+    goal, nothing of it is computed."""
+
+    task: str = "encircle"  # encircle | drive (TASKS)
+    distance: float = 15.0  # m, herd spawn centre to the paddock's centre
+    radius: float = 4.0  # m, the paddock's radius
+    bearing: str = "away"  # away | random (GOAL_BEARINGS)
+
+    @property
+    def enabled(self) -> bool:
+        """Whether the world has a goal paddock (``task=drive``)."""
+        return self.task == "drive"
+
+    def validate(self, prefix: str) -> None:
+        if self.task not in TASKS:
+            raise ConfigError(f"{prefix}.task={self.task!r} is unknown: allowed {', '.join(TASKS)}")
+        if self.bearing not in GOAL_BEARINGS:
+            raise ConfigError(
+                f"{prefix}.bearing={self.bearing!r} is unknown: allowed {', '.join(GOAL_BEARINGS)}"
+            )
+        require(self.distance >= 0, f"{prefix}.distance", self.distance, ">= 0 m")
+        require(self.radius > 0, f"{prefix}.radius", self.radius, "> 0 m")
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """The simulated world: backend, timing, cattle, drones and spawn distribution."""
@@ -439,6 +474,7 @@ class EnvConfig:
     drone: DroneConfig = field(default_factory=DroneConfig)
     pybullet: PybulletConfig = field(default_factory=PybulletConfig)
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    goal: GoalConfig = field(default_factory=GoalConfig)  # the drive task's paddock (task=drive)
 
     @property
     def dt(self) -> float:
@@ -478,6 +514,7 @@ class EnvConfig:
                 f"{prefix}.physics_hz ({self.physics_hz:g} Hz)",
             )
         self.scenario.validate(f"{prefix}.scenario")
+        self.goal.validate(f"{prefix}.goal")
 
 
 # The drone count is drawn per episode in [min, max]; fewer than 3 drones cannot enclose a herd, and the

@@ -195,3 +195,43 @@ def herd_fragmentation(cattle_xy: np.ndarray, radius: float = 1.2) -> np.ndarray
     group_world[labels] = np.repeat(np.arange(worlds), n)
     groups = np.bincount(group_world, minlength=worlds)
     return int(groups[0]) if single else groups
+
+
+def inside_goal(cattle_xy: np.ndarray, goal_centre: np.ndarray, radius: float) -> np.ndarray:
+    """``(W, n)`` bool: each cow inside its world's circular goal paddock (task=drive; issue 16).
+
+    Args:
+        cattle_xy: ``(W, n, 2)`` m.
+        goal_centre: ``(W, 2)`` m.
+        radius: the paddock's radius, m (a cow on the boundary is in).
+    """
+    rel = cattle_xy - np.asarray(goal_centre)[:, None, :]
+    return (rel * rel).sum(-1) <= radius * radius
+
+
+def goal_fraction(cattle_xy: np.ndarray, goal_centre: np.ndarray, radius: float) -> np.ndarray:
+    """``(W,)`` the share of each world's herd inside its goal paddock, in [0, 1] (:func:`inside_goal`)."""
+    return inside_goal(cattle_xy, goal_centre, radius).mean(-1)
+
+
+def stray_cows(cattle_xy: np.ndarray, radius: float = 1.2, inside: np.ndarray | None = None) -> np.ndarray:
+    """``(W,)`` cows lost to the herd: outside the largest connected group of cows (two cows joined when
+    closer than ``radius``, m, as :func:`herd_fragmentation`) and, where ``inside`` ``(W, n)`` bool is given,
+    outside the goal paddock too (a cow already penned is not lost, whichever group it is in)."""
+    cows, _ = _batch(cattle_xy)
+    worlds, n, _ = cows.shape
+    flat = cows.reshape(-1, 2)
+    stride = 4.0 * float(np.abs(flat).max(initial=0.0)) + 10.0 * radius + 1.0
+    shifted = flat.copy()
+    shifted[:, 0] += np.repeat(np.arange(worlds) * stride, n)
+    pairs = cKDTree(shifted).query_pairs(radius, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(worlds * n, worlds * n))
+    n_groups, labels = connected_components(graph, directed=False)
+    sizes = np.bincount(labels, minlength=n_groups)
+    per_world = labels.reshape(worlds, n)
+    # The largest group of each world (groups never span worlds): its label is the world's most common one.
+    largest = np.take_along_axis(per_world, sizes[per_world].argmax(-1)[:, None], axis=1)
+    stray = per_world != largest
+    if inside is not None:
+        stray &= ~np.asarray(inside, dtype=bool).reshape(worlds, n)
+    return stray.sum(-1)

@@ -31,7 +31,8 @@ def _herd(n: int = 16, spread: float = 0.5) -> np.ndarray:
 def _plan(config: StrombomConfig, drones: list[tuple[float, float]], cows: np.ndarray):
     pos = np.asarray(drones, dtype=float)[None]
     mask = np.ones(pos.shape[:2], dtype=bool)
-    return StrombomController(config).plan(pos, mask, cows, D_LATTICE)
+    target = np.zeros((1, 2)) if config.mode == "drive" else None  # drive to the origin
+    return StrombomController(config).plan(pos, mask, cows, D_LATTICE, target)
 
 
 # -- the rule on hand-built geometries -----------------------------------------------------------------
@@ -118,7 +119,9 @@ def test_commands_spiral_round_the_herd_stop_closing_near_a_cow_and_respect_the_
 
 
 def test_bad_config_is_refused_by_name():
-    with pytest.raises(ConfigError, match=r"controller.mode='push' is unknown: allowed encircle, drive"):
+    with pytest.raises(
+        ConfigError, match=r"controller.mode='push' is unknown: allowed auto, encircle, drive"
+    ):
         StrombomConfig.from_mapping({"name": "strombom", "mode": "push"})
     with pytest.raises(ConfigError, match=r"controller.max_speed=0.0 is out of range: allowed > 0 m/s"):
         StrombomConfig.from_mapping({"max_speed": 0})

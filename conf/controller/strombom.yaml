@@ -9,9 +9,9 @@
 # (env.cattle.drone_repulsion_radius), so the offsets that must reach the cows are set in metres here.
 name: strombom               # which controller this group entry builds
 
-mode: encircle               # encircle: each drone rings its sector (the paper's task); drive: the drone
-                             # behind the herd drives it to `target`, the others flank (Strombom's drive)
-target: [0.0, 0.0]           # [m] world frame, mode=drive only: where the herd is pushed (herdctl: the drones' spawn area)
+mode: auto                   # auto: drive with task=drive, else encircle; encircle: each drone rings its sector
+                             # (the paper's task); drive: the drone behind the herd drives it to the task's goal
+                             # paddock (env.goal), the others flank (Strombom's drive)
 agent_distance: null         # [m] r_a, the agents' interaction distance (Strombom: r_a); null: env.cattle.lattice_distance
 collect_threshold: null      # [m] f(N): collect while a sector's furthest cow is beyond this from the GCM; null: r_a N^(2/3) (Strombom)
 collect_offset: 0.8          # [m] collecting point behind that cow, seen from the GCM (Strombom: r_a; herdctl: inside the cows' 1.1 m reaction)

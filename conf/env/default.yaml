@@ -55,3 +55,9 @@ scenario:  # spawn distribution; FACTS.md section 2
   drone_spawn_half_width: 1.5 # [m] box: drones spawn within +- this of the origin per axis (herdctl)
   drone_min_separation: 0.5 # [m] box: minimum spawn distance between drones (herdctl; > 0.2 m collision)
   drone_grid_spacing: 1.75  # [m] grid: neighbours in a row and the two rows this far apart (authors' code)
+
+goal:  # the drive task's goal paddock (herdctl.config.GoalConfig); set by task=drive (conf/task/drive.yaml)
+  task: encircle     # encircle (no paddock) | drive
+  distance: 15.0     # [m] herd spawn centre to the paddock's centre (issue 16)
+  radius: 4.0        # [m] paddock radius (herdctl)
+  bearing: away      # away: beyond the herd, seen from the origin; random: drawn per scenario (herdctl)

@@ -13,3 +13,5 @@ success_spacing_tolerance: null  # [fraction of d*] ... and the closest two dron
 success_spacing_hold: 0.0   # [s] ... held that long without a break (authors' code: the spacing hold timer)
 success_strict: false       # effectiveness strictly above, distances strictly inside the bounds (authors'
                             #     code: > and <); false: >= and <= (herdctl)
+success_goal_fraction: null # [-] task=drive: success once this share of the herd is in the goal paddock;
+                            #     null = off (herdctl; conf/task/drive.yaml sets 0.9)

@@ -240,7 +240,7 @@ class RushConfig:
 
 
 # What the Strombom herder's drones do once their sector is collected (``controller.mode``).
-STROMBOM_MODES: tuple[str, ...] = ("encircle", "drive")
+STROMBOM_MODES: tuple[str, ...] = ("auto", "encircle", "drive")
 
 
 @dataclass(frozen=True)
@@ -254,8 +254,8 @@ class StrombomConfig:
     ``None`` values are derived from the world (see the YAML).
     """
 
-    mode: str = "encircle"  # encircle: hold the sector's edge; drive: the drone behind the herd drives it
-    target: tuple[float, float] = (0.0, 0.0)  # m, world frame: where `drive` pushes the herd
+    mode: str = "auto"  # auto: drive where the world has a goal paddock (task=drive), else encircle;
+    #                     encircle: hold the sector's edge; drive: the drone behind the herd drives it to the goal
     agent_distance: float | None = None  # r_a, m; None: env.cattle.lattice_distance
     collect_threshold: float | None = None  # f(N), m; None: r_a N^(2/3)
     collect_offset: float = 0.8  # m behind the sector's furthest cow, seen from the GCM

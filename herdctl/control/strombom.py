@@ -33,8 +33,8 @@ global target selection strategies", Autonomous Robots 46, 2022; arXiv 2010.0038
    ``theta_i + (g_ccw - g_cw)/4`` at the hold radius ``max(drive_distance, rho_sector + hold_margin)``
    (``rho_sector`` the sector's furthest cow). Moving to the middle of one's sector is consensus on the
    gaps: the drones spread evenly round the herd and ring it, each just outside its own part of the edge.
-   With ``mode: drive`` the drone whose sector contains the bearing behind the herd (seen from ``target``)
-   drives instead, from ``collect_offset`` behind its sector's furthest cow on that bearing, while the
+   With ``mode: drive`` the drone whose sector contains the bearing behind the herd (seen from the task's
+   goal paddock, ``env.goal`` of ``task=drive``) drives instead, from ``collect_offset`` behind its sector's furthest cow on that bearing, while the
    others hold their sectors as flankers. Strombom's driving point ``r_a sqrt(N)`` behind the GCM lies well
    inside his agents' reaction range (``r_s`` is tens of ``r_a``); herdctl's cows react to a drone within
    1.1 m only, so the driver stands just behind the herd's back instead, and ``r_a sqrt(N)`` is the holding
@@ -154,16 +154,30 @@ class StrombomController(Controller):
         drive = r_a * np.sqrt(n_cows) if cfg.drive_distance is None else cfg.drive_distance
         return r_a, threshold, float(drive)
 
+    def drives(self, has_goal: bool) -> bool:
+        """Whether the rule drives (``mode: drive``, or ``auto`` with a goal paddock) or encircles."""
+        return self.config.mode == "drive" or (self.config.mode == "auto" and has_goal)
+
     def plan(
-        self, drone_pos: np.ndarray, mask: np.ndarray, cows: np.ndarray, lattice_distance: float
+        self,
+        drone_pos: np.ndarray,
+        mask: np.ndarray,
+        cows: np.ndarray,
+        lattice_distance: float,
+        target: np.ndarray | None = None,
     ) -> StrombomPlan:
         """Every drone's role and goal.
 
         Args:
             drone_pos: ``(W, D, 2)`` m; mask: ``(W, D)`` bool; cows: ``(W, n, 2)`` m.
             lattice_distance: the cows' spacing ``d``, m (the default ``r_a``).
+            target: ``(W, 2)`` where the herd is driven, m (the goal paddock's centre, task=drive); with
+                it the rule drives unless ``mode: encircle``; without it, ``mode: drive`` is refused.
         """
         cfg = self.config
+        drive_mode = self.drives(target is not None)
+        if drive_mode and target is None:
+            raise ValueError("controller.mode=drive needs a goal paddock to drive to (task=drive)")
         _, threshold, drive = self.parameters(cows.shape[1], lattice_distance)
         centre = cows.mean(1)  # (W, 2) GCM
         rel = drone_pos - centre[:, None, :]
@@ -185,8 +199,10 @@ class StrombomController(Controller):
         goal_bearing = _wrap(bearing + 0.25 * (gap_ccw - gap_cw))
         goal_radius = np.maximum(drive, sector_radius + cfg.hold_margin)
         driving = np.zeros_like(mask)
-        if cfg.mode == "drive":
-            back = centre - np.asarray(cfg.target, dtype=float)  # (W, 2): from the target through the GCM
+        if drive_mode:
+            back = centre - np.asarray(target, dtype=float).reshape(
+                -1, 2
+            )  # (W, 2): from the target via the GCM
             has_back = np.sqrt((back * back).sum(-1)) > _TINY
             behind = np.arctan2(back[:, 1], back[:, 0])
             off = _wrap(behind[:, None] - bearing)
@@ -211,7 +227,8 @@ class StrombomController(Controller):
         """``(W, D, 2)`` m/s: polar steering to each drone's goal; 0 in padded slots."""
         cfg = self.config
         pos, mask, cows = world.drone_pos, world.drone_mask, world.cattle_pos
-        plan = self.plan(pos, mask, cows, world.config.env.cattle.lattice_distance)
+        target = world.goal_centre if world.has_goal else None
+        plan = self.plan(pos, mask, cows, world.config.env.cattle.lattice_distance, target)
         self.last_plan = plan
         rel = pos - plan.centre[:, None, :]
         radius = np.sqrt((rel * rel).sum(-1))

@@ -244,6 +244,8 @@ class RewardWeightsConfig:
     drone_drone_simple: float = 0.0  # the authors' code's piecewise-linear spacing reward (not in the paper)
     shield_intervention: float = 0.0  # herdctl: -1 per drone and step whose command the shield changed
     shield_change: float = 0.0  # herdctl: minus the shield's change of the command / top speed
+    goal_progress: float = 0.0  # herdctl, task=drive: the herd centroid's progress to the goal paddock
+    goal_fraction: float = 0.0  # herdctl, task=drive: share of the herd inside the paddock this step
 
     def as_dict(self) -> dict[str, float]:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -275,6 +277,14 @@ class RewardConfig:
         self.centring.validate(f"{prefix}.centring")
         self.ring.validate(f"{prefix}.ring")
         self.terminal.validate(f"{prefix}.terminal")
+        for name in ("goal_progress", "goal_fraction"):
+            weight = getattr(self.weights, name)
+            require(
+                weight == 0.0 or world.env.goal.enabled,
+                f"{prefix}.weights.{name}",
+                weight,
+                "0 unless the world has a goal paddock (task=drive)",
+            )
 
 
 # -- terminations --------------------------------------------------------------------------------------------
@@ -300,6 +310,9 @@ class TerminationConfig:
     success_spacing_hold: float = 0.0  # s, ... held that long without a break (the authors' hold timer)
     success_strict: bool = (
         False  # effectiveness strictly above, distances strictly inside (the authors' code)
+    )
+    success_goal_fraction: float | None = (
+        None  # [-] task=drive: ... and this share of the herd is in the goal
     )
 
     def validate(self, world: WorldConfig, prefix: str = "termination") -> None:
@@ -337,6 +350,19 @@ class TerminationConfig:
                 self.success_spacing_tolerance,
                 "null (off) or a fraction of d* in (0, 1)",
             )
+        if self.success_goal_fraction is not None:
+            require(
+                0 < self.success_goal_fraction <= 1,
+                f"{prefix}.success_goal_fraction",
+                self.success_goal_fraction,
+                "null (off) or a fraction in (0, 1]",
+            )
+            require(
+                world.env.goal.enabled,
+                f"{prefix}.success_goal_fraction",
+                self.success_goal_fraction,
+                "null unless the world has a goal paddock (task=drive)",
+            )
         require(
             self.success_spacing_hold >= 0,
             f"{prefix}.success_spacing_hold",
@@ -347,7 +373,11 @@ class TerminationConfig:
     def without_success(self) -> TerminationConfig:
         """This config with every success test off: episodes run to their end or a failure (evaluation)."""
         return dataclasses.replace(
-            self, success_effectiveness=None, success_centroid_distance=None, success_spacing_tolerance=None
+            self,
+            success_effectiveness=None,
+            success_centroid_distance=None,
+            success_spacing_tolerance=None,
+            success_goal_fraction=None,
         )
 
     def episode_steps(self, world: WorldConfig) -> int:

@@ -122,6 +122,7 @@ class HerdingEnvCore:
         self._obs = np.zeros((n_worlds, self.n_slots, self.obs_size), dtype=np.float32)
         self._previous_centroid_distance = np.zeros(n_worlds)
         self._spacing_held = np.zeros(n_worlds)  # s the spacing success test has held (authors' hold timer)
+        self._previous_goal_distance = np.zeros(n_worlds)  # m, herd centroid to goal (task=drive)
         env = config.world.env
         self._max_centroid_change = (env.drone.max_speed + env.cattle.max_speed) * env.dt
         self._max_drone_step = env.drone.max_speed * env.dt
@@ -142,7 +143,13 @@ class HerdingEnvCore:
         """
         task.validate(self.config.world)
         self._task = task
-        self._reward = RewardModel(task.reward, self._max_centroid_change, self._max_drone_step)
+        env = self.config.world.env
+        self._reward = RewardModel(
+            task.reward,
+            self._max_centroid_change,
+            self._max_drone_step,
+            max_herd_step=env.cattle.max_speed * env.dt,
+        )
         self._spacing_held[:] = 0.0
         self.max_steps = task.termination.episode_steps(self.config.world)
         self._k_drones = max(
@@ -270,6 +277,8 @@ class HerdingEnvCore:
         self._spacing_held[idx] = 0.0
         geo, own, mask = self._measure(idx)
         self._previous_centroid_distance[idx] = geo.centroid_distance
+        if self.world.has_goal:
+            self._previous_goal_distance[idx] = self._goal_distance(geo.herd_centroid, idx)
         obs = np.empty((idx.size, self.n_slots, self.obs_size), dtype=np.float32)
         self._builder.write(obs, own, geo, self._action_buffer[idx], mask)
         self._obs[idx] = obs
@@ -281,6 +290,12 @@ class HerdingEnvCore:
         if idx is not None:
             pos, mask, cows, own = pos[idx], mask[idx], cows[idx], own[idx]
         return geometry(pos, mask, cows, self._k_drones, self._k_cows), own, mask
+
+    def _goal_distance(self, herd_centroid: np.ndarray, idx: np.ndarray | None = None) -> np.ndarray:
+        """``(k,)`` the herd centroids' ``(k, 2)`` distances to their worlds' goal paddock centres, m."""
+        centre = self.world.goal_centre if idx is None else self.world.goal_centre[idx]
+        rel = herd_centroid - centre
+        return np.sqrt((rel * rel).sum(-1))
 
     # -- stepping --------------------------------------------------------------------------------------------
     def command(self, actions: np.ndarray) -> np.ndarray:
@@ -336,8 +351,15 @@ class HerdingEnvCore:
             d_star = self._reward.desired_spacing(w.drone_pos, w.cattle_pos, mask)
             within = spacing_within(closest, d_star, termination)
             self._spacing_held = np.where(within, self._spacing_held + self.config.world.env.dt, 0.0)
+        goal_fraction = goal_distance = None
+        if w.has_goal:
+            goal_fraction = metrics.goal_fraction(w.cattle_pos, w.goal_centre, w.goal_radius)
+            goal_distance = self._goal_distance(geo.herd_centroid)
         endings["success"] = (
-            success_condition(effectiveness, geo.centroid_distance, termination, self._spacing_held) & ~failed
+            success_condition(
+                effectiveness, geo.centroid_distance, termination, self._spacing_held, goal_fraction
+            )
+            & ~failed
         )
         terminated = failed | endings["success"]
         truncated = (w.steps >= self.max_steps) & ~terminated
@@ -384,8 +406,13 @@ class HerdingEnvCore:
             enclosed_fraction=None if effectiveness is None else effectiveness / 100.0,
             shield_changed=w.shield_report.changed,
             shield_change=w.shield_report.change / self.config.world.env.drone.max_speed,
+            goal_distance=goal_distance,
+            previous_goal_distance=self._previous_goal_distance if w.has_goal else None,
+            goal_fraction=goal_fraction,
         )
         self._previous_centroid_distance = geo.centroid_distance.copy()
+        if goal_distance is not None:
+            self._previous_goal_distance = goal_distance
         self._builder.write(self._obs, own, geo, self._action_buffer, mask)
         return StepResult(
             obs=self._obs,
@@ -443,6 +470,9 @@ class HerdingEnvCore:
         state.update({f"drones/{k}": v for k, v in w.drones.get_state().items()})
         state["action_buffer"] = self._action_buffer.copy()
         state["previous_centroid_distance"] = self._previous_centroid_distance.copy()
+        if w.has_goal:  # task=drive: where each world's paddock is, and the goal term's last distance
+            state["goal_centre"] = w.goal_centre.copy()
+            state["previous_goal_distance"] = self._previous_goal_distance.copy()
         return state
 
     def set_state(self, state: dict[str, np.ndarray]) -> None:
@@ -472,6 +502,11 @@ class HerdingEnvCore:
                     f"environment state {name} has shape {value.shape}: expected {current.shape}"
                 )
             current[...] = value
+        if w.has_goal:
+            if "goal_centre" not in state:
+                raise ValueError("environment state lacks goal_centre (saved without task=drive)")
+            w.goal_centre[...] = np.asarray(state["goal_centre"], dtype=float).reshape(w.goal_centre.shape)
+            self._previous_goal_distance[...] = np.asarray(state["previous_goal_distance"], dtype=float)
         self._started = True
         self.observe()
 

@@ -56,6 +56,15 @@ The safety shield's terms (herdctl; weight 0 in every preset): training with the
 - ``shield_change``: ``-|change| / env.drone.max_speed``, how far the shield moved the drone's command, in
   [-1, 0] (:class:`herdctl.world.shield.ShieldReport`).
 
+The drive task's terms (herdctl, issue 16; ``task=drive``, weighted in ``reward=drive`` only), the same
+for every drone of a world:
+
+- ``goal_progress``: the step's progress of the herd's centroid towards the goal paddock's centre,
+  ``(previous distance - distance) / (cow top speed x dt)`` clipped to [-1, 1]: 1 when the herd walks
+  straight at the goal at its calm top speed (:func:`goal_progress`).
+- ``goal_fraction``: the share of the herd inside the paddock this step, in [0, 1]
+  (:func:`herdctl.metrics.goal_fraction`).
+
 Normalisation (section 3.3, "normalised to [-1, 1]"): the two spacing terms are divided by their peak
 value over ``r >= 0`` (so that the ideal spacing scores exactly +1) and clipped to [-1, 1]
 (``reward.normalise``; the authors' code uses their raw values); the centroid term is normalised by
@@ -99,7 +108,11 @@ TERM_NAMES: tuple[str, ...] = (
     "terminal_success",
     "shield_intervention",
     "shield_change",
+    "goal_progress",
+    "goal_fraction",
 )
+# The drive task's terms (task=drive), computed only when weighted.
+GOAL_TERMS: tuple[str, ...] = ("goal_progress", "goal_fraction")
 # The ring preset's own terms, computed only when weighted.
 RING_TERMS: tuple[str, ...] = ("ring", "ring_spacing", "proximity")
 # The weight (a key of reward.weights) that multiplies each term.
@@ -121,6 +134,8 @@ TERM_WEIGHT: dict[str, str] = {
     "terminal_success": "terminal",
     "shield_intervention": "shield_intervention",
     "shield_change": "shield_change",
+    "goal_progress": "goal_progress",
+    "goal_fraction": "goal_fraction",
 }
 
 
@@ -358,6 +373,12 @@ def centroid_progress(
     return _out(np.clip(gain * (np.asarray(previous, dtype=float) - d) / max_change, -1.0, 1.0))
 
 
+def goal_progress(distance: np.ndarray, previous: np.ndarray, max_step: float) -> np.ndarray:
+    """``(W,)`` the herd centroid's progress to the goal, ``(previous - distance) / max_step`` clipped to
+    [-1, 1] (distances in m, ``max_step`` the most a calm herd walks in one step, m)."""
+    return np.clip((np.asarray(previous) - np.asarray(distance)) / max_step, -1.0, 1.0)
+
+
 def centring(distance: ArrayLike, scale: float) -> np.ndarray:
     """herdctl's centring term ``exp(-distance / scale)`` in (0, 1] (FACTS section 7)."""
     return _out(np.exp(-np.asarray(distance, dtype=float) / scale))
@@ -475,12 +496,18 @@ class RewardModel:
         max_centroid_change: ``(drone top speed + cow top speed) * dt``, m (normaliser of ``centroid``).
         max_drone_step: ``drone top speed * dt``, m: the normaliser instead where
             ``reward.centroid.include_cattle_speed`` is False (the authors' code).
+        max_herd_step: ``cow top speed * dt``, m: the normaliser of ``goal_progress`` (task=drive).
     """
 
     def __init__(
-        self, config: RewardConfig, max_centroid_change: float, max_drone_step: float | None = None
+        self,
+        config: RewardConfig,
+        max_centroid_change: float,
+        max_drone_step: float | None = None,
+        max_herd_step: float | None = None,
     ) -> None:
         self.config = config
+        self.max_herd_step = max_herd_step
         if config.centroid.include_cattle_speed:
             self.max_centroid_change = max_centroid_change
         elif max_drone_step is None:
@@ -492,6 +519,7 @@ class RewardModel:
         weights = config.weights.as_dict()
         self.weights = {name: weights[TERM_WEIGHT[name]] for name in TERM_NAMES}
         self.uses_ring = any(self.weights[name] != 0.0 for name in RING_TERMS)
+        self.uses_goal = any(self.weights[name] != 0.0 for name in GOAL_TERMS)
 
     @property
     def needs_enclosure(self) -> bool:
@@ -528,6 +556,9 @@ class RewardModel:
         enclosed_fraction: np.ndarray | None = None,
         shield_changed: np.ndarray | None = None,
         shield_change: np.ndarray | None = None,
+        goal_distance: np.ndarray | None = None,
+        previous_goal_distance: np.ndarray | None = None,
+        goal_fraction: np.ndarray | None = None,
     ) -> RewardTerms:
         """All terms and the weighted total of one step.
 
@@ -549,6 +580,9 @@ class RewardModel:
             enclosed_fraction: ``(W,)`` fraction of cows enclosed; needed only when ``enclosure`` is weighted.
             shield_changed: ``(W, D)`` bool, the drones whose command the shield changed (None: none).
             shield_change: ``(W, D)`` how far it moved them, as a fraction of the top speed (None: 0).
+            goal_distance, previous_goal_distance: ``(W,)`` the herd centroid's distance to the goal
+                paddock's centre this step and a step earlier, m; goal_fraction: ``(W,)`` the share of the
+                herd inside it; needed only when a goal term is weighted (task=drive).
         """
         cfg = self.config
         kd = cfg.drone_drone.neighbours
@@ -624,6 +658,18 @@ class RewardModel:
             )
         terms["shield_intervention"] = zeros if shield_changed is None else -(shield_changed * maskf)
         terms["shield_change"] = zeros if shield_change is None else -np.minimum(shield_change, 1.0) * maskf
+        for name in GOAL_TERMS:
+            terms[name] = zeros
+        if self.uses_goal:
+            if goal_distance is None or previous_goal_distance is None or goal_fraction is None:
+                raise ValueError(
+                    "the goal terms need task=drive: goal_distance, its previous value, goal_fraction"
+                )
+            if self.max_herd_step is None:
+                raise ValueError("the goal_progress term needs max_herd_step")
+            progress = goal_progress(goal_distance, previous_goal_distance, self.max_herd_step)
+            terms["goal_progress"] = progress.reshape(-1)[:, None] * maskf
+            terms["goal_fraction"] = np.asarray(goal_fraction, dtype=float).reshape(-1)[:, None] * maskf
         terms = {name: terms[name] for name in TERM_NAMES}
         weighted = (self.weights[name] * terms[name] for name in TERM_NAMES if self.weights[name] != 0.0)
         return RewardTerms(terms=terms, total=sum(weighted, np.zeros_like(maskf)))

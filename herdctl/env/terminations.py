@@ -61,6 +61,7 @@ def success_enabled(config: TerminationConfig) -> bool:
         config.success_effectiveness is not None
         or config.success_centroid_distance is not None
         or config.success_spacing_tolerance is not None
+        or config.success_goal_fraction is not None
     )
 
 
@@ -87,6 +88,7 @@ def success_condition(
     centroid_distance: np.ndarray,
     config: TerminationConfig,
     spacing_held: np.ndarray | None = None,
+    goal_fraction: np.ndarray | None = None,
 ) -> np.ndarray:
     """``(W,)`` bool: every configured success condition holds (none configured: never).
 
@@ -94,6 +96,7 @@ def success_condition(
     - ``success_centroid_distance``: the drones' centroid within this of the herd's (strictly).
     - ``success_spacing_tolerance``: the spacing test of :func:`spacing_within` has held for
       ``success_spacing_hold`` seconds, as counted by the caller in ``spacing_held``.
+    - ``success_goal_fraction`` (task=drive): at least this share of the herd inside the goal paddock.
 
     Args:
         effectiveness: ``(W,)`` percentage of cows enclosed (may be None when not configured).
@@ -101,6 +104,8 @@ def success_condition(
         config: the thresholds.
         spacing_held: ``(W,)`` s the spacing test has held without a break, including this step (0 where it
             fails); needed only when the spacing test is configured.
+        goal_fraction: ``(W,)`` share of the herd inside the goal paddock; needed only when
+            ``success_goal_fraction`` is configured.
     """
     ok = np.full(centroid_distance.shape, success_enabled(config))
     strict = config.success_strict
@@ -115,6 +120,10 @@ def success_condition(
             raise ValueError("the spacing success test needs spacing_held")
         # Held for at least the hold time; a hold of 0 needs the test to pass this step (held > 0).
         ok &= (spacing_held > 0) & (spacing_held >= config.success_spacing_hold - 1e-9)
+    if config.success_goal_fraction is not None:
+        if goal_fraction is None:
+            raise ValueError("the goal success test needs goal_fraction")
+        ok &= goal_fraction >= config.success_goal_fraction - 1e-12
     return ok
 
 

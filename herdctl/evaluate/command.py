@@ -53,7 +53,7 @@ from herdctl.env.config import HerdingEnvConfig, env_config
 from herdctl.env.memory import world_memory
 from herdctl.errors import ConfigError, HerdctlError
 from herdctl.evaluate.config import CONTROLLERS, EvalConfig
-from herdctl.evaluate.episodes import COLUMNS, SHIELD_COLUMNS, episode_rows, summarise
+from herdctl.evaluate.episodes import COLUMNS, HERD_COLUMNS, SHIELD_COLUMNS, episode_rows, summarise
 from herdctl.evaluate.protocol import SERIES, BatchResult, ControllerFactory, run_protocol
 from herdctl.memory import MemoryEstimate, array_bytes, require_memory
 from herdctl.tracking import McapLogWriter, RunFolder
@@ -89,6 +89,11 @@ EPISODE_SCHEMA: dict[str, Any] = {
         "series": {
             "type": "object",
             "properties": {name: {"type": "array", "items": {"type": ["number", "null"]}} for name in SERIES},
+        },
+        "goal": {
+            "type": ["object", "null"],
+            "description": "task=drive: the goal paddock (centre x, y and radius, m) and the episode's goal "
+            "metrics (episodes.csv's HERD_COLUMNS); null without a paddock",
         },
     },
 }
@@ -286,6 +291,7 @@ def _output_folder(plan: EvalPlan, force: bool, argv: Sequence[str], overrides: 
         "cattle": plan.env.world.env.cattle.name,
         "evaluates": None if plan.run_dir is None else str(plan.run_dir),
         "shield": plan.env.world.shield.label,
+        "task": plan.env.world.env.goal.task,
     }
     common = dict(seed=plan.eval.seed, argv=list(argv), overrides=list(overrides), kind="eval", extra=extra)
     if plan.out is not None:
@@ -362,6 +368,8 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
                     "split": ev.split,
                     "seed": ev.seed,
                     "cattle": plan.env.world.env.cattle.name,
+                    "task": plan.env.world.env.goal.task,
+                    "goal": to_dict(plan.env.world.env.goal) if plan.env.world.env.goal.enabled else None,
                     "shield": shield.label,
                     "shield_config": to_dict(shield),
                     "wall_s": wall,
@@ -398,7 +406,7 @@ def _note_best(run_dir: Path, effectiveness: float) -> None:
 def _write_table(path: Path, rows: list[dict[str, Any]]) -> None:
     tmp = path.with_name(f".{path.name}.partial")
     with open(tmp, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=[*COLUMNS, *SHIELD_COLUMNS])
+        writer = csv.DictWriter(fh, fieldnames=[*COLUMNS, *SHIELD_COLUMNS, *HERD_COLUMNS])
         writer.writeheader()
         writer.writerows(rows)
     tmp.replace(path)
@@ -424,6 +432,7 @@ def _log_batch(
                 "ending": str(batch.ending[j]),
                 "shield": {"name": row["shield"], **{name: row[name] for name in SHIELD_COLUMNS[1:]}},
                 "series": series,
+                "goal": _goal_record(batch, j, row),
             },
             mcap.elapsed_s(),
         )
@@ -434,6 +443,18 @@ def _log_batch(
                 drones, cows = frame[: batch.n_slots], frame[batch.n_slots :]
                 mask = ~np.isnan(drones[:, 0])
                 mcap.write_scene(topic, t * batch.dt, np.nan_to_num(drones), cows, drone_mask=mask)
+
+
+def _goal_record(batch: BatchResult, j: int, row: dict[str, Any]) -> dict[str, Any] | None:
+    """Episode ``j``'s goal paddock and its goal metrics, for its /eval/episodes message (None: no paddock)."""
+    if batch.goal_centre is None:
+        return None
+    return {
+        "x": float(batch.goal_centre[j, 0]),
+        "y": float(batch.goal_centre[j, 1]),
+        "radius": float(batch.goal_radius),
+        **{name: row[name] for name in HERD_COLUMNS if name != "task"},
+    }
 
 
 def _finite(values: np.ndarray) -> list[float | None]:
@@ -467,3 +488,25 @@ def print_summary(summary: list[dict[str, Any]], console: Console) -> None:
         "closest m: drone-drone/drone-cow; shielded: mean steps per episode in which the shield changed a "
         "command; infeasible: steps with an infeasible shield QP, all episodes"
     )
+    drive = [r for r in summary if "goal_80_rate" in r]
+    if drive:
+        table = Table(title="task=drive: the herd in the goal paddock")
+        for col in ("controller", "cows", "drones", "episodes", ">=80 % in", ">=90 % in", "in at end %"):
+            table.add_column(col, justify="right")
+        for col in ("t90 median s", "strays", "peak cow m/s"):
+            table.add_column(col, justify="right")
+        for r in drive:
+            t90 = r["goal_time_90_median_s"]
+            table.add_row(
+                r["controller"],
+                str(r.get("herd_size", "-")),
+                str(r["drone_count"]),
+                str(r["episodes"]),
+                f"{100 * r['goal_80_rate']:.0f} %",
+                f"{100 * r['goal_90_rate']:.0f} %",
+                f"{100 * r['goal_fraction_final_mean']:.1f}",
+                "-" if t90 is None else f"{t90:.1f}",
+                f"{r['stray_cows_mean']:.2f}",
+                f"{r['max_cow_speed_max']:.2f}",
+            )
+        console.print(table)

@@ -21,6 +21,19 @@ The safety shield's columns (:data:`SHIELD_COLUMNS`, after :data:`COLUMNS` in ``
   ``intervened_drone_steps``: drone-steps it changed (a step with three drones changed counts 3).
 - ``mean_change``: the mean size of its change over the drone-steps it changed, m/s (0 if none).
 - ``infeasible_steps``: steps in which at least one drone's QP was infeasible (the fallback flew).
+
+The herd's and the drive task's columns (:data:`HERD_COLUMNS`, after :data:`SHIELD_COLUMNS`; issue 16):
+
+- ``task``: ``encircle`` or ``drive`` (``env.goal.task``); ``herd_size``: cows in the episode.
+- ``max_cow_speed``: the fastest any cow moved in the episode, m/s (a stress proxy: calm cows top out at
+  ``env.cattle.max_speed``, panicking ones at ``env.cattle.panic.flight_speed``).
+- ``stray_cows``: cows lost at the episode's end: outside the herd's largest group (cows joined within the
+  alpha range, as ``fragmentation_*``) and, with a goal paddock, outside the paddock.
+- ``goal_fraction_final`` / ``goal_fraction_max``: the share of the herd inside the goal paddock at the end
+  / at best (NaN without a paddock); ``goal_time_80_s`` / ``goal_time_90_s``: seconds until at least 80 %
+  / 90 % of the herd were in (-1: never); ``goal_distance_final``: the herd centroid's distance to the
+  paddock's centre at the end, m (NaN without one). The closest drone-cow distance is ``min_cow_distance``
+  and the herd's fragmentation ``fragmentation_final`` / ``fragmentation_max`` above.
 """
 
 from __future__ import annotations
@@ -69,6 +82,25 @@ SHIELD_COLUMNS: tuple[str, ...] = (
     "mean_change",
     "infeasible_steps",
 )
+# The herd's and the drive task's columns, written after SHIELD_COLUMNS (tables written before them lack
+# them).
+HERD_COLUMNS: tuple[str, ...] = (
+    "task",
+    "herd_size",
+    "max_cow_speed",
+    "stray_cows",
+    "goal_fraction_final",
+    "goal_fraction_max",
+    "goal_time_80_s",
+    "goal_time_90_s",
+    "goal_distance_final",
+)
+
+
+def first_time(values: np.ndarray, threshold: float, dt: float) -> float:
+    """Seconds until ``values`` (one per step from step 0) first reach ``threshold``; -1 if they never do."""
+    reached = np.flatnonzero(values >= threshold - 1e-12)
+    return float(reached[0] * dt) if reached.size else -1.0
 
 
 def convergence_step(series: np.ndarray, band: float = CONVERGENCE_BAND) -> int:
@@ -129,19 +161,40 @@ def episode_rows(
                 "intervened_drone_steps": int(changed.sum()),
                 "mean_change": float(s["shield_change"][1:].sum() / changed.sum()) if changed.sum() else 0.0,
                 "infeasible_steps": int((s["shield_infeasible"][1:] > 0).sum()),
+                **_herd_columns(batch, j, s),
             }
         )
     return rows
 
 
+def _herd_columns(batch: BatchResult, j: int, s: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The :data:`HERD_COLUMNS` of episode ``j`` of ``batch`` (``s``: its series up to its last step)."""
+    goal = s.get("goal_fraction")
+    drive = batch.goal_centre is not None and goal is not None
+    if drive:
+        end = np.array([s["herd_x"][-1], s["herd_y"][-1]]) - batch.goal_centre[j]
+    return {
+        "task": "drive" if drive else "encircle",
+        "herd_size": batch.herd_size,
+        "max_cow_speed": float(np.nanmax(s["max_cow_speed"])) if "max_cow_speed" in s else float("nan"),
+        "stray_cows": int(batch.stray_cows[j]) if batch.stray_cows is not None else -1,
+        "goal_fraction_final": float(goal[-1]) if drive else float("nan"),
+        "goal_fraction_max": float(np.nanmax(goal)) if drive else float("nan"),
+        "goal_time_80_s": first_time(goal, 0.8, batch.dt) if drive else -1.0,
+        "goal_time_90_s": first_time(goal, 0.9, batch.dt) if drive else -1.0,
+        "goal_distance_final": float(np.sqrt(end @ end)) if drive else float("nan"),
+    }
+
+
 def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per controller and drone count: effectiveness mean, median, quartiles; collisions, unsafe episodes
     and the closest approaches; the shield's work (where the rows have its columns); timing."""
-    groups: dict[tuple[str, int], list[dict[str, Any]]] = {}
+    groups: dict[tuple[str, int, int], list[dict[str, Any]]] = {}
     for row in rows:
-        groups.setdefault((row["controller"], row["drone_count"]), []).append(row)
+        size = int(row.get("herd_size") or 0)
+        groups.setdefault((row["controller"], size, row["drone_count"]), []).append(row)
     out = []
-    for (controller, count), members in sorted(groups.items()):
+    for (controller, size, count), members in sorted(groups.items()):
         eff = np.array([r["final_effectiveness"] for r in members])
         first = np.array([r["first_nonzero_step"] for r in members if r["first_nonzero_step"] >= 0])
         peak = np.array([r["peak_step"] for r in members if r["peak_step"] >= 0])
@@ -165,6 +218,32 @@ def summarise(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "first_nonzero_step_mean": float(first.mean()) if first.size else None,
                 "peak_step_mean": float(peak.mean()) if peak.size else None,
                 "convergence_step_median": float(np.median(conv)) if conv.size else None,
+                **({"herd_size": size} if size else {}),
+                **_drive_summary(members),
+            }
+        )
+    return out
+
+
+def _drive_summary(members: list[dict[str, Any]]) -> dict[str, Any]:
+    """The herd's and the drive task's part of a summary row (rows with :data:`HERD_COLUMNS`): the fastest
+    cow, cows lost, and with a goal paddock the share of episodes with 80 % / 90 % of the herd in, the mean
+    final share in, and the median time to 90 % of the episodes that got there."""
+    if not members or "max_cow_speed" not in members[0]:
+        return {}
+    out: dict[str, Any] = {
+        "max_cow_speed_mean": float(np.mean([r["max_cow_speed"] for r in members])),
+        "max_cow_speed_max": float(max(r["max_cow_speed"] for r in members)),
+        "stray_cows_mean": float(np.mean([r["stray_cows"] for r in members])),
+    }
+    if all(r.get("task") == "drive" for r in members):
+        t90 = [r["goal_time_90_s"] for r in members if r["goal_time_90_s"] >= 0]
+        out.update(
+            {
+                "goal_80_rate": float(np.mean([r["goal_time_80_s"] >= 0 for r in members])),
+                "goal_90_rate": float(np.mean([r["goal_time_90_s"] >= 0 for r in members])),
+                "goal_fraction_final_mean": float(np.mean([r["goal_fraction_final"] for r in members])),
+                "goal_time_90_median_s": float(np.median(t90)) if t90 else None,
             }
         )
     return out

@@ -9,7 +9,8 @@ time limit truncates it), and a world that ended is frozen at its last state whi
 Per step and episode the protocol records the effectiveness (winding number), centroid distance,
 distribution ranges, drone evenness, the closest drone-drone and drone-cow distances, what the safety
 shield did (drones whose command it changed, their total change, infeasible drones) and, at ``series_hz``,
-the herd's fragmentation; :mod:`herdctl.evaluate.episodes` turns the series into the per-episode table.
+the herd's fragmentation; with ``task=drive`` the share of the herd inside the goal paddock, and always the
+fastest cow's speed and the herd's centroid (its path); :mod:`herdctl.evaluate.episodes` turns the series into the per-episode table.
 """
 
 from __future__ import annotations
@@ -38,6 +39,10 @@ SERIES: tuple[str, ...] = (
     "shield_changed",  # drones whose command the shield changed in the step that led here
     "shield_change",  # m/s, the sum of those changes
     "shield_infeasible",  # drones whose shield QP was infeasible (the fallback flew)
+    "goal_fraction",  # task=drive: share of the herd inside the goal paddock (NaN without a paddock)
+    "max_cow_speed",  # m/s, the fastest cow (a stress proxy)
+    "herd_x",  # m, the herd's centroid (its path to the goal)
+    "herd_y",
 )
 
 
@@ -57,6 +62,11 @@ class BatchResult:
         trajectories: ``(T, k, D + n, 2)`` positions of drones (NaN where absent) then cows (only if
             recorded).
         shield: the safety shield's name (``off``, ``drones``, ``full``; :attr:`ShieldConfig.label`).
+        goal_centre: ``(k, 2)`` each episode's goal paddock centre, m (task=drive; None without one).
+        goal_radius: the paddock's radius, m (0 without one).
+        stray_cows: ``(k,)`` cows lost at each episode's end (:func:`herdctl.metrics.stray_cows`; outside
+            the largest group and, with a paddock, outside it).
+        herd_size: cows in every episode of the batch.
     """
 
     drone_count: int
@@ -71,6 +81,10 @@ class BatchResult:
     trajectories: np.ndarray | None = None
     extra: dict[str, float] = field(default_factory=dict)
     shield: str = "off"
+    goal_centre: np.ndarray | None = None
+    goal_radius: float = 0.0
+    stray_cows: np.ndarray | None = None
+    herd_size: int = 0
 
 
 ControllerFactory = Callable[[HerdingEnvCore], Controller]
@@ -116,6 +130,8 @@ def run_batch(
     alive = np.ones(k, dtype=bool)
     steps = np.full(k, horizon, dtype=np.int64)
     ending = np.full(k, "time_limit", dtype=object)
+    final_cows = np.zeros((k, world.n_cows, 2))  # each episode's last herd (a finished world is frozen)
+    alpha_range = env.world.env.cattle.interaction_range
 
     def record(t: int) -> None:
         mask = world.drone_mask
@@ -132,6 +148,14 @@ def run_batch(
             "shield_changed": shield.changed.sum(-1).astype(float),
             "shield_change": shield.change.sum(-1),
             "shield_infeasible": shield.infeasible.sum(-1).astype(float),
+            "goal_fraction": (
+                metrics.goal_fraction(cows, world.goal_centre, world.goal_radius)
+                if world.has_goal
+                else np.full(k, np.nan)
+            ),
+            "max_cow_speed": np.sqrt((world.cattle_vel * world.cattle_vel).sum(-1)).max(-1),
+            "herd_x": cows[..., 0].mean(-1),
+            "herd_y": cows[..., 1].mean(-1),
         }
         for name, value in values.items():
             series[name][t, alive] = value[alive]
@@ -140,6 +164,7 @@ def run_batch(
         if trajectories is not None:
             trajectories[t, alive, : world.n_slots] = np.where(mask[..., None], drones, np.nan)[alive]
             trajectories[t, alive, world.n_slots :] = cows[alive]
+        final_cows[alive] = cows[alive]
 
     record(0)
     for t in range(1, horizon + 1):
@@ -158,6 +183,9 @@ def run_batch(
     stats = getattr(controller, "stats", None)
     if stats is not None and dataclasses.is_dataclass(stats):
         extra = {f"controller/{k}": float(v) for k, v in dataclasses.asdict(stats).items()}
+    inside = metrics.inside_goal(final_cows, world.goal_centre, world.goal_radius) if world.has_goal else None
+    stray = np.asarray(metrics.stray_cows(final_cows, alpha_range, inside)).reshape(k)
+    goal_centre = world.goal_centre.copy() if world.has_goal else None
     controller.close()
     core.close()
     last = int(steps.max())
@@ -174,6 +202,10 @@ def run_batch(
         trajectories=None if trajectories is None else trajectories[: last + 1],
         extra=extra,
         shield=env.world.shield.label,
+        goal_centre=goal_centre,
+        goal_radius=world.goal_radius if world.has_goal else 0.0,
+        stray_cows=stray,
+        herd_size=world.n_cows,
     )
 
 

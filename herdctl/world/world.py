@@ -14,6 +14,7 @@ from herdctl.config import WorldConfig
 from herdctl.world.backends import make_backend
 from herdctl.world.cattle import FlockingModel, Herd
 from herdctl.world.drones import DroneBackend
+from herdctl.world.goal import goal_centres
 from herdctl.world.scenario import cattle_stream, sample_scenarios, training_ids
 from herdctl.world.shield import Shield, ShieldReport
 
@@ -33,6 +34,8 @@ class HerdingWorld:
     Attributes:
         shield: the safety shield (``None`` with ``shield=off``).
         shield_report: :class:`ShieldReport` of the last step (all False / 0 with the shield off).
+        goal_centre: ``(W, 2)`` the centre of each world's goal paddock, m (``task=drive``; zeros without
+            one, :attr:`has_goal`); its radius is ``config.env.goal.radius`` (:mod:`herdctl.world.goal`).
     """
 
     def __init__(self, config: WorldConfig, n_worlds: int, seed: int = 0) -> None:
@@ -59,6 +62,9 @@ class HerdingWorld:
         self.steps = np.zeros(n_worlds, dtype=np.int64)  # control steps since each world's reset
         self.scenario_id = np.full(n_worlds, -1, dtype=np.int64)
         self.episodes_started = np.zeros(n_worlds, dtype=np.int64)
+        self.has_goal = config.env.goal.enabled
+        self.goal_radius = config.env.goal.radius
+        self.goal_centre = np.zeros((n_worlds, 2))
 
     # -- views ------------------------------------------------------------------------------------------
     @property
@@ -118,7 +124,8 @@ class HerdingWorld:
         scenario_ids: np.ndarray | None = None,
     ) -> None:
         """Place the cows of ``worlds`` ``(k,)`` at ``cattle_xy`` ``(k, n, 2)`` (m), at rest, and restart
-        their herd state (consensus point, noise, laggards) from their scenarios' cattle streams.
+        their herd state (consensus point, noise, laggards) from their scenarios' cattle streams, and
+        place their goal paddocks (``task=drive``) from the herd centre.
 
         ``herd_centre`` ``(k, 2)`` defaults to the cows' mean. Without ``scenario_ids`` (a scene set by
         hand) world ``w``'s stream is the scene stream ``w`` of the seed.
@@ -128,6 +135,8 @@ class HerdingWorld:
         self.cattle_pos[idx] = xy
         self.cattle_vel[idx] = 0.0
         centre = xy.mean(axis=1) if herd_centre is None else herd_centre
+        if self.has_goal:
+            self.goal_centre[idx] = goal_centres(self.config.env.goal, centre, self.seed, scenario_ids)
         streams = None
         if self.config.env.cattle.stochastic:
             if scenario_ids is None:
