@@ -254,8 +254,9 @@ class StrombomConfig:
     ``None`` values are derived from the world (see the YAML).
     """
 
-    mode: str = "auto"  # auto: drive where the world has a goal paddock (task=drive), else encircle;
-    #                     encircle: hold the sector's edge; drive: the drone behind the herd drives it to the goal
+    # auto: drive where the world has a goal paddock (task=drive), else encircle; encircle: hold the
+    # sector's edge; drive: the drone behind the herd drives it to the goal paddock
+    mode: str = "auto"
     agent_distance: float | None = None  # r_a, m; None: env.cattle.lattice_distance
     collect_threshold: float | None = None  # f(N), m; None: r_a N^(2/3)
     collect_offset: float = 0.8  # m behind the sector's furthest cow, seen from the GCM

@@ -34,8 +34,8 @@ global target selection strategies", Autonomous Robots 46, 2022; arXiv 2010.0038
    (``rho_sector`` the sector's furthest cow). Moving to the middle of one's sector is consensus on the
    gaps: the drones spread evenly round the herd and ring it, each just outside its own part of the edge.
    With ``mode: drive`` the drone whose sector contains the bearing behind the herd (seen from the task's
-   goal paddock, ``env.goal`` of ``task=drive``) drives instead, from ``collect_offset`` behind its sector's furthest cow on that bearing, while the
-   others hold their sectors as flankers. Strombom's driving point ``r_a sqrt(N)`` behind the GCM lies well
+   goal paddock, ``env.goal`` of ``task=drive``) drives instead, from ``collect_offset`` behind its
+   sector's furthest cow on that bearing, while the others hold their sectors as flankers. Strombom's driving point ``r_a sqrt(N)`` behind the GCM lies well
    inside his agents' reaction range (``r_s`` is tens of ``r_a``); herdctl's cows react to a drone within
    1.1 m only, so the driver stands just behind the herd's back instead, and ``r_a sqrt(N)`` is the holding
    drones' least radius.

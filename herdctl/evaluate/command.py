@@ -446,7 +446,7 @@ def _log_batch(
 
 
 def _goal_record(batch: BatchResult, j: int, row: dict[str, Any]) -> dict[str, Any] | None:
-    """Episode ``j``'s goal paddock and its goal metrics, for its /eval/episodes message (None: no paddock)."""
+    """Episode ``j``'s goal paddock and its goal metrics for its /eval/episodes message (None: none)."""
     if batch.goal_centre is None:
         return None
     return {

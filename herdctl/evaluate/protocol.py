@@ -10,7 +10,8 @@ Per step and episode the protocol records the effectiveness (winding number), ce
 distribution ranges, drone evenness, the closest drone-drone and drone-cow distances, what the safety
 shield did (drones whose command it changed, their total change, infeasible drones) and, at ``series_hz``,
 the herd's fragmentation; with ``task=drive`` the share of the herd inside the goal paddock, and always the
-fastest cow's speed and the herd's centroid (its path); :mod:`herdctl.evaluate.episodes` turns the series into the per-episode table.
+fastest cow's speed and the herd's centroid (its path); :mod:`herdctl.evaluate.episodes` turns the series
+into the per-episode table.
 """
 
 from __future__ import annotations
