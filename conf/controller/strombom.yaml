@@ -19,5 +19,8 @@ drive_distance: null         # [m] least hold radius from the GCM; null: r_a sqr
                              # itself stands collect_offset behind the herd's back, as herdctl's cows react within 1.1 m only)
 hold_margin: 1.5             # [m] a holding drone stays at least this beyond its sector's furthest cow (herdctl)
 stop_distance: 0.6           # [m] within this of a cow a drone stops closing on it (Strombom: the shepherd stops near agents; herdctl value)
+drive_arc: 2.0944            # [rad] mode=drive: the drones spread over this arc behind the herd, seen from the goal,
+                             # each just behind the herd's edge on its bearing (120 deg; Pierson and Schwager, IEEE T-RO
+                             # 34(2), 2018: herders on an arc behind the herd; 0: one driver, the others flank, herdctl)
 gain: 1.0                    # [1/s] commanded velocity per metre of polar position error (herdctl)
 max_speed: 1.5               # [m/s] top commanded speed, <= env.drone.max_speed (herdctl; Strombom: 1.5 x the agents' step)

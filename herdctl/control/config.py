@@ -7,6 +7,7 @@ section 4; load it with :meth:`CBFConfig.from_mapping`, which rejects unknown ke
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -263,6 +264,7 @@ class StrombomConfig:
     drive_distance: float | None = None  # m from the GCM; None: r_a sqrt(N)
     hold_margin: float = 1.5  # m beyond the sector's furthest cow: the least hold radius
     stop_distance: float = 0.6  # m: a drone this close to any cow holds still
+    drive_arc: float = 2.0944  # rad: drive mode's arc behind the herd (0: one driver, the others flank)
     gain: float = 1.0  # 1/s: commanded velocity per metre of (polar) position error
     max_speed: float = 1.5  # m/s, top commanded speed
 
@@ -276,6 +278,7 @@ class StrombomConfig:
         require(self.collect_offset >= 0, f"{prefix}.collect_offset", self.collect_offset, ">= 0 m")
         require(self.hold_margin >= 0, f"{prefix}.hold_margin", self.hold_margin, ">= 0 m")
         require(self.stop_distance >= 0, f"{prefix}.stop_distance", self.stop_distance, ">= 0 m")
+        require(0 <= self.drive_arc <= 2 * math.pi, f"{prefix}.drive_arc", self.drive_arc, "[0, 2 pi] rad")
         require(self.gain > 0, f"{prefix}.gain", self.gain, "> 0 1/s")
         require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s")
 

@@ -33,12 +33,17 @@ global target selection strategies", Autonomous Robots 46, 2022; arXiv 2010.0038
    ``theta_i + (g_ccw - g_cw)/4`` at the hold radius ``max(drive_distance, rho_sector + hold_margin)``
    (``rho_sector`` the sector's furthest cow). Moving to the middle of one's sector is consensus on the
    gaps: the drones spread evenly round the herd and ring it, each just outside its own part of the edge.
-   With ``mode: drive`` the drone whose sector contains the bearing behind the herd (seen from the task's
-   goal paddock, ``env.goal`` of ``task=drive``) drives instead, from ``collect_offset`` behind its
-   sector's furthest cow on that bearing, while the others hold their sectors as flankers. Strombom's driving point ``r_a sqrt(N)`` behind the GCM lies well
-   inside his agents' reaction range (``r_s`` is tens of ``r_a``); herdctl's cows react to a drone within
-   1.1 m only, so the driver stands just behind the herd's back instead, and ``r_a sqrt(N)`` is the holding
-   drones' least radius.
+   With ``mode: drive`` (or ``auto`` with ``task=drive``) the drones that do not collect **drive** towards
+   the task's goal paddock (``env.goal``): they spread evenly, in their angular order, over an arc of
+   ``drive_arc`` centred on the bearing behind the herd (from the goal through the GCM), each
+   ``collect_offset`` behind the herd's edge on its bearing (the furthest projection of a cow on it): the
+   herders' arc behind the herd of Pierson and Schwager ("Controlling noncooperative herds with robotic
+   herders", IEEE Trans. Robotics 34(2), 2018). With ``drive_arc: 0`` the drone whose sector contains
+   the bearing behind the herd drives alone, from ``collect_offset`` behind its sector's furthest cow on
+   that bearing, while the others hold their sectors as flankers. Strombom's driving point
+   ``r_a sqrt(N)`` behind the GCM lies well inside his agents' reaction range (``r_s`` is tens of
+   ``r_a``); herdctl's cows react to a drone within 1.1 m only, so the drivers stand just behind the
+   herd's back instead, and ``r_a sqrt(N)`` is the holding drones' least radius.
 
 Why sectors: they keep Strombom's rule intact per drone, divide the work without negotiation, and turn a
 one-sided pusher into a ring, which is what the encirclement task scores. What each drone senses: the cows
@@ -200,15 +205,24 @@ class StrombomController(Controller):
         goal_radius = np.maximum(drive, sector_radius + cfg.hold_margin)
         driving = np.zeros_like(mask)
         if drive_mode:
-            back = centre - np.asarray(target, dtype=float).reshape(
-                -1, 2
-            )  # (W, 2): from the target via the GCM
+            back = centre - np.asarray(target, dtype=float).reshape(-1, 2)  # (W, 2): target -> GCM
             has_back = np.sqrt((back * back).sum(-1)) > _TINY
             behind = np.arctan2(back[:, 1], back[:, 0])
-            off = _wrap(behind[:, None] - bearing)
-            driving = (off >= -0.5 * gap_cw) & (off < 0.5 * gap_ccw) & mask & ~collecting & has_back[:, None]
-            goal_bearing = np.where(driving, behind[:, None], goal_bearing)
-            goal_radius = np.where(driving, sector_radius + cfg.collect_offset, goal_radius)
+            if cfg.drive_arc > 0:
+                slot = self._arc_slots(bearing, mask, behind, cfg.drive_arc)
+                driving = mask & ~collecting & has_back[:, None]
+                # Just behind the herd's edge along the slot's bearing: its furthest cow projected on it.
+                u = np.stack([np.cos(slot), np.sin(slot)], axis=-1)  # (W, D, 2)
+                edge = np.maximum((cow_rel[:, None, :, :] * u[:, :, None, :]).sum(-1).max(-1), 0.0)
+                goal_bearing = np.where(driving, slot, goal_bearing)
+                goal_radius = np.where(driving, edge + cfg.collect_offset, goal_radius)
+            else:
+                off = _wrap(behind[:, None] - bearing)
+                driving = (
+                    (off >= -0.5 * gap_cw) & (off < 0.5 * gap_ccw) & mask & ~collecting & has_back[:, None]
+                )
+                goal_bearing = np.where(driving, behind[:, None], goal_bearing)
+                goal_radius = np.where(driving, sector_radius + cfg.collect_offset, goal_radius)
 
         # Collect: collect_offset behind the sector's furthest cow, seen from the GCM.
         pick = np.maximum(furthest, 0)
@@ -222,6 +236,20 @@ class StrombomController(Controller):
             centre, bearing, gap_ccw, gap_cw, furthest, sector_radius, collecting, driving,
             goal_radius, goal_bearing, goal,
         )  # fmt: skip
+
+    @staticmethod
+    def _arc_slots(bearing: np.ndarray, mask: np.ndarray, behind: np.ndarray, arc: float) -> np.ndarray:
+        """``(W, D)`` rad: each drone's bearing on the driving arc, ``arc`` wide and centred on ``behind``
+        ``(W,)``, the drones spread evenly along it in the order of their bearings about the GCM (so that
+        none crosses another); a lone drone takes ``behind`` itself."""
+        W, D = bearing.shape
+        offset = np.where(mask, _wrap(bearing - behind[:, None]), np.inf)
+        rank = np.empty((W, D), dtype=np.int64)
+        np.put_along_axis(rank, np.argsort(offset, axis=1, kind="stable"), np.arange(D)[None, :], axis=1)
+        count = mask.sum(1, keepdims=True)
+        step = np.where(count > 1, arc / np.maximum(count - 1, 1), 0.0)
+        slot = behind[:, None] + np.where(count > 1, -0.5 * arc, 0.0) + rank * step
+        return _wrap(slot) * mask
 
     def act(self, world: HerdingWorld) -> np.ndarray:
         """``(W, D, 2)`` m/s: polar steering to each drone's goal; 0 in padded slots."""
