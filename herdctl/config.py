@@ -80,13 +80,16 @@ class GrazingConfig:
 
 @dataclass(frozen=True)
 class PanicConfig:
-    """A top speed that rises sharply when a drone comes near: ``v_max(d) = max_speed + (flight_speed -
-    max_speed) / (1 + exp((d - radius) / sharpness))`` of the nearest flying drone's distance ``d``."""
+    """A flight response that rises sharply when a drone comes near: the top speed ``v_f(d) = max_speed +
+    (flight_speed - max_speed) s(d)``, ``s(d) = 1 / (1 + exp((d - radius) / sharpness))`` of the nearest
+    flying drone's distance ``d``, and a pull towards fleeing at ``v_f(d)`` straight away from it, of time
+    constant ``response_time`` and weight ``s(d)`` (:class:`herdctl.world.cattle.Herd`)."""
 
     enabled: bool = False
     flight_speed: float = 1.0  # m/s, the top speed with a drone on top of the cow
     radius: float = 0.8  # m, the top speed is halfway to flight_speed at this distance
     sharpness: float = 0.1  # m, width of the rise
+    response_time: float = 0.2  # s, time constant of the flight away from the drone (0: top speed only)
 
     def validate(self, prefix: str, max_speed: float) -> None:
         require(
@@ -97,19 +100,23 @@ class PanicConfig:
         )
         require(self.radius > 0, f"{prefix}.radius", self.radius, "> 0 m")
         require(self.sharpness > 0, f"{prefix}.sharpness", self.sharpness, "> 0 m")
+        require(self.response_time >= 0, f"{prefix}.response_time", self.response_time, ">= 0 s")
 
 
 @dataclass(frozen=True)
 class LaggardsConfig:
-    """A share of the herd, drawn per scenario, that reacts late to drones: their push from the drones
-    follows the true push through a first-order lag of time constant ``reaction_time``."""
+    """A share of the herd, drawn per scenario, that reacts late to drones: their push from the drones is
+    the true push ``delay`` seconds ago (a dead time), passed through a first-order lag of time constant
+    ``reaction_time``."""
 
     fraction: float = 0.0  # [-] share of the cows; round(fraction * count) of them
     reaction_time: float = 2.0  # s
+    delay: float = 0.0  # s, dead time before a laggard feels a drone at all
 
     def validate(self, prefix: str) -> None:
         require(0 <= self.fraction <= 1, f"{prefix}.fraction", self.fraction, "[0, 1]")
         require(self.reaction_time > 0, f"{prefix}.reaction_time", self.reaction_time, "> 0 s")
+        require(self.delay >= 0, f"{prefix}.delay", self.delay, ">= 0 s")
 
 
 @dataclass(frozen=True)

@@ -160,8 +160,9 @@ def test_laggards_are_drawn_per_scenario_and_react_late() -> None:
     assert (lag.sum(1) == round(config.laggards.fraction * config.count)).all()
     np.testing.assert_array_equal(lag[0], lag[2])
     assert not np.array_equal(lag[0], lag[1])
-    # A drone appears beside the herd: prompt cows feel its full push at once, laggards a fraction of it.
-    herd = Herd(config, 1, DT)
+    # A drone appears beside the herd: prompt cows feel its full push at once, laggards (without a dead
+    # time) a fraction of it.
+    herd = Herd(dataclasses.replace(config, laggards=dataclasses.replace(config.laggards, delay=0.0)), 1, DT)
     pos = grid_herd()
     herd.reset(np.arange(1), pos.mean(1), [np.random.SeedSequence(3)])
     drone = pos[:, :1] + np.array([0.5, 0.0])
@@ -170,6 +171,106 @@ def test_laggards_are_drawn_per_scenario_and_react_late() -> None:
     herd.step(pos, np.zeros_like(pos), drone, mask)
     late = herd.lagged_push[0]
     assert np.allclose(late, prompt[0] * DT / config.laggards.reaction_time)
+
+
+def _lone_cow_speed(config: CattleConfig, distance: float, seconds: float = 3.0) -> float:
+    """The speed a lone cow reaches with a drone following it ``distance`` m behind (at the cow's west)."""
+    herd = Herd(dataclasses.replace(config, count=1), 1, DT)
+    herd.reset(np.arange(1), np.zeros((1, 2)), None)
+    pos, vel = np.zeros((1, 1, 2)), np.zeros((1, 1, 2))
+    mask = np.ones((1, 1), dtype=bool)
+    for _ in range(int(seconds / DT)):
+        pos, vel = herd.step(pos, vel, pos + np.array([-distance, 0.0]), mask)
+    return float(np.linalg.norm(vel[0, 0]))
+
+
+def test_panic_flight_speed_rises_sharply_as_a_drone_comes_near() -> None:
+    panic, still = cattle("panic"), cattle("still")
+    p = panic.panic
+    distances = [0.3, 0.5, 0.8, 1.0, 1.5, 3.0]
+    speeds = [_lone_cow_speed(panic, d) for d in distances]
+    # The cow flees at the flight speed of the drone's distance, v_f(d) = v + (v_flight - v) s(d) ...
+    for d, speed in zip(distances[:4], speeds[:4], strict=True):
+        rise = 1.0 / (1.0 + np.exp((d - p.radius) / p.sharpness))
+        assert speed == pytest.approx(panic.max_speed + (p.flight_speed - panic.max_speed) * rise, abs=0.02)
+    # ... which rises sharply: 5x the calm top speed at 0.3 m, 3x at the radius, near calm at 1 m, and
+    # nothing beyond the flight zone (the drones' 1.1 m reaction radius).
+    assert speeds[0] > 0.95 * p.flight_speed and speeds[2] == pytest.approx(0.6, abs=0.02)
+    assert all(a >= b for a, b in zip(speeds, speeds[1:], strict=False))
+    assert speeds[4] == 0.0 and speeds[5] == 0.0
+    # The still herd's cow walks off at its top speed whatever the distance inside the reaction radius.
+    assert [_lone_cow_speed(still, d) for d in (0.3, 0.8)] == pytest.approx([0.2, 0.2])
+
+
+def test_a_panicking_cow_flees_straight_away_from_the_drone_in_a_herd() -> None:
+    """Inside a herd the flight term overrides the neighbours' pull: the edge cow with a drone 0.3 m off it
+    runs faster than any cow of the still herd can, and away from the drone."""
+    out = {}
+    for name in ("still", "panic"):
+        herd = Herd(cattle(name), 1, DT)
+        pos = grid_herd()
+        herd.reset(np.arange(1), pos.mean(1), None)
+        vel = np.zeros_like(pos)
+        drone = pos[:, :1] + np.array([-0.3, -0.3]) / np.sqrt(2.0)  # off the south-west corner cow
+        for _ in range(30):
+            pos, vel = herd.step(pos, vel, drone, np.ones((1, 1), dtype=bool))
+        out[name] = vel[0, 0]
+    assert np.linalg.norm(out["still"]) <= 0.2 + 1e-9
+    assert np.linalg.norm(out["panic"]) > 0.4
+    away = np.array([1.0, 1.0]) / np.sqrt(2.0)
+    assert out["panic"] @ away > 0.9 * np.linalg.norm(out["panic"])
+
+
+def test_laggards_feel_a_drone_only_after_their_delay_then_through_the_lag() -> None:
+    config = cattle("laggards")
+    lag = config.laggards
+    delay_steps = int(round(lag.delay / DT))
+    assert delay_steps == 60  # the preset's 1 s at 60 Hz
+    herd = Herd(config, 1, DT)
+    pos = grid_herd()
+    herd.reset(np.arange(1), pos.mean(1), [np.random.SeedSequence(3)])
+    drone = pos[:, :1] + np.array([0.5, 0.0])
+    mask = np.ones((1, 1), dtype=bool)
+    push = herd.model.drone_repulsion(pos, drone, mask)[0]
+    assert np.abs(push).max() > 0
+    felt = []
+    for _ in range(delay_steps + 30):  # the herd held in place: the drone's push stays the same
+        herd.step(pos, np.zeros_like(pos), drone, mask)
+        felt.append(herd.lagged_push[0].copy())
+    # Nothing at all for the dead time ...
+    assert all(np.abs(f).max() == 0.0 for f in felt[:delay_steps])
+    # ... then the first-order lag of the push, k steps after the delay.
+    rate = DT / lag.reaction_time
+    for k in (1, 10, 30):
+        np.testing.assert_allclose(felt[delay_steps + k - 1], push * (1.0 - (1.0 - rate) ** k), atol=1e-12)
+    # In the world: the same cow with a drone held 0.4 m off it for the dead time moves less than half of
+    # what it moves when it is prompt (the same scenario without laggards)
+    moved = {}
+    for fraction in ("0.25", "0.0"):
+        config = world_config(
+            compose(
+                [
+                    "env/cattle=laggards",
+                    f"env.cattle.laggards.fraction={fraction}",
+                    "drones.min=3",
+                    "drones.max=3",
+                ]
+            )
+        )
+        world = HerdingWorld(config, 1, seed=5)
+        world.reset(scenario_ids=np.array([1]), drone_counts=3)
+        if fraction != "0.0":
+            cow = int(np.flatnonzero(world.herd.laggard[0])[0])
+        start = world.cattle_pos[0, cow].copy()
+        for _ in range(delay_steps):
+            xy = world.cattle_pos[0].mean(0) + np.array([[30.0, 0.0], [30.0, 5.0], [30.0, 10.0]])
+            outward = world.cattle_pos[0, cow] - world.cattle_pos[0].mean(0)
+            xy[0] = world.cattle_pos[0, cow] - 0.4 * outward / np.linalg.norm(outward)  # inside, pushing out
+            world.drones.reset(np.arange(1), xy[None], world.drone_mask)  # the drones placed by hand
+            world.step(np.zeros_like(world.drone_pos))
+        moved[fraction] = float(np.linalg.norm(world.cattle_pos[0, cow] - start))
+    # (not 0: the drone pushes the laggard's prompt neighbours too, and the lattice passes some of it on)
+    assert moved["0.0"] > 0.1 and moved["0.25"] < 0.5 * moved["0.0"]
 
 
 def _trajectory(preset: str, ids: list[int], counts: list[int], steps: int) -> np.ndarray:

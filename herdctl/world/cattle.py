@@ -226,9 +226,10 @@ class FlockingModel:
         drone_pos: FloatArray,
         drone_mask: np.ndarray | None,
         nearest: bool = False,
-    ) -> tuple[FloatArray, FloatArray | None]:
+    ) -> tuple[FloatArray, FloatArray | None, FloatArray | None]:
         """The drones' push ``(W, n, 2)`` (see :meth:`drone_repulsion`) and, with ``nearest``, each cow's
-        distance to its nearest flying drone ``(W, n)`` in m (inf without one), from one distance pass.
+        distance to its nearest flying drone ``(W, n)`` in m (inf without one) and the unit vector from that
+        drone to the cow ``(W, n, 2)`` (0 without one), from one distance pass.
 
         ``push = gain (1 / (d + s)^p - 1 / (R + s)^p)`` along the unit vector away from the drone for
         ``d < R``, 0 beyond (``R`` the radius, ``s`` the softening, ``p`` the power).
@@ -251,16 +252,22 @@ class FlockingModel:
         np.maximum(magnitude, 0.0, out=magnitude)
         if drone_mask is not None:
             magnitude *= drone_mask[:, None, :]
-        closest = None
+        closest = away = None
         if nearest:
             flying = dist if drone_mask is None else np.where(drone_mask[:, None, :], dist, np.inf)
-            closest = flying.min(-1)
+            which = flying.argmin(-1)[..., None]  # (W, n, 1)
+            closest = np.take_along_axis(flying, which, -1)[..., 0]
+            scale = np.where(np.isfinite(closest), 1.0 / np.maximum(closest, 1e-12), 0.0)
+            away = np.stack(
+                [np.take_along_axis(dx, which, -1)[..., 0], np.take_along_axis(dy, which, -1)[..., 0]], -1
+            )
+            away *= scale[..., None]
         # Along the unit vector away from the drone; at distance 0, dx = dy = 0 and the push is 0.
         magnitude /= np.maximum(dist, 1e-12)
         out = np.empty(pos.shape)
         out[..., 0] = (magnitude * dx).sum(-1)
         out[..., 1] = (magnitude * dy).sum(-1)
-        return out, closest
+        return out, closest, away
 
 
 def integrate(
@@ -284,12 +291,18 @@ class Herd:
       towards the consensus point ``c_w`` of world ``w``, which starts at the target (world frame, or from
       the herd's spawn centre) and drifts at ``drift_speed`` along a heading drawn per scenario, turning as a
       random walk (``drift_turn_sd`` rad per sqrt(s));
-    - **laggards**: ``round(fraction n)`` cows per world, drawn per scenario, feel the drones' push through
-      a first-order lag of time constant ``reaction_time``;
+    - **laggards**: ``round(fraction n)`` cows per world, drawn per scenario, feel the drones' push
+      ``delay`` seconds late (a dead time: the push of ``round(delay / dt)`` steps ago) and through a
+      first-order lag of time constant ``reaction_time``;
     - **grazing**: a Langevin term ``-p_i / tau + speed_sd sqrt(2 / tau) xi_i / sqrt(dt)`` with ``xi``
       standard normal per cow, axis and step (Euler-Maruyama);
-    - **panic**: the top speed rises from ``max_speed`` towards ``flight_speed`` as the nearest flying drone
-      comes within ``radius`` (a logistic of width ``sharpness``).
+    - **panic**: a flight response. With ``d`` the distance to the nearest flying drone and
+      ``s(d) = 1 / (1 + exp((d - radius) / sharpness))`` how deep it is in the cow's flight zone, the cow's
+      top speed rises to ``v_f(d) = max_speed + (flight_speed - max_speed) s(d)`` and it is driven towards
+      fleeing at that speed straight away from the drone, ``s(d) (v_f(d) e_away - p_i) / response_time``,
+      whatever its neighbours do (Grandin: deep inside the flight zone cattle bolt rather than move off
+      calmly). The flight zone is the drones' reaction radius ``drone_repulsion_radius``: beyond it
+      ``s = 0`` and the herd is the still herd.
 
     ``acceleration_scale`` multiplies the flocking law's terms (lattice, group objective, drones' push), not
     the grazing noise, whose size is set by its own keys.
@@ -304,6 +317,8 @@ class Herd:
         heading: ``(W,)`` the consensus point's heading, rad.
         laggard: ``(W, n)`` bool, the cows that react late.
         lagged_push: ``(W, n, 2)`` the push the laggards feel, m/s^2.
+        push_history: ``(W, L, n, 2)`` the pushes of the last ``L = round(delay / dt)`` steps, newest at
+            ``history_head`` (laggards only; ``L = 0`` without a delay), m/s^2.
         steps: ``(W,)`` steps since each world's reset (the noise counter).
         keys: ``(W,)`` uint64, each world's noise key.
     """
@@ -318,6 +333,9 @@ class Herd:
         self.heading = np.zeros(n_worlds)
         self.laggard = np.zeros((n_worlds, n), dtype=bool)
         self.lagged_push = np.zeros((n_worlds, n, 2))
+        self._delay_steps = int(round(config.laggards.delay / dt)) if config.laggards.fraction > 0 else 0
+        self.push_history = np.zeros((n_worlds, self._delay_steps, n, 2))
+        self.history_head = 0
         self.steps = np.zeros(n_worlds, dtype=np.int64)
         self.keys = np.zeros(n_worlds, dtype=np.uint64)
         self._n_laggards = int(round(config.laggards.fraction * n))
@@ -336,6 +354,7 @@ class Herd:
         origin = np.asarray(herd_centre, dtype=float).reshape(-1, 2) if go.frame == "herd" else 0.0
         self.target[worlds] = origin + np.asarray(go.target, dtype=float)
         self.lagged_push[worlds] = 0.0
+        self.push_history[worlds] = 0.0
         self.steps[worlds] = 0
         self.laggard[worlds] = False
         if streams is None:
@@ -373,12 +392,18 @@ class Herd:
             offset = pos - self.target[:, None, :]
             acc -= go.position_gain * offset / np.sqrt(1.0 + (offset * offset).sum(-1, keepdims=True))
             acc -= go.velocity_gain * vel
-        closest = None
+        closest = away = None
         if drone_pos is not None and drone_pos.shape[1] > 0:
-            push, closest = model.drone_push(pos, drone_pos, drone_mask, nearest=cfg.panic.enabled)
+            push, closest, away = model.drone_push(pos, drone_pos, drone_mask, nearest=cfg.panic.enabled)
             if self._n_laggards:
+                felt = push
+                if self._delay_steps:  # the push of delay_steps ago; this step's goes in its place
+                    slot = self.history_head
+                    felt = self.push_history[:, slot].copy()
+                    self.push_history[:, slot] = push
+                    self.history_head = (slot + 1) % self._delay_steps
                 rate = min(1.0, self.dt / cfg.laggards.reaction_time)
-                self.lagged_push += rate * (push - self.lagged_push)
+                self.lagged_push += rate * (felt - self.lagged_push)
                 push = np.where(self.laggard[..., None], self.lagged_push, push)
             acc += push
         if cfg.acceleration_scale != 1.0:
@@ -389,14 +414,16 @@ class Herd:
             acc += g.speed_sd * math.sqrt(2.0 / (g.correlation_time * self.dt)) * noise
             acc -= vel / g.correlation_time
         max_speed: float | FloatArray = cfg.max_speed
-        if cfg.panic.enabled:
+        if cfg.panic.enabled and closest is not None:
             p = cfg.panic
-            if closest is None:
-                closest = np.full(pos.shape[:2], np.inf)
             # exp of a large argument is inf and the fraction then 0: calm, without a warning.
             with np.errstate(over="ignore"):
-                rise = 1.0 / (1.0 + np.exp((closest - p.radius) / p.sharpness))
-            max_speed = (cfg.max_speed + (p.flight_speed - cfg.max_speed) * rise)[..., None]
+                rise = 1.0 / (1.0 + np.exp((closest - p.radius) / p.sharpness))  # (W, n)
+            rise[closest >= cfg.drone_repulsion_radius] = 0.0  # outside the flight zone: calm
+            flight = cfg.max_speed + (p.flight_speed - cfg.max_speed) * rise
+            max_speed = flight[..., None]
+            if p.response_time > 0:  # flee at the flight speed, straight away from the drone
+                acc += (rise / p.response_time)[..., None] * (flight[..., None] * away - vel)
         pos, vel = integrate(pos, vel, acc, self.dt, max_speed)
         if go.enabled and go.drift_speed > 0:
             if go.drift_turn_sd > 0:

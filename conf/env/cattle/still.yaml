@@ -36,6 +36,8 @@ panic:                     # top speed rising near a drone (off here)
   flight_speed: 1.0        # [m/s] top speed with a drone on the cow
   radius: 0.8              # [m] halfway to flight_speed at this nearest-drone distance
   sharpness: 0.1           # [m] width of the rise
+  response_time: 0.2       # [s] time constant of the flight straight away from the drone
 laggards:                  # cows that react late to drones (none here)
   fraction: 0.0            # [-] share of the herd, drawn per scenario
   reaction_time: 2.0       # [s] first-order lag of their push from the drones
+  delay: 0.0               # [s] dead time before they feel a drone at all
