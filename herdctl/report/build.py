@@ -57,6 +57,7 @@ FIGURE_FILES: dict[str, str] = {
     "learning_curves": "learning_curves.png",
     "train_episode": "train_episode.png",
     "time_to_quality": "time_to_quality.png",
+    "drive": "drive.png",
 }
 FIG5_SERIES = ("centroid_distance", "drone_range", "cattle_range", "evenness")
 PAIRED_METRICS = ("final_effectiveness", "collided")
@@ -106,6 +107,7 @@ class ReportData:
     train_segments: ev.TrajectorySegments | None = None
     train_segments_title: str = ""
     notes: list[str] = field(default_factory=list)
+    drive: list[ev.DriveGroup] = field(default_factory=list)
 
     @property
     def incomplete(self) -> list[LogFile]:
@@ -154,6 +156,7 @@ def _compute_eval(data: ReportData, options: ReportOptions) -> None:
     )
     data.episode = choice
     data.episode_figure = _episode_figure(data, choice)
+    data.drive = ev.drive_groups([s for source in sources for s in source.series])
 
 
 def _episode_figure(data: ReportData, choice: ev.EpisodeChoice) -> ev.EpisodeFigure:
@@ -479,6 +482,47 @@ def paired_table(rows: Sequence[ev.PairedDifference]) -> Table:
     )
 
 
+def drive_table(groups: Sequence[ev.DriveGroup]) -> Table:
+    """The drive task's outcomes per controller and drone count (from the episodes' goal records)."""
+    rows = []
+    for g in groups:
+        r = g.records
+        t90 = [x["goal_time_90_s"] for x in r if x["goal_time_90_s"] >= 0]
+        rows.append(
+            (
+                g.controller,
+                str(g.drone_count),
+                str(r[0].get("herd_size", "")),
+                str(len(r)),
+                f"{100 * np.mean([x['goal_time_80_s'] >= 0 for x in r]):.0f}",
+                f"{100 * np.mean([x['goal_time_90_s'] >= 0 for x in r]):.0f}",
+                f"{100 * np.mean([x['goal_fraction_final'] for x in r]):.1f}",
+                f"{np.median(t90):.1f}" if t90 else "-",
+                f"{np.mean([x['stray_cows'] for x in r]):.2f}",
+                f"{max(x['max_cow_speed'] for x in r):.2f}",
+            )
+        )
+    return Table(
+        "Drive: the herd into the paddock",
+        (
+            "controller",
+            "drones",
+            "cows",
+            "episodes",
+            "episodes >= 80 % in (%)",
+            "episodes >= 90 % in (%)",
+            "in at the end (%)",
+            "median time to 90 % (s)",
+            "cows lost (mean)",
+            "peak cow speed (m/s)",
+        ),
+        tuple(rows),
+        "within each episode's length; cows lost: outside the herd's largest group and the paddock at the "
+        "end; "
+        "peak cow speed: the fastest any cow ran (a stress proxy)",
+    )
+
+
 def report_sections(data: ReportData, figures: dict[str, Path]) -> list[Section]:
     """The report's sections in reading order."""
     sections = [Section("Inputs", tables=(input_table(data.inputs),))]
@@ -521,6 +565,17 @@ def report_sections(data: ReportData, figures: dict[str, Path]) -> list[Section]
             )
         )
         sections.append(Section("Safety", tables=(collision_table(data.collisions, labels),)))
+        if data.drive:
+            sections.append(
+                Section(
+                    "Drive: paths to the paddock and fraction in it",
+                    "task=drive. Left: every episode's herd-centroid path, turned so that the herd starts at "
+                    "the origin and its paddock (dashed) lies on the +x axis. Right: the share of the herd "
+                    "inside the paddock over time, median and quartiles over the episodes.",
+                    figure=figures.get("drive"),
+                    tables=(drive_table(data.drive),),
+                )
+            )
         if len(data.labels) > 1:
             tables = [comparison_table(data.comparison)]
             if data.paired:
@@ -595,6 +650,8 @@ def draw_figures(data: ReportData, out_dir: Path) -> dict[str, Path]:
         write("fig4", plots.plot_timing(data.timing, labels))
     if data.episode_figure is not None:
         write("fig5", plots.plot_episode(data.episode_figure))
+    if data.drive:
+        write("drive", plots.plot_drive(data.drive))
     if data.curve_groups:
         write("learning_curves", plots.plot_learning_curves(data.curve_groups))
     if data.quality:

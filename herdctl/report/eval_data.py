@@ -543,3 +543,60 @@ class EpisodeFigure(NamedTuple):
     sample_to_step: float | None
     convergence: Mapping[str, np.ndarray]
     labels: Sequence[str]
+
+
+class DriveGroup(NamedTuple):
+    """The drive task's figure data of one controller at one drone count (task=drive; issue 16).
+
+    :param controller: the controller's name.
+    :param drone_count: drones flying.
+    :param paths: one ``(S, 2)`` herd-centroid path per episode, m, in the episode's goal frame: the herd's
+        start at the origin and the paddock's centre on the +x axis, so that every episode's paddock is the
+        same circle (at ``distance``, of ``radius``).
+    :param distance: the paddock centre's distance from the herd's start, m (the mean over episodes).
+    :param radius: the paddock's radius, m.
+    :param fraction: the share of the herd inside the paddock over time (:class:`SeriesBand`).
+    :param records: each episode's goal record (its ``/eval/episodes`` ``goal``: the paddock and the
+        episode's goal metrics, ``episodes.csv``'s herd columns).
+    """
+
+    controller: str
+    drone_count: int
+    paths: list[np.ndarray]
+    distance: float
+    radius: float
+    fraction: SeriesBand
+    records: list[dict]
+
+
+def drive_groups(series: Sequence[EpisodeSeries]) -> list[DriveGroup]:
+    """The :class:`DriveGroup` of every controller and drone count whose episodes had a goal paddock and
+    recorded the herd's path (``herd_x``, ``herd_y``) and ``goal_fraction``; empty for encirclement."""
+    drive = [
+        s for s in series if s.goal is not None and {"herd_x", "herd_y", "goal_fraction"} <= set(s.series)
+    ]
+    groups = []
+    for controller, count in sorted({(s.controller, s.drone_count) for s in drive}):
+        members = group_series(drive, controller, count)
+        paths, distances = [], []
+        for s in members:
+            xy = np.stack([s.series["herd_x"], s.series["herd_y"]], -1)
+            xy = xy[np.isfinite(xy).all(-1)]
+            to_goal = np.array([float(s.goal["x"]), float(s.goal["y"])]) - xy[0]
+            length = float(np.hypot(*to_goal))
+            u = to_goal / length if length > 0 else np.array([1.0, 0.0])
+            rel = xy - xy[0]
+            paths.append(np.stack([rel @ u, rel @ np.array([-u[1], u[0]])], -1))
+            distances.append(length)
+        groups.append(
+            DriveGroup(
+                controller,
+                count,
+                paths,
+                float(np.mean(distances)),
+                float(members[0].goal["radius"]),
+                series_band(members, "goal_fraction"),
+                [dict(s.goal) for s in members],
+            )
+        )
+    return groups

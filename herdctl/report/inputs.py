@@ -250,6 +250,8 @@ class EpisodeSeries:
     :param steps: control steps the episode lasted.
     :param ending: how it ended (``collision``, ``time_limit``, ...).
     :param series: name -> ``(S,)`` samples; NaN for nulls.
+    :param goal: task=drive: the goal paddock (``x``, ``y``, ``radius``, m) and the episode's goal metrics;
+        ``None`` without one (and in logs written before the drive task).
     """
 
     controller: str
@@ -259,6 +261,7 @@ class EpisodeSeries:
     steps: int
     ending: str
     series: dict[str, np.ndarray]
+    goal: dict[str, Any] | None = None
 
 
 def episode_series(data: Any, source: str) -> EpisodeSeries:
@@ -283,6 +286,7 @@ def episode_series(data: Any, source: str) -> EpisodeSeries:
         steps=int(data["steps"]),
         ending=str(data["ending"]),
         series={str(k): np.array(v, dtype=float) for k, v in series.items() if isinstance(v, list)},
+        goal=data.get("goal") if isinstance(data.get("goal"), dict) else None,
     )
 
 

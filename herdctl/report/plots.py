@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 from herdctl.report.eval_data import (
     PAPER_FOCUS_DRONES,
     BoxGroup,
+    DriveGroup,
     EpisodeFigure,
     TimingRow,
     TrajectorySegments,
@@ -312,5 +313,44 @@ def plot_time_to_quality(curves: Sequence[TimeToQuality]) -> Figure:
     left.set_title("effectiveness against agent-steps (dev split)", fontsize=9)
     right.set_title("effectiveness against wall time", fontsize=9)
     left.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
+def plot_drive(groups: Sequence[DriveGroup]) -> Figure:
+    """The drive task (task=drive): left, the herd centroid's path of every episode in its goal frame (the
+    herd starts at the origin, the paddock, drawn, lies on the +x axis); right, the share of the herd in the
+    paddock over time, median and quartiles over episodes, per controller and drone count."""
+    from matplotlib.patches import Circle
+
+    fig = new_figure(11.0, 4.2)
+    paths_ax, frac_ax = fig.subplots(1, 2)
+    names = [f"{g.controller}, {g.drone_count} drones" for g in groups]
+    colour = colours(names)
+    for name, g in zip(names, groups, strict=True):
+        for i, path in enumerate(g.paths):
+            paths_ax.plot(
+                path[:, 0], path[:, 1], color=colour[name], lw=0.8, alpha=0.6, label=name if i == 0 else None
+            )
+        band = g.fraction
+        frac_ax.plot(band.time, 100 * band.median, color=colour[name], label=f"{name} ({band.episodes} ep.)")
+        frac_ax.fill_between(band.time, 100 * band.q1, 100 * band.q3, color=colour[name], alpha=0.2, lw=0)
+    if groups:
+        paths_ax.add_patch(
+            Circle((groups[0].distance, 0.0), groups[0].radius, fill=False, ls="--", color="k")
+        )
+    paths_ax.plot([0.0], [0.0], "ko", ms=4)
+    paths_ax.set_aspect("equal", adjustable="datalim")
+    paths_ax.set_xlabel("towards the paddock (m)")
+    paths_ax.set_ylabel("across (m)")
+    paths_ax.set_title("herd centroid paths (start at 0, paddock dashed)")
+    paths_ax.legend(fontsize=7, loc="best")
+    frac_ax.set_xlabel("time (s)")
+    frac_ax.set_ylabel("herd in the paddock (%)")
+    frac_ax.set_ylim(-2, 102)
+    frac_ax.axhline(80, color="grey", lw=0.6, ls=":")
+    frac_ax.axhline(90, color="grey", lw=0.6, ls=":")
+    frac_ax.set_title("fraction in the paddock (median, quartiles)")
+    frac_ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     return fig

@@ -1,0 +1,167 @@
+"""The drive task (task=drive, issue 16): the goal paddock's placement, its metrics, its success ending and
+reward terms, Strombom's drive to it, the evaluation's goal columns and the drive curriculum from an
+encirclement checkpoint."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import TINY_TRAIN
+
+from herdctl import metrics
+from herdctl.configuration import compose, world_config
+from herdctl.control import StrombomConfig, StrombomController
+from herdctl.env import HerdingEnvCore
+from herdctl.env.config import env_config
+from herdctl.env.rewards import goal_progress
+from herdctl.errors import ConfigError
+from herdctl.evaluate.command import evaluate
+from herdctl.evaluate.episodes import HERD_COLUMNS
+from herdctl.tracking import McapLogReader
+from herdctl.world import HerdingWorld
+
+
+def test_encircle_is_the_default_and_has_no_paddock() -> None:
+    world = HerdingWorld(world_config(compose([])), 2, seed=0)
+    world.reset(scenario_ids=np.arange(2))
+    assert not world.has_goal and not world.goal_centre.any()
+
+
+def test_the_paddock_lies_its_distance_beyond_the_herd_seen_from_the_drones_spawn() -> None:
+    world = HerdingWorld(world_config(compose(["task=drive"])), 5, seed=3)
+    world.reset(scenario_ids=np.arange(5))
+    centre = world.cattle_pos.mean(1)  # the spawn herds, at rest: their centres
+    offset = world.goal_centre - centre
+    np.testing.assert_allclose(np.linalg.norm(offset, axis=-1), 15.0, atol=0.3)  # spawn centre vs mean
+    unit = centre / np.linalg.norm(centre, axis=-1, keepdims=True)
+    assert ((offset * unit).sum(-1) > 0.99 * np.linalg.norm(offset, axis=-1)).all()  # on the ray, beyond
+
+
+def test_a_random_bearing_follows_the_scenario_alone() -> None:
+    config = world_config(compose(["task=drive", "env.goal.bearing=random", "env.goal.distance=10"]))
+    a, b = HerdingWorld(config, 3, seed=3), HerdingWorld(config, 2, seed=3)
+    a.reset(scenario_ids=np.array([7, 8, 9]))
+    b.reset(scenario_ids=np.array([9, 7]))
+    np.testing.assert_array_equal(a.goal_centre[[2, 0]], b.goal_centre)
+    herd = a.cattle_pos.mean(1)
+    bearings = np.arctan2(*(a.goal_centre - herd).T[::-1])
+    assert len(set(np.round(bearings, 3))) == 3
+
+
+def test_goal_fraction_and_strays_on_a_built_herd() -> None:
+    cows = np.array([[[0.0, 0.0], [1.0, 0.0], [3.9, 0.0], [4.1, 0.0], [10.0, 0.0], [10.5, 0.0]]])
+    inside = metrics.inside_goal(cows, np.zeros((1, 2)), 4.0)
+    assert inside.tolist() == [[True, True, True, False, False, False]]
+    assert metrics.goal_fraction(cows, np.zeros((1, 2)), 4.0)[0] == pytest.approx(0.5)
+    # Groups at 1.2 m: {0, 1}, {2, 3}, {4, 5}, the largest the first (a tie goes to the lowest label).
+    assert metrics.stray_cows(cows, 1.2)[0] == 4
+    assert metrics.stray_cows(cows, 1.2, inside)[0] == 3  # cow 2 is penned, not lost
+
+
+def test_the_goal_terms_and_the_success_ending() -> None:
+    assert goal_progress(np.array([4.0, 6.0, 9.0]), np.array([5.0, 5.0, 5.0]), 2.0).tolist() == [
+        0.5,
+        -0.5,
+        -1.0,
+    ]
+    cfg = compose(["task=drive", "reward=drive", "drones.min=4", "drones.max=4"])
+    core = HerdingEnvCore(env_config(cfg), 2, seed=0)
+    core.reset(scenario_ids=np.arange(2), drone_counts=4)
+    w = core.world
+    # World 0's herd is moved into its paddock; world 1's stays where it spawned, 15 m away.
+    w.cattle_pos[0] += w.goal_centre[0] - w.cattle_pos[0].mean(0)
+    core.reset_scene(w.drone_pos.copy(), w.drone_mask.copy(), w.cattle_pos.copy())
+    # A scene set by hand places its paddock from its herd ("away"): move world 0's herd in again.
+    w.cattle_pos[0] += w.goal_centre[0] - w.cattle_pos[0].mean(0)
+    result = core.step(np.zeros((2, w.n_slots, 2)))
+    assert result.endings["success"].tolist() == [True, False]
+    assert result.terminated.tolist() == [True, False]
+    np.testing.assert_allclose(result.terms["goal_fraction"][:, :4], [[1.0] * 4, [0.0] * 4])
+    assert result.terms["terminal_success"][0, 0] == 100.0  # reward=drive's success bonus
+    # Without the paddock the goal terms and the success test are refused by name.
+    with pytest.raises(ConfigError, match=r"reward.weights.goal_progress=1.0 .* \(task=drive\)"):
+        env_config(compose(["reward=drive"]))
+    with pytest.raises(ConfigError, match=r"termination.success_goal_fraction=0.9 .* \(task=drive\)"):
+        env_config(compose(["termination.success_goal_fraction=0.9"]))
+
+
+def test_strombom_drives_on_an_arc_behind_the_herd_towards_the_paddock() -> None:
+    cows = np.stack(np.meshgrid(np.arange(4.0), np.arange(4.0)), -1).reshape(1, 16, 2) * 0.5
+    cows += np.array([5.0, 0.0]) - cows[0].mean(0)  # GCM at (5, 0); the goal at the origin: behind is +x
+    drones = np.array([[[9.0, -3.0], [9.0, 0.5], [9.0, 3.0]]])
+    plan = StrombomController(StrombomConfig(mode="drive")).plan(
+        drones, np.ones((1, 3), dtype=bool), cows, 1.0, np.zeros((1, 2))
+    )
+    assert plan.driving.all() and not plan.collecting.any()
+    # 120 degrees centred on +x, in the drones' angular order, each 0.8 m behind the herd's edge.
+    np.testing.assert_allclose(plan.goal_bearing[0], np.radians([-60.0, 0.0, 60.0]), atol=1e-12)
+    rel = cows[0] - cows[0].mean(0)
+    for i, angle in enumerate(plan.goal_bearing[0]):
+        edge = (rel @ np.array([np.cos(angle), np.sin(angle)])).max()
+        assert plan.goal_radius[0, i] == pytest.approx(edge + 0.8)
+    with pytest.raises(ValueError, match="mode=drive needs a goal paddock"):
+        StrombomController(StrombomConfig(mode="drive")).plan(drones, np.ones((1, 3), bool), cows, 1.0)
+
+
+def test_strombom_brings_the_herd_into_a_near_paddock() -> None:
+    config = world_config(compose(["task=drive", "env.goal.distance=6", "drones.min=8", "drones.max=8"]))
+    world = HerdingWorld(config, 2, seed=1)
+    world.reset(scenario_ids=np.arange(2), drone_counts=8)
+    controller = StrombomController(StrombomConfig())  # mode auto: drives, as the world has a paddock
+    controller.reset(world)
+    start = metrics.goal_fraction(world.cattle_pos, world.goal_centre, world.goal_radius)
+    for _ in range(int(45 * 60)):
+        world.step(controller.act(world))
+    end = metrics.goal_fraction(world.cattle_pos, world.goal_centre, world.goal_radius)
+    assert (start < 0.2).all() and (end >= 0.8).all()
+
+
+def test_eval_of_the_drive_task_writes_the_goal_metrics(tmp_path: Path) -> None:
+    small = [
+        "eval.episodes=2",
+        "eval.drone_counts=[4]",
+        "eval.episode_seconds=3",
+        "eval.trajectory_episodes=0",
+    ]
+    folder = evaluate(["task=drive", "controller=strombom", *small, f"out={tmp_path / 'd'}"])
+    with open(folder / "episodes.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 2 and all(name in rows[0] for name in HERD_COLUMNS)
+    assert {r["task"] for r in rows} == {"drive"} and {r["herd_size"] for r in rows} == {"16"}
+    for r in rows:  # 3 s cannot bring a herd 15 m: nothing in yet, times never reached
+        assert float(r["goal_fraction_final"]) == 0.0 and float(r["goal_time_90_s"]) == -1.0
+        assert 0.0 <= float(r["max_cow_speed"]) <= 0.2 + 1e-9
+        assert 11.0 < float(r["goal_distance_final"]) < 19.0
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["task"] == "drive" and summary["goal"]["distance"] == 15.0
+    assert summary["rows"][0]["goal_80_rate"] == 0.0
+    messages = [m.data for m in McapLogReader(folder / "logs" / "eval.mcap").iter_messages("/eval/episodes")]
+    assert len(messages) == 2 and messages[0]["goal"]["radius"] == 4.0
+    assert messages[0]["series"]["goal_fraction"][0] == 0.0
+    # The encircle task keeps the columns, with nothing of a paddock in them.
+    folder = evaluate(["controller=strombom", *small, f"out={tmp_path / 'e'}"])
+    with open(folder / "episodes.csv") as fh:
+        row = next(csv.DictReader(fh))
+    assert (
+        row["task"] == "encircle" and row["goal_fraction_final"] == "nan" and row["goal_time_80_s"] == "-1.0"
+    )
+
+
+def test_the_drive_curriculum_trains_from_an_encirclement_checkpoint(tmp_path: Path, monkeypatch, tiny_run):
+    from herdctl.tracking import RunFolder
+    from herdctl.train.launch import train_from_args
+
+    monkeypatch.chdir(tmp_path)
+    start = Path(tiny_run.output_dir) / "checkpoints" / "final.zip"
+    args = [*TINY_TRAIN, "task=drive", "reward=drive", "curriculum=drive", f"init_from={start}"]
+    args += ["curriculum.stop_level=0", "curriculum.budget_scale=0.0002"]
+    (outcome,) = train_from_args(args)
+    run = RunFolder.open(outcome.output_dir)
+    assert run.manifest.status.value == "completed"
+    assert sorted(p.name for p in run.checkpoints_dir.glob("level-*.zip")) == ["level-1-drive-half.zip"]
+    with pytest.raises(ConfigError, match="reward=drive"):
+        train_from_args([*TINY_TRAIN, "task=drive", "curriculum=drive", f"init_from={start}"])
