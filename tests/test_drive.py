@@ -72,11 +72,10 @@ def test_the_goal_terms_and_the_success_ending() -> None:
     core = HerdingEnvCore(env_config(cfg), 2, seed=0)
     core.reset(scenario_ids=np.arange(2), drone_counts=4)
     w = core.world
-    # World 0's herd is moved into its paddock; world 1's stays where it spawned, 15 m away.
-    w.cattle_pos[0] += w.goal_centre[0] - w.cattle_pos[0].mean(0)
-    core.reset_scene(w.drone_pos.copy(), w.drone_mask.copy(), w.cattle_pos.copy())
-    # A scene set by hand places its paddock from its herd ("away"): move world 0's herd in again.
-    w.cattle_pos[0] += w.goal_centre[0] - w.cattle_pos[0].mean(0)
+    # World 0's herd and drones are moved into its paddock; world 1's stay where they spawned, 15 m away.
+    offset = w.goal_centre[0] - w.cattle_pos[0].mean(0)
+    w.cattle_pos[0] += offset
+    w.drones.reset(np.array([0]), w.drone_pos[:1] + offset, w.drone_mask[:1])
     result = core.step(np.zeros((2, w.n_slots, 2)))
     assert result.endings["success"].tolist() == [True, False]
     assert result.terminated.tolist() == [True, False]
@@ -93,7 +92,7 @@ def test_strombom_drives_on_an_arc_behind_the_herd_towards_the_paddock() -> None
     cows = np.stack(np.meshgrid(np.arange(4.0), np.arange(4.0)), -1).reshape(1, 16, 2) * 0.5
     cows += np.array([5.0, 0.0]) - cows[0].mean(0)  # GCM at (5, 0); the goal at the origin: behind is +x
     drones = np.array([[[9.0, -3.0], [9.0, 0.5], [9.0, 3.0]]])
-    plan = StrombomController(StrombomConfig(mode="drive")).plan(
+    plan = StrombomController(StrombomConfig(mode="drive", drive_arc=2 * np.pi / 3)).plan(
         drones, np.ones((1, 3), dtype=bool), cows, 1.0, np.zeros((1, 2))
     )
     assert plan.driving.all() and not plan.collecting.any()
@@ -143,7 +142,7 @@ def test_eval_of_the_drive_task_writes_the_goal_metrics(tmp_path: Path) -> None:
     assert len(messages) == 2 and messages[0]["goal"]["radius"] == 4.0
     assert messages[0]["series"]["goal_fraction"][0] == 0.0
     # The encircle task keeps the columns, with nothing of a paddock in them.
-    folder = evaluate(["controller=strombom", *small, f"out={tmp_path / 'e'}"])
+    folder = evaluate(["controller=strombom", *small[1:], "eval.episodes=1", f"out={tmp_path / 'e'}"])
     with open(folder / "episodes.csv") as fh:
         row = next(csv.DictReader(fh))
     assert (

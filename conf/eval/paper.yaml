@@ -10,3 +10,5 @@ batch_size: 100         # [worlds] stepped together
 series_hz: 10.0         # [Hz] per-episode series kept in eval.mcap and fragmentation sampling
 trajectory_episodes: 5  # [episodes] per drone count whose trajectories go to eval.mcap (Foxglove scenes)
 min_cow_distance: 0.5   # [m] a drone closer than this to a cow is an unsafe state (CBF safety distance)
+herd_sizes: null         # [cows] e.g. [8, 16, 32, 64]: the protocol once per herd size, env.cattle.count set to
+                        #   each (issue 16's herd-size axis); null: env.cattle.count alone

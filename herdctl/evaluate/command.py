@@ -75,6 +75,7 @@ EPISODE_SCHEMA: dict[str, Any] = {
         "dt": {"type": "number", "description": "seconds between series samples"},
         "steps": {"type": "integer", "description": "control steps the episode lasted"},
         "ending": {"type": "string"},
+        "herd_size": {"type": "integer", "description": "cows in the episode"},
         "shield": {
             "type": "object",
             "description": "the safety shield that was on and what it did in the episode",
@@ -240,14 +241,32 @@ def evaluation_memory(plan: EvalPlan) -> MemoryEstimate:
     """Estimated memory of an evaluation: a batch of worlds (:func:`herdctl.env.memory.world_memory`), its
     per-step series, and the recorded trajectories of the first episodes (every position, every step)."""
     ev = plan.eval
-    world = plan.env.world
+    env = max((with_herd_size(plan.env, n) for n in herd_sizes(plan)), key=lambda e: e.world.env.cattle.count)
+    world = env.world
     batch = min(ev.batch_size, ev.episodes)
     steps = int(round(ev.episode_seconds * world.env.control_hz)) + 1
     parts = [("series", array_bytes(len(SERIES) + 1, steps, batch))]
     if ev.trajectory_episodes:  # the first batch records all its episodes' positions, then keeps some
         positions = world.drones.max + world.env.cattle.count
         parts.append(("trajectories", array_bytes(steps, batch, positions, 2)))
-    return world_memory(plan.env, batch) + MemoryEstimate(tuple(parts))
+    return world_memory(env, batch) + MemoryEstimate(tuple(parts))
+
+
+def herd_sizes(plan: EvalPlan) -> tuple[int, ...]:
+    """The herd sizes an evaluation plays: ``eval.herd_sizes``, or the config's ``env.cattle.count``."""
+    return plan.eval.herd_sizes or (plan.env.world.env.cattle.count,)
+
+
+def with_herd_size(env: HerdingEnvConfig, size: int) -> HerdingEnvConfig:
+    """``env`` with ``size`` cows (validated: a fixed observation of fewer cows is refused by name)."""
+    world = env.world
+    if world.env.cattle.count == size:
+        return env
+    cattle = dataclasses.replace(world.env.cattle, count=size)
+    world = dataclasses.replace(world, env=dataclasses.replace(world.env, cattle=cattle))
+    out = dataclasses.replace(env, world=world)
+    out.validate()
+    return out
 
 
 def protocol_config(config: dict[str, Any], evaluation: EvalConfig) -> dict[str, Any]:
@@ -339,24 +358,27 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
             folder = stack.enter_context(_output_folder(plan, force, argv, _split(args)[2]))
             mcap = stack.enter_context(McapLogWriter(folder.log_path("eval.mcap")))
         mcap.register_json_channel("/eval/episodes", EPISODE_SCHEMA, "herdctl.eval.Episode")
-        batches = len(ev.drone_counts) * -(-ev.episodes // ev.batch_size)
+        sizes = herd_sizes(plan)
+        batches = len(sizes) * len(ev.drone_counts) * -(-ev.episodes // ev.batch_size)
         with Progress(console=console, transient=True) as progress:
             bar = progress.add_task(f"eval {plan.controller}", total=batches)
-            for batch in run_protocol(
-                factory,
-                plan.env,
-                ev.drone_counts,
-                ev.episodes,
-                ev.seed,
-                batch_size=ev.batch_size,
-                series_hz=ev.series_hz,
-                trajectory_episodes=ev.trajectory_episodes,
-                split=ev.split,
-            ):
-                new = episode_rows(batch, plan.controller, task.collision_distance, ev.min_cow_distance)
-                rows.extend(new)
-                _log_batch(mcap, batch, new, plan.controller, ev)
-                progress.advance(bar)
+            for k, size in enumerate(sizes):
+                for batch in run_protocol(
+                    factory,
+                    with_herd_size(plan.env, size),
+                    ev.drone_counts,
+                    ev.episodes,
+                    ev.seed,
+                    batch_size=ev.batch_size,
+                    series_hz=ev.series_hz,
+                    # Scene topics are named by controller, drones and episode: the first size's only.
+                    trajectory_episodes=ev.trajectory_episodes if k == 0 else 0,
+                    split=ev.split,
+                ):
+                    new = episode_rows(batch, plan.controller, task.collision_distance, ev.min_cow_distance)
+                    rows.extend(new)
+                    _log_batch(mcap, batch, new, plan.controller, ev)
+                    progress.advance(bar)
         summary = summarise(rows)
         _write_table(folder.path / "episodes.csv", rows)
         wall = time.perf_counter() - started
@@ -430,6 +452,7 @@ def _log_batch(
                 "dt": batch.dt * stride,
                 "steps": last,
                 "ending": str(batch.ending[j]),
+                "herd_size": batch.herd_size,
                 "shield": {"name": row["shield"], **{name: row[name] for name in SHIELD_COLUMNS[1:]}},
                 "series": series,
                 "goal": _goal_record(batch, j, row),
@@ -465,12 +488,24 @@ def print_summary(summary: list[dict[str, Any]], console: Console) -> None:
     shields = sorted({str(r["shield"]) for r in summary if "shield" in r})
     title = "herdctl eval: final effectiveness (%) per drone count"
     table = Table(title=f"{title}, shield={','.join(shields)}" if shields else title)
-    columns = ("controller", "drones", "episodes", "mean", "median", "q1", "q3", "collisions", "unsafe")
+    columns = (
+        "controller",
+        "cows",
+        "drones",
+        "episodes",
+        "mean",
+        "median",
+        "q1",
+        "q3",
+        "collisions",
+        "unsafe",
+    )
     for col in (*columns, "closest m", "shielded", "infeasible"):
         table.add_column(col, justify="right")
     for r in summary:
         table.add_row(
             r["controller"],
+            str(r.get("herd_size", "-")),
             str(r["drone_count"]),
             str(r["episodes"]),
             f"{r['effectiveness_mean']:.1f}",

@@ -15,7 +15,8 @@ CONTROLLERS = ("rl", "cbf", "random", "rush", "strombom")
 class EvalConfig:
     """The paper's protocol: every drone count plays the same ``episodes`` scenarios of ``seed``, the first
     ``episodes`` ids of ``split`` (``dev``: ids 0 ..; ``test``: the held-out ids,
-    :data:`herdctl.world.scenario.SPLITS`)."""
+    :data:`herdctl.world.scenario.SPLITS`). With ``herd_sizes`` (issue 16's herd-size axis) the protocol is
+    played once per herd size, ``env.cattle.count`` set to it."""
 
     drone_counts: tuple[int, ...] = (4, 6, 8, 10, 12)
     episodes: int = 100
@@ -26,6 +27,7 @@ class EvalConfig:
     series_hz: float = 10.0
     trajectory_episodes: int = 5
     min_cow_distance: float = 0.5
+    herd_sizes: tuple[int, ...] | None = None  # cows: every size plays every drone count (None: env's count)
 
     def validate(self, prefix: str = "eval") -> None:
         require(
@@ -62,3 +64,10 @@ class EvalConfig:
             self.trajectory_episodes >= 0, f"{prefix}.trajectory_episodes", self.trajectory_episodes, ">= 0"
         )
         require(self.min_cow_distance >= 0, f"{prefix}.min_cow_distance", self.min_cow_distance, ">= 0 m")
+        if self.herd_sizes is not None:
+            sizes = list(self.herd_sizes)
+            require(
+                len(sizes) > 0, f"{prefix}.herd_sizes", sizes, "null (env.cattle.count) or a non-empty list"
+            )
+            require(all(n >= 1 for n in sizes), f"{prefix}.herd_sizes", sizes, "herd sizes >= 1 cow")
+            require(len(set(sizes)) == len(sizes), f"{prefix}.herd_sizes", sizes, "distinct sizes")
