@@ -523,6 +523,34 @@ def drive_table(groups: Sequence[ev.DriveGroup]) -> Table:
     )
 
 
+def herd_size_table(data: ReportData) -> Table | None:
+    """The herd-size generalisation table (issue 16): every evaluation's summary row per controller, herd
+    size and drone count, where the evaluations cover more than one herd size (``eval.herd_sizes``, or
+    folders of different ``env.cattle.count``); None otherwise."""
+    rows = [r for source in data.inputs.evals for r in source.summary if "herd_size" in r]
+    if len({r["herd_size"] for r in rows}) < 2:
+        return None
+    drive = any("goal_80_rate" in r for r in rows)
+    out = []
+    for r in sorted(rows, key=lambda r: (r["controller"], r["herd_size"], r["drone_count"])):
+        cells = [r["controller"], str(r["herd_size"]), str(r["drone_count"]), str(r["episodes"])]
+        cells.append(f"{r['effectiveness_mean']:.1f}")
+        if drive:
+            cells.append(f"{100 * r['goal_80_rate']:.0f}" if "goal_80_rate" in r else "-")
+        cells += [str(r["collisions"]), f"{r.get('stray_cows_mean', float('nan')):.2f}"]
+        out.append(tuple(cells))
+    columns = ["controller", "cows", "drones", "episodes", "effectiveness (%)"]
+    columns += ["episodes >= 80 % in (%)"] if drive else []
+    columns += ["collisions", "cows lost (mean)"]
+    return Table(
+        "Herd size: generalisation",
+        tuple(columns),
+        tuple(out),
+        "from each evaluation's summary.json; effectiveness: mean final winding-number score; cows lost: "
+        "outside the herd's largest group (and any paddock) at the end",
+    )
+
+
 def report_sections(data: ReportData, figures: dict[str, Path]) -> list[Section]:
     """The report's sections in reading order."""
     sections = [Section("Inputs", tables=(input_table(data.inputs),))]
@@ -565,6 +593,9 @@ def report_sections(data: ReportData, figures: dict[str, Path]) -> list[Section]
             )
         )
         sections.append(Section("Safety", tables=(collision_table(data.collisions, labels),)))
+        sizes = herd_size_table(data)
+        if sizes is not None:
+            sections.append(Section("Herd size", tables=(sizes,)))
         if data.drive:
             sections.append(
                 Section(
