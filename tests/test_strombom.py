@@ -43,9 +43,9 @@ def test_the_published_thresholds_are_r_a_n_to_two_thirds_and_r_a_root_n():
     assert custom.parameters(27, D_LATTICE) == pytest.approx((2.0, 18.0, 3.0))
 
 
-def test_a_compact_herd_is_driven_from_behind():
+def test_a_compact_herd_is_driven_from_behind_by_one_driver_without_an_arc():
     cows = _herd() + [5.0, 0.0]  # GCM at (5, 0); the target is the origin, so "behind" is +x
-    plan = _plan(StrombomConfig(mode="drive"), [(9.0, 1.0)], cows)
+    plan = _plan(StrombomConfig(mode="drive", drive_arc=0.0), [(9.0, 1.0)], cows)
     assert not plan.collecting.any() and plan.driving.all()
     # Strombom's driving bearing (from the target through the GCM), just behind the herd's back.
     assert plan.goal_bearing[0, 0] == pytest.approx(0.0)
@@ -56,12 +56,12 @@ def test_an_outlier_beyond_f_n_is_collected_from_behind():
     cows = _herd() + [5.0, 0.0]
     cows[0, 3] = [5.0, 8.0]  # 8 m from the herd's core, ~7.5 m from the GCM: beyond f(16) = 6.35 m
     centre = cows[0].mean(0)
-    plan = _plan(StrombomConfig(mode="drive"), [(9.0, 1.0)], cows)
+    plan = _plan(StrombomConfig(mode="drive", drive_arc=0.0), [(9.0, 1.0)], cows)
     assert plan.collecting.all() and not plan.driving.any() and plan.furthest[0, 0] == 3
     away = (cows[0, 3] - centre) / np.linalg.norm(cows[0, 3] - centre)
     np.testing.assert_allclose(plan.goal[0, 0], cows[0, 3] + 0.8 * away, atol=1e-12)
     # The same cow inside f(N) (a larger threshold) is left alone: the drone drives again.
-    plan = _plan(StrombomConfig(mode="drive", collect_threshold=10.0), [(9.0, 1.0)], cows)
+    plan = _plan(StrombomConfig(mode="drive", drive_arc=0.0, collect_threshold=10.0), [(9.0, 1.0)], cows)
     assert not plan.collecting.any() and plan.driving.all()
 
 
