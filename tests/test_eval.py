@@ -11,7 +11,7 @@ import pytest
 
 from herdctl.errors import ConfigError, HerdctlError
 from herdctl.evaluate.command import evaluate, plan_evaluation
-from herdctl.evaluate.episodes import COLUMNS, SHIELD_COLUMNS, convergence_step
+from herdctl.evaluate.episodes import COLUMNS, HERD_COLUMNS, SHIELD_COLUMNS, convergence_step
 from herdctl.tracking import McapLogReader, RunFolder, RunFolderError
 from herdctl.train.checkpoint import CheckpointError
 
@@ -31,7 +31,7 @@ def cbf_eval(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_eval_folder_holds_table_summary_and_log(cbf_eval: Path) -> None:
     rows = rows_of(cbf_eval)
-    assert list(rows[0]) == [*COLUMNS, *SHIELD_COLUMNS]
+    assert list(rows[0]) == [*COLUMNS, *SHIELD_COLUMNS, *HERD_COLUMNS]
     assert len(rows) == 6
     # Every drone count plays the same scenarios.
     by_count = {c: sorted(int(r["episode"]) for r in rows if r["drone_count"] == c) for c in ("4", "8")}

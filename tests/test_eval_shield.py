@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from herdctl.evaluate.command import evaluate, plan_evaluation
-from herdctl.evaluate.episodes import COLUMNS, SHIELD_COLUMNS
+from herdctl.evaluate.episodes import COLUMNS, HERD_COLUMNS, SHIELD_COLUMNS
 from herdctl.tracking import McapLogReader, RunFolder
 from herdctl.train.checkpoint import STATE_ENTRY
 
@@ -26,7 +26,7 @@ def _rows(folder: Path) -> list[dict[str, str]]:
 def test_a_shielded_rush_is_recorded_per_episode(tmp_path: Path) -> None:
     folder = evaluate(["controller=rush", "shield=full", *SMALL, f"out={tmp_path / 'rush'}"])
     rows = _rows(folder)
-    assert list(rows[0]) == [*COLUMNS, *SHIELD_COLUMNS]
+    assert list(rows[0]) == [*COLUMNS, *SHIELD_COLUMNS, *HERD_COLUMNS]
     for r in rows:
         assert r["shield"] == "full" and r["ending"] == "time_limit"
         assert int(r["unsafe_drone_steps"]) == 0 and int(r["unsafe_cow_steps"]) == 0
