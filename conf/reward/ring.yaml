@@ -23,6 +23,8 @@ weights:  # applied to the terms after each is normalised to [-1, 1]
   drone_drone_simple: 0.0  # [-] the authors' piecewise-linear spacing reward: off
   shield_intervention: 0.0  # [-] -1 per drone and step whose command the safety shield changed (herdctl)
   shield_change: 0.0        # [-] -|change of the command| / env.drone.max_speed, same (herdctl)
+  goal_progress: 0.0        # [-] task=drive's herd progress to the paddock: off (herdctl; reward=drive)
+  goal_fraction: 0.0        # [-] task=drive's share of the herd in the paddock: off (herdctl; reward=drive)
 
 normalise: true       # the spacing terms divided by their peak, clipped to [-1, 1] (paper 3.3)
 team_average: false   # each drone its own spacing terms (herdctl)
