@@ -4,7 +4,7 @@
 backend, observations of the whole herd, rewards and terminations), kinematic backend, uniform random
 actions, no auto-reset (an episode that ends keeps stepping: the cost per step is the same). Rows: the
 default world (``shield=drones``), the drive task (``task=drive reward=drive``, its goal terms on top),
-``shield=full`` (every drone-cow barrier in the QP), and the paper's 16 cows x 8 drones for scale. The
+``shield=full`` (every drone-cow barrier in the QP), ``shield=off`` (the shield's share), and the paper's 16 cows x 8 drones for scale. The
 figure is control steps of the one world per second (each step moves all 24 drones), median of repeats.
 
 Run: ``.venv/bin/python benchmarks/bench_big_herd.py``. Target (issue 16): at least 2,000 steps/s for the
@@ -31,6 +31,7 @@ CASES: dict[str, list[str]] = {
     "200 cows x 24 drones, shield=drones": [],
     "200 cows x 24 drones, task=drive reward=drive": ["task=drive", "reward=drive"],
     "200 cows x 24 drones, shield=full": ["shield=full"],
+    "200 cows x 24 drones, shield=off": ["shield=off"],
     "16 cows x 8 drones (paper), shield=drones": ["env.cattle.count=16", "drones.min=8", "drones.max=8"],
 }
 BIG = ["env.cattle.count=200", "drones.min=24", "drones.max=24"]
