@@ -4,8 +4,9 @@
 backend, observations of the whole herd, rewards and terminations), kinematic backend, uniform random
 actions, no auto-reset (an episode that ends keeps stepping: the cost per step is the same). Rows: the
 default world (``shield=drones``), the drive task (``task=drive reward=drive``, its goal terms on top),
-``shield=full`` (every drone-cow barrier in the QP), ``shield=off`` (the shield's share), and the paper's 16 cows x 8 drones for scale. The
-figure is control steps of the one world per second (each step moves all 24 drones), median of repeats.
+``shield=full`` (every drone-cow barrier in the QP), ``shield=off`` (the shield's share), and the paper's
+16 cows x 8 drones for scale. The figure is control steps of the one world per second (each step moves all
+24 drones), median of repeats.
 
 Run: ``.venv/bin/python benchmarks/bench_big_herd.py``. Target (issue 16): at least 2,000 steps/s for the
 200 x 24 world.
