@@ -189,13 +189,16 @@ class GrazingConfig:
 @dataclass(frozen=True)
 @conf_defaults("env/cattle/still", "panic")
 class PanicConfig:
-    """A top speed that rises sharply when a drone comes near: ``v_max(d) = max_speed + (flight_speed -
-    max_speed) / (1 + exp((d - radius) / sharpness))`` of the nearest flying drone's distance ``d``."""
+    """A flight response that rises sharply when a drone comes near: the top speed ``v_f(d) = max_speed +
+    (flight_speed - max_speed) s(d)``, ``s(d) = 1 / (1 + exp((d - radius) / sharpness))`` of the nearest
+    flying drone's distance ``d``, and a pull towards fleeing at ``v_f(d)`` straight away from it, of time
+    constant ``response_time`` and weight ``s(d)`` (:class:`herdctl.world.cattle.Herd`)."""
 
     enabled: bool
     flight_speed: float
     radius: float
     sharpness: float
+    response_time: float  # s, time constant of the flight away from the drone (0: top speed only)
 
     def validate(self, prefix: str, max_speed: float) -> None:
         require(
@@ -206,20 +209,24 @@ class PanicConfig:
         )
         require(self.radius > 0, f"{prefix}.radius", self.radius, "> 0 m")
         require(self.sharpness > 0, f"{prefix}.sharpness", self.sharpness, "> 0 m")
+        require(self.response_time >= 0, f"{prefix}.response_time", self.response_time, ">= 0 s")
 
 
 @dataclass(frozen=True)
 @conf_defaults("env/cattle/still", "laggards")
 class LaggardsConfig:
-    """A share of the herd, drawn per scenario, that reacts late to drones: their push from the drones
-    follows the true push through a first-order lag of time constant ``reaction_time``."""
+    """A share of the herd, drawn per scenario, that reacts late to drones: their push from the drones is
+    the true push ``delay`` seconds ago (a dead time), passed through a first-order lag of time constant
+    ``reaction_time``."""
 
     fraction: float
     reaction_time: float
+    delay: float  # s, dead time before a laggard feels a drone at all
 
     def validate(self, prefix: str) -> None:
         require(0 <= self.fraction <= 1, f"{prefix}.fraction", self.fraction, "[0, 1]")
         require(self.reaction_time > 0, f"{prefix}.reaction_time", self.reaction_time, "> 0 s")
+        require(self.delay >= 0, f"{prefix}.delay", self.delay, ">= 0 s")
 
 
 @dataclass(frozen=True)
@@ -538,6 +545,42 @@ class ShieldConfig:
         )
 
 
+# Tasks (``task=<name>``, conf/task/): encirclement (the paper's) or driving the herd to a goal paddock.
+TASKS: tuple[str, ...] = ("encircle", "drive")
+# Where the goal paddock lies from the herd's spawn centre (``env.goal.bearing``).
+GOAL_BEARINGS: tuple[str, ...] = ("away", "random")
+
+
+@dataclass(frozen=True)
+@conf_defaults("env/default", "goal")
+class GoalConfig:
+    """The drive task's goal paddock (issue 16; ``conf/task/drive.yaml``): a circle of ``radius`` whose
+    centre lies ``distance`` from the herd's spawn centre. ``bearing: away`` puts it on the ray from the
+    origin (the drones' spawn area) through the herd's centre, beyond the herd, so the drones start on the
+    herd's far side from the goal; ``random`` draws the bearing per scenario. Off (``task=encircle``): no
+    goal, nothing of it is computed."""
+
+    task: str  # encircle | drive (TASKS)
+    distance: float  # m, herd spawn centre to the paddock's centre
+    radius: float  # m, the paddock's radius
+    bearing: str  # away | random (GOAL_BEARINGS)
+
+    @property
+    def enabled(self) -> bool:
+        """Whether the world has a goal paddock (``task=drive``)."""
+        return self.task == "drive"
+
+    def validate(self, prefix: str) -> None:
+        if self.task not in TASKS:
+            raise ConfigError(f"{prefix}.task={self.task!r} is unknown: allowed {', '.join(TASKS)}")
+        if self.bearing not in GOAL_BEARINGS:
+            raise ConfigError(
+                f"{prefix}.bearing={self.bearing!r} is unknown: allowed {', '.join(GOAL_BEARINGS)}"
+            )
+        require(self.distance >= 0, f"{prefix}.distance", self.distance, ">= 0 m")
+        require(self.radius > 0, f"{prefix}.radius", self.radius, "> 0 m")
+
+
 @dataclass(frozen=True)
 @conf_defaults("env/default")
 class EnvConfig:
@@ -550,6 +593,7 @@ class EnvConfig:
     drone: DroneConfig
     pybullet: PybulletConfig
     scenario: ScenarioConfig
+    goal: GoalConfig  # the drive task's paddock (task=drive)
 
     @property
     def dt(self) -> float:
@@ -589,6 +633,7 @@ class EnvConfig:
                 f"{prefix}.physics_hz ({self.physics_hz:g} Hz)",
             )
         self.scenario.validate(f"{prefix}.scenario")
+        self.goal.validate(f"{prefix}.goal")
 
 
 # The drone count is drawn per episode in [min, max]; fewer than 3 drones cannot enclose a herd, and the

@@ -14,7 +14,7 @@ from herdctl.evaluate.command import evaluate, plan_evaluation
 from herdctl.protocol.episodes import convergence_step
 from herdctl.tracking import McapLogReader, RunFolder, RunFolderError
 from herdctl.tracking.checkpoint import CheckpointError
-from herdctl.tracking.formats import EPISODE_COLUMNS, SHIELD_COLUMNS, SUMMARY_JSON, SUMMARY_KEYS
+from herdctl.tracking.formats import EPISODE_COLUMNS, HERD_COLUMNS, SHIELD_COLUMNS, SUMMARY_JSON, SUMMARY_KEYS
 
 SMALL = ["eval.drone_counts=[4,8]", "eval.episodes=3", "eval.episode_seconds=8", "eval.trajectory_episodes=1"]
 
@@ -32,7 +32,7 @@ def cbf_eval(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_eval_folder_holds_table_summary_and_log(cbf_eval: Path) -> None:
     rows = rows_of(cbf_eval)
-    assert list(rows[0]) == [*EPISODE_COLUMNS, *SHIELD_COLUMNS]
+    assert list(rows[0]) == [*EPISODE_COLUMNS, *SHIELD_COLUMNS, *HERD_COLUMNS]
     assert len(rows) == 6
     # Every drone count plays the same scenarios.
     by_count = {c: sorted(int(r["episode"]) for r in rows if r["drone_count"] == c) for c in ("4", "8")}

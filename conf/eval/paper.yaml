@@ -12,3 +12,5 @@ trajectory_episodes: 5  # [episodes] per drone count whose trajectories go to ev
 min_cow_distance: 0.5   # [m] a drone closer than this to a cow is an unsafe state (CBF safety distance)
 display: auto           # progress on stderr: auto (live bars on a terminal, else lines) | live | plain
 display_every: 5.0      # [s] between plain progress lines (herdctl.evaluate.display)
+herd_sizes: null         # [cows] e.g. [8, 16, 32, 64]: the protocol once per herd size, env.cattle.count set to
+                        #   each (issue 16's herd-size axis); null: env.cattle.count alone

@@ -7,6 +7,7 @@ section 4; load it with :meth:`CBFConfig.from_mapping`, which rejects unknown ke
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -243,7 +244,7 @@ class RushConfig:
 
 
 # What the Strombom herder's drones do once their sector is collected (``controller.mode``).
-STROMBOM_MODES: tuple[str, ...] = ("encircle", "drive")
+STROMBOM_MODES: tuple[str, ...] = ("auto", "encircle", "drive")
 
 
 @dataclass(frozen=True)
@@ -258,14 +259,16 @@ class StrombomConfig:
     ``None`` values are derived from the world (see the YAML).
     """
 
+    # auto: drive where the world has a goal paddock (task=drive), else encircle; encircle: hold the
+    # sector's edge; drive: the drone behind the herd drives it to the goal paddock
     mode: str
-    target: tuple[float, float]
     agent_distance: float | None
     collect_threshold: float | None
     collect_offset: float
     drive_distance: float | None
     hold_margin: float
     stop_distance: float
+    drive_arc: float  # rad: drive mode's arc behind the herd (0: one driver, the others flank)
     gain: float
     max_speed: float
 
@@ -279,6 +282,7 @@ class StrombomConfig:
         require(self.collect_offset >= 0, f"{prefix}.collect_offset", self.collect_offset, ">= 0 m")
         require(self.hold_margin >= 0, f"{prefix}.hold_margin", self.hold_margin, ">= 0 m")
         require(self.stop_distance >= 0, f"{prefix}.stop_distance", self.stop_distance, ">= 0 m")
+        require(0 <= self.drive_arc <= 2 * math.pi, f"{prefix}.drive_arc", self.drive_arc, "[0, 2 pi] rad")
         require(self.gain > 0, f"{prefix}.gain", self.gain, "> 0 1/s")
         require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s")
 

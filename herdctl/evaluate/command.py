@@ -59,7 +59,7 @@ from herdctl.protocol.play import SERIES, BatchResult, ControllerFactory, run_pr
 from herdctl.tracking import McapLogWriter, RunFolder, formats
 from herdctl.tracking.atomic import atomic_file, write_atomic
 from herdctl.tracking.checkpoint import CheckpointError, latest_checkpoint, read_state
-from herdctl.tracking.formats import EPISODE_COLUMNS, SHIELD_COLUMNS
+from herdctl.tracking.formats import EPISODE_COLUMNS, HERD_COLUMNS, SHIELD_COLUMNS
 from herdctl.tracking.signals import deferred_stops, stop_signals
 from herdctl.world.scenario import SPLITS
 
@@ -78,6 +78,7 @@ EPISODE_SCHEMA: dict[str, Any] = {
         "dt": {"type": "number", "description": "seconds between series samples"},
         "steps": {"type": "integer", "description": "control steps the episode lasted"},
         "ending": {"type": "string"},
+        "herd_size": {"type": "integer", "description": "cows in the episode"},
         "shield": {
             "type": "object",
             "description": "the safety shield that was on and what it did in the episode",
@@ -92,6 +93,11 @@ EPISODE_SCHEMA: dict[str, Any] = {
         "series": {
             "type": "object",
             "properties": {name: {"type": "array", "items": {"type": ["number", "null"]}} for name in SERIES},
+        },
+        "goal": {
+            "type": ["object", "null"],
+            "description": "task=drive: the goal paddock (centre x, y and radius, m) and the episode's goal "
+            "metrics (episodes.csv's HERD_COLUMNS); null without a paddock",
         },
     },
 }
@@ -234,14 +240,32 @@ def evaluation_memory(plan: EvalPlan) -> MemoryEstimate:
     """Estimated memory of an evaluation: a batch of worlds (:func:`herdctl.env.memory.world_memory`), its
     per-step series, and the recorded trajectories of the first episodes (every position, every step)."""
     ev = plan.eval
-    world = plan.env.world
+    env = max((with_herd_size(plan.env, n) for n in herd_sizes(plan)), key=lambda e: e.world.env.cattle.count)
+    world = env.world
     batch = min(ev.batch_size, ev.episodes)
     steps = int(round(ev.episode_seconds * world.env.control_hz)) + 1
     parts = [("series", array_bytes(len(SERIES) + 1, steps, batch))]
     if ev.trajectory_episodes:  # the first batch records all its episodes' positions, then keeps some
         positions = world.drones.max + world.env.cattle.count
         parts.append(("trajectories", array_bytes(steps, batch, positions, 2)))
-    return world_memory(plan.env, batch) + MemoryEstimate(tuple(parts))
+    return world_memory(env, batch) + MemoryEstimate(tuple(parts))
+
+
+def herd_sizes(plan: EvalPlan) -> tuple[int, ...]:
+    """The herd sizes an evaluation plays: ``eval.herd_sizes``, or the config's ``env.cattle.count``."""
+    return plan.eval.herd_sizes or (plan.env.world.env.cattle.count,)
+
+
+def with_herd_size(env: HerdingEnvConfig, size: int) -> HerdingEnvConfig:
+    """``env`` with ``size`` cows (validated: a fixed observation of fewer cows is refused by name)."""
+    world = env.world
+    if world.env.cattle.count == size:
+        return env
+    cattle = dataclasses.replace(world.env.cattle, count=size)
+    world = dataclasses.replace(world, env=dataclasses.replace(world.env, cattle=cattle))
+    out = dataclasses.replace(env, world=world)
+    out.validate()
+    return out
 
 
 def protocol_config(config: dict[str, Any], evaluation: EvalConfig) -> dict[str, Any]:
@@ -285,6 +309,7 @@ def _output_folder(plan: EvalPlan, force: bool, argv: Sequence[str], overrides: 
         "cattle": plan.env.world.env.cattle.name,
         "evaluates": None if plan.run_dir is None else str(plan.run_dir),
         "shield": plan.env.world.shield.label,
+        "task": plan.env.world.env.goal.task,
     }
     common = dict(seed=plan.eval.seed, argv=list(argv), overrides=list(overrides), kind="eval", extra=extra)
     if plan.out is not None:
@@ -332,31 +357,34 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
             folder = stack.enter_context(_output_folder(plan, force, argv, _split(args)[2]))
             mcap = stack.enter_context(McapLogWriter(folder.log_path(formats.EVAL_LOG)))
         mcap.register_json_channel(formats.EVAL_EPISODES, EPISODE_SCHEMA, "herdctl.eval.Episode")
+        sizes = herd_sizes(plan)
         display = EvalProgress(
             plan.controller,
             ev.drone_counts,
-            ev.episodes,
+            ev.episodes * len(sizes),  # every herd size plays every drone count's episodes
             task.episode_steps(plan.env.world),
             mode=ev.display,
             interval_s=ev.display_every,
             console=console,
         )
         with display:
-            for batch in run_protocol(
-                factory,
-                plan.env,
-                ev.drone_counts,
-                ev.episodes,
-                ev.seed,
-                batch_size=ev.batch_size,
-                series_hz=ev.series_hz,
-                trajectory_episodes=ev.trajectory_episodes,
-                split=ev.split,
-                progress=display.step,
-            ):
-                new = episode_rows(batch, plan.controller, task.collision_distance, ev.min_cow_distance)
-                rows.extend(new)
-                _log_batch(mcap, batch, new, plan.controller, ev)
+            for k, size in enumerate(sizes):
+                for batch in run_protocol(
+                    factory,
+                    with_herd_size(plan.env, size),
+                    ev.drone_counts,
+                    ev.episodes,
+                    ev.seed,
+                    batch_size=ev.batch_size,
+                    series_hz=ev.series_hz,
+                    # Scene topics are named by controller, drones and episode: the first size's only.
+                    trajectory_episodes=ev.trajectory_episodes if k == 0 else 0,
+                    split=ev.split,
+                    progress=display.step,
+                ):
+                    new = episode_rows(batch, plan.controller, task.collision_distance, ev.min_cow_distance)
+                    rows.extend(new)
+                    _log_batch(mcap, batch, new, plan.controller, ev)
         summary = summarise(rows)
         _write_table(folder.path / formats.EPISODES_CSV, rows)
         wall = time.perf_counter() - started
@@ -369,6 +397,8 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
                     "split": ev.split,
                     "seed": ev.seed,
                     "cattle": plan.env.world.env.cattle.name,
+                    "task": plan.env.world.env.goal.task,
+                    "goal": to_dict(plan.env.world.env.goal) if plan.env.world.env.goal.enabled else None,
                     "shield": shield.label,
                     "shield_config": to_dict(shield),
                     "wall_s": wall,
@@ -404,7 +434,7 @@ def _note_best(run_dir: Path, effectiveness: float) -> None:
 
 def _write_table(path: Path, rows: list[dict[str, Any]]) -> None:
     with atomic_file(path, newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=[*EPISODE_COLUMNS, *SHIELD_COLUMNS])
+        writer = csv.DictWriter(fh, fieldnames=[*EPISODE_COLUMNS, *SHIELD_COLUMNS, *HERD_COLUMNS])
         writer.writeheader()
         writer.writerows(rows)
 
@@ -427,8 +457,10 @@ def _log_batch(
                 "dt": batch.dt * stride,
                 "steps": last,
                 "ending": str(batch.ending[j]),
+                "herd_size": batch.herd_size,
                 "shield": {"name": row["shield"], **{name: row[name] for name in SHIELD_COLUMNS[1:]}},
                 "series": series,
+                "goal": _goal_record(batch, j, row),
             },
             mcap.elapsed_s(),
         )
@@ -441,6 +473,18 @@ def _log_batch(
                 mcap.write_scene(topic, t * batch.dt, np.nan_to_num(drones), cows, drone_mask=mask)
 
 
+def _goal_record(batch: BatchResult, j: int, row: dict[str, Any]) -> dict[str, Any] | None:
+    """Episode ``j``'s goal paddock and its goal metrics for its /eval/episodes message (None: none)."""
+    if batch.goal_centre is None:
+        return None
+    return {
+        "x": float(batch.goal_centre[j, 0]),
+        "y": float(batch.goal_centre[j, 1]),
+        "radius": float(batch.goal_radius),
+        **{name: row[name] for name in HERD_COLUMNS if name != "task"},
+    }
+
+
 def _finite(values: np.ndarray) -> list[float | None]:
     return [None if not np.isfinite(v) else round(float(v), 4) for v in values]
 
@@ -449,12 +493,24 @@ def print_summary(summary: list[dict[str, Any]], console: Console) -> None:
     shields = sorted({str(r["shield"]) for r in summary if "shield" in r})
     title = "herdctl eval: final effectiveness (%) per drone count"
     table = Table(title=f"{title}, shield={','.join(shields)}" if shields else title)
-    columns = ("controller", "drones", "episodes", "mean", "median", "q1", "q3", "collisions", "unsafe")
+    columns = (
+        "controller",
+        "cows",
+        "drones",
+        "episodes",
+        "mean",
+        "median",
+        "q1",
+        "q3",
+        "collisions",
+        "unsafe",
+    )
     for col in (*columns, "closest m", "shielded", "infeasible"):
         table.add_column(col, justify="right")
     for r in summary:
         table.add_row(
             r["controller"],
+            str(r.get("herd_size", "-")),
             str(r["drone_count"]),
             str(r["episodes"]),
             f"{r['effectiveness_mean']:.1f}",
@@ -472,3 +528,25 @@ def print_summary(summary: list[dict[str, Any]], console: Console) -> None:
         "closest m: drone-drone/drone-cow; shielded: mean steps per episode in which the shield changed a "
         "command; infeasible: steps with an infeasible shield QP, all episodes"
     )
+    drive = [r for r in summary if "goal_80_rate" in r]
+    if drive:
+        table = Table(title="task=drive: the herd in the goal paddock")
+        for col in ("controller", "cows", "drones", "episodes", ">=80 % in", ">=90 % in", "in at end %"):
+            table.add_column(col, justify="right")
+        for col in ("t90 median s", "strays", "peak cow m/s"):
+            table.add_column(col, justify="right")
+        for r in drive:
+            t90 = r["goal_time_90_median_s"]
+            table.add_row(
+                r["controller"],
+                str(r.get("herd_size", "-")),
+                str(r["drone_count"]),
+                str(r["episodes"]),
+                f"{100 * r['goal_80_rate']:.0f} %",
+                f"{100 * r['goal_90_rate']:.0f} %",
+                f"{100 * r['goal_fraction_final_mean']:.1f}",
+                "-" if t90 is None else f"{t90:.1f}",
+                f"{r['stray_cows_mean']:.2f}",
+                f"{r['max_cow_speed_max']:.2f}",
+            )
+        console.print(table)

@@ -17,7 +17,8 @@ CONTROLLERS = ("rl", "cbf", "random", "rush", "strombom")
 class EvalConfig:
     """The paper's protocol: every drone count plays the same ``episodes`` scenarios of ``seed``, the first
     ``episodes`` ids of ``split`` (``dev``: ids 0 ..; ``test``: the held-out ids,
-    :data:`herdctl.world.scenario.SPLITS`)."""
+    :data:`herdctl.world.scenario.SPLITS`). With ``herd_sizes`` (issue 16's herd-size axis) the protocol is
+    played once per herd size, ``env.cattle.count`` set to it."""
 
     drone_counts: tuple[int, ...]
     episodes: int
@@ -30,6 +31,7 @@ class EvalConfig:
     min_cow_distance: float
     display: str  # progress: live bars on a terminal (auto), always (live) or plain lines
     display_every: float  # [s] between plain progress lines
+    herd_sizes: tuple[int, ...] | None  # cows: every size plays every drone count (None: env's count)
 
     def validate(self, prefix: str = "eval") -> None:
         require(
@@ -70,3 +72,10 @@ class EvalConfig:
             allowed = ", ".join(DISPLAY_MODES)
             raise ConfigError(f"{prefix}.display={self.display!r} is unknown: allowed {allowed}")
         require(self.display_every > 0, f"{prefix}.display_every", self.display_every, "> 0 s")
+        if self.herd_sizes is not None:
+            sizes = list(self.herd_sizes)
+            require(
+                len(sizes) > 0, f"{prefix}.herd_sizes", sizes, "null (env.cattle.count) or a non-empty list"
+            )
+            require(all(n >= 1 for n in sizes), f"{prefix}.herd_sizes", sizes, "herd sizes >= 1 cow")
+            require(len(set(sizes)) == len(sizes), f"{prefix}.herd_sizes", sizes, "distinct sizes")

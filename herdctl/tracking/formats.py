@@ -19,7 +19,7 @@ A run folder (``runs/<date>/<time>-<name>/``)::
 An evaluation folder::
 
     manifest.json               MANIFEST (kind eval)
-    episodes.csv                EPISODES_CSV: one row per episode, EPISODE_COLUMNS then SHIELD_COLUMNS
+    episodes.csv                EPISODES_CSV: a row per episode, EPISODE_, SHIELD_, HERD_COLUMNS
     summary.json                SUMMARY_JSON: SUMMARY_KEYS; "rows": one object per controller and drone count
     logs/eval.mcap              EVAL_LOG
         /eval/episodes          EVAL_EPISODES: one message per episode with its series
@@ -126,6 +126,19 @@ SHIELD_COLUMNS: tuple[str, ...] = (
     "intervened_drone_steps",
     "mean_change",
     "infeasible_steps",
+)
+# The herd's and the drive task's columns (issue 16), written after SHIELD_COLUMNS (tables written before
+# them lack them).
+HERD_COLUMNS: tuple[str, ...] = (
+    "task",
+    "herd_size",
+    "max_cow_speed",
+    "stray_cows",
+    "goal_fraction_final",
+    "goal_fraction_max",
+    "goal_time_80_s",
+    "goal_time_90_s",
+    "goal_distance_final",
 )
 
 # -- summary.json ------------------------------------------------------------------------------------------
