@@ -86,6 +86,7 @@ def summarise_run(run: Path) -> dict | None:
         "mastered": bool(level.get("mastered", False)),
         "first_collision": first.share("collision"),
         "first_episodes": first.episodes,
+        "first_success": first.share("success"),
         "last_collision": last.share("collision"),
         "last_collision_ci": (low, high),
         "last_success": last.share("success"),
@@ -119,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
 
     header = (
         "| ablation | seed | agent-steps | level-1 episodes | collisions, first rollout "
+        "| success, first rollout "
         "| collisions, last quarter [95 % CI] | success, last quarter | time limit, last quarter "
         "| herd lost, isolation or altitude, last quarter "
         "| agent-steps/s | revision |"
@@ -134,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['agent_steps']:,}",
             str(r["episodes"]),
             f"{pct(r['first_collision'])} of {r['first_episodes']}",
+            pct(r["first_success"]),
             f"{pct(r['last_collision'])} of {r['last_episodes']} [{pct(low)}, {pct(high)}]",
             pct(r["last_success"]),
             pct(r["last_time_limit"]),

@@ -254,9 +254,20 @@ def run_hydra(
         sys.argv = saved_argv
         GlobalHydra.instance().clear()
         sweep_dir = _sweep_dirs.pop(token, None)
+        if parsed.multirun:
+            _release_job_workers()
     if sweep_dir is not None:
         outcomes = _read_outcomes(Path(sweep_dir))
     return outcomes
+
+
+def _release_job_workers() -> None:
+    """Shut down joblib's reusable loky workers after a sweep. They keep the working directory they were
+    started in, and Hydra resolves a job's relative sweep folder in the worker: a second sweep from another
+    directory in the same process (the Python API, the tests) would put its jobs under the first one's."""
+    loky = sys.modules.get("joblib.externals.loky")
+    if loky is not None:
+        loky.get_reusable_executor().shutdown(wait=True)
 
 
 def _write_outcome(sweep_dir: Path, num: int, outcome: JobOutcome) -> None:

@@ -99,7 +99,7 @@ def test_help_lists_every_group_with_its_presets_and_default(command: str) -> No
     rows = dict(
         line.split(maxsplit=1) for line in after.splitlines() if line.split()[:1] and "=" in line.split()[0]
     )
-    assert rows["reward="] == "authors, paper, ring*"  # every preset of conf/reward/, the default starred
+    assert rows["reward="] == "authors, drive, paper, ring*"  # every conf/reward/ preset, the default starred
     assert rows["shield="] == ", ".join(p + "*" * (p == "drones") for p in _presets("shield"))
     assert "controller=" in out and "cbf, random, rl*, rush" in out
     assert "+experiment=" in out and "paper, smoke" in out
@@ -125,7 +125,7 @@ def _one_line_error(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
     [
         (
             ["train", "reward=rings"],
-            "error: In 'config': Could not find 'reward/rings': allowed authors, paper, ring",
+            "error: In 'config': Could not find 'reward/rings': allowed authors, drive, paper, ring",
         ),
         (["eval", "controller=cbff"], "Could not find 'controller/cbff': allowed cbf, random, rl, rush"),
         (["train", "--cfg", "job", "shield=ful"], "Could not find 'shield/ful': allowed drones, full, off"),

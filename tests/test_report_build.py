@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 import typer
-from conftest import SWEEP_FAILURE
+from conftest import SWEEP_FAILURE, TINY_EVAL
 from rich.console import Console
 
 from herdctl import cli
@@ -21,6 +21,16 @@ from herdctl.report.inputs import load_training_run, read_scene
 from herdctl.report.render import DEFAULT_FPS, frame_indices
 
 PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def drive_eval(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Strömbom's shepherd on the drive task (``task=drive``), the same tiny protocol: the drive figure's
+    input (a few seconds)."""
+    from herdctl.evaluate.command import evaluate
+
+    out = tmp_path_factory.mktemp("drive-eval") / "strombom"
+    return evaluate(["task=drive", "controller=strombom", *TINY_EVAL, f"out={out}"])
 
 
 @pytest.fixture(scope="module")
@@ -44,10 +54,25 @@ def report(inputs: dict[str, Path], tmp_path_factory: pytest.TempPathFactory):  
 
 
 def test_every_figure_file_is_written_as_a_png(report) -> None:  # noqa: ANN001
-    assert set(report.figures) == set(FIGURE_FILES)
+    # Every figure but the drive task's, which needs task=drive evaluations (the next test).
+    assert set(report.figures) == set(FIGURE_FILES) - {"drive"}
     for name, path in report.figures.items():
         assert path == report.out_dir / FIGURE_FILES[name]
         assert path.read_bytes()[:8] == PNG and path.stat().st_size > 5_000
+
+
+def test_the_drive_figure_is_drawn_from_drive_evaluations_only(
+    drive_eval: Path, tiny_evals: dict[str, Path], tmp_path: Path
+) -> None:
+    drive = make_report([drive_eval, tiny_evals["cbf"]], tmp_path / "out", ReportOptions(resamples=50))
+    path = drive.figures["drive"]
+    assert path == drive.out_dir / FIGURE_FILES["drive"]
+    assert path.read_bytes()[:8] == PNG and path.stat().st_size > 5_000
+    # Only the drive evaluation feeds it: one group per drone count, none for the encircling CBF.
+    groups = sorted((g.controller, g.drone_count) for g in drive.data.drive)
+    assert groups == [("strombom", 4), ("strombom", 8)]
+    assert all(len(g.paths) == 4 for g in drive.data.drive)  # one herd path per episode
+    assert "](drive.png)" in drive.markdown.read_text()
 
 
 def test_the_html_embeds_every_figure_and_the_markdown_links_them(report) -> None:  # noqa: ANN001
@@ -57,7 +82,7 @@ def test_the_html_embeds_every_figure_and_the_markdown_links_them(report) -> Non
     assert {base64.b64decode(e) for e in embedded} == {p.read_bytes() for p in report.figures.values()}
     assert "<script" not in html and "http" not in html  # nothing to fetch
     md = report.markdown.read_text()
-    for name in FIGURE_FILES.values():
+    for name in (FIGURE_FILES[k] for k in report.figures):
         assert f"]({name})" in md
     assert f"\n- sweep job 2 (seed=2) failed: {SWEEP_FAILURE}\n" in md
     assert "<li>sweep job 2 (seed=2) failed" in html

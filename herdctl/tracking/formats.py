@@ -149,6 +149,8 @@ SUMMARY_KEYS: tuple[str, ...] = (
     "split",
     "seed",
     "cattle",
+    "task",
+    "goal",
     "shield",
     "shield_config",
     "wall_s",
