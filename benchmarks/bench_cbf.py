@@ -6,7 +6,7 @@ Measures, as medians over repeats (``act`` + ``HerdingWorld.step``, the paper's 
 - the protocol batch: 100 worlds holding 20 episodes of each of 4, 6, 8, 10, 12 drones, timed after a
   15 s warm-up (the drones have reached the herd, where the QPs are active), and from it the estimated
   time of the full protocol: 5 drone counts x 100 episodes x 80 s (the paper's longest curriculum episode,
-  FACTS.md section 2) x 60 Hz = 2.4M world-steps, run as 5 such batches;
+  docs/facts.md section 2) x 60 Hz = 2.4M world-steps, run as 5 such batches;
 - per QP, the candidate solvers (quadprog, daqp, osqp, clarabel, proxsuite; those installed) on the very
   problems the filter sent to its solver in the protocol batch, with their largest deviation from DAQP.
 

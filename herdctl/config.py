@@ -346,11 +346,12 @@ def _require_vector(
 @dataclass(frozen=True)
 @conf_defaults("env/default", "pybullet")
 class PybulletConfig:
-    """The pybullet quadrotor backend: Crazyflie 2.x motors and its cascaded PID (FACTS section 3).
+    """The pybullet quadrotor backend: Crazyflie 2.x motors and its cascaded PID (docs/facts.md section 3).
 
     Velocity command -> thrust vector (velocity loop in x, y; altitude loop in z) -> attitude loop -> motor
     PWM -> rpm. In velocity mode the horizontal position setpoint is the drone's own position (as in the
-    authors' velocity-controlled environment), so FACTS' x/y force P and I gains have no role and are not
+    authors' velocity-controlled environment), so DSLPIDControl's x/y force P and I gains have no role and are
+    not
     keys; the z ones hold the altitude. Vectors are per body axis (x, y, z).
     """
 
@@ -425,7 +426,7 @@ class PybulletConfig:
 @dataclass(frozen=True)
 @conf_defaults("env/default", "scenario")
 class ScenarioConfig:
-    """Spawn distribution of an episode (FACTS section 2)."""
+    """Spawn distribution of an episode (docs/facts.md section 2)."""
 
     herd_distance_min: float
     herd_distance_max: float

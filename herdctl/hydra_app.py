@@ -1,6 +1,7 @@
 """Running a herdctl task under ``@hydra.main``: run folders, ``--cfg``, ``-m`` multirun and launchers.
 
-Hydra's compose API makes one config and no run folder (FACTS section 6), so ``herdctl train`` hands its
+Hydra's compose API makes one config and no run folder (docs/facts.md section 6), so ``herdctl train`` hands
+its
 arguments to a real ``@hydra.main`` entry instead. Before Hydra creates any folder, every override is
 composed and validated once with the compose API, so that a bad key or value is one clear error and leaves
 no half-made run folder behind. A task that still fails inside a job (a combination only a sweep makes) has

@@ -199,7 +199,7 @@ def test_total_is_the_weighted_sum_of_the_terms_and_follows_the_weights():
     assert (result2.reward[0, 4:] == 0).all() and (result.reward[0, 4:] == 0).all()  # padded slots
 
 
-# -- the ring preset (herdctl, FACTS section 7) -------------------------------------------------------------
+# -- the ring preset (herdctl, docs/facts.md section 7) ----------------------------------------------------
 def test_ring_radius_is_the_herd_edge_plus_the_standoff():
     cows = np.array([[[0.0, 0.0], [3.0, 0.0], [0.0, -1.0]]])  # farthest cow 3 m from the origin
     drones = np.array([[[5.0, 0.0], [0.0, 2.0]]])
@@ -212,7 +212,7 @@ def test_ring_spacing_is_the_polygon_side_and_tends_to_the_arc():
     assert env_rewards.ring_spacing(1.0, 4) == pytest.approx(math.sqrt(2.0))
     assert env_rewards.ring_spacing(2.0, 6) == pytest.approx(2.0)  # a hexagon's side is its radius
     assert env_rewards.ring_spacing(3.0, 1) == 0.0
-    arc = 2 * math.pi * 5.0 / 100  # FACTS section 7's 2 pi R / N
+    arc = 2 * math.pi * 5.0 / 100  # docs/facts.md section 7's 2 pi R / N
     assert env_rewards.ring_spacing(5.0, 100) == pytest.approx(arc, rel=1e-3)
     np.testing.assert_allclose(
         env_rewards.ring_spacing(np.array([1.0, 1.0]), np.array([3, 12])),
@@ -275,7 +275,7 @@ def test_a_drone_ring_at_the_standoff_scores_the_ring_terms_fully():
 
 
 def test_a_one_sided_cluster_scores_worse_than_the_ring():
-    """FACTS section 7's failure: drones bunched on one side collect the paper's terms; not these."""
+    """docs/facts.md section 7's failure: drones bunched on one side collect the paper's terms; not these."""
     config = _ring_config(ring=1.0, ring_spacing=0.5, enclosure=2.0, proximity=2.0)
     ring = _polygon_core(config, 6, 3.1).step(np.zeros((1, 8, 2)))
     core = _polygon_core(config, 6, 3.1)

@@ -1,5 +1,5 @@
 # PPO with one actor shared by all drones and a centralised critic (herdctl.train.config.AlgoConfig).
-# MAPPO practice (Yu et al., FACTS.md section 5): parameter sharing, few epochs, large minibatches.
+# MAPPO practice (Yu et al., docs/facts.md section 5): parameter sharing, few epochs, large minibatches.
 n_worlds: 256         # [worlds] stepped together; SB3 sees n_worlds x drones.max slots. 256 against 128: 67.1k
                       #     against 59.8k agent-steps/s (herding-1, median of 3 interleaved runs of 1 M), the
                       #     env step's and the forward pass's fixed cost spread over twice the worlds

@@ -1,4 +1,4 @@
-# The rule-based CBF herder of Nguyen et al. (2024), reimplemented from its equations (FACTS.md section 4);
+# The rule-based CBF herder of Nguyen et al. (2024), reimplemented from its equations (docs/facts.md section 4);
 # schema herdctl.control.config.CBFConfig. Units in brackets; sources in parentheses: (Nguyen) the
 # equation's form, (herdctl) a value chosen and measured here.
 name: cbf  # which controller this group entry builds

@@ -1,5 +1,5 @@
 # herdctl's curriculum for reward=ring: the paper's 7 levels in its three phases (section 3.5), judged on
-# the ring the drones should form around the herd (FACTS.md section 7) instead of a fixed 0.8 m spacing.
+# the ring the drones should form around the herd (docs/facts.md section 7) instead of a fixed 0.8 m spacing.
 # Every level keeps the ring preset's weights and the whole drone count range (4-12): a ring has to close
 # for every count from the start, and a warm-started policy (train.pretrain) lost its 8-drone skill
 # training on 4 drones only. The levels lengthen the episodes and tighten what counts as a success. Budgets are in agent-steps (one drone, one control step) and sum to

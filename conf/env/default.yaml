@@ -19,32 +19,32 @@ drone:  # flight limits and the kinematic backend's response
   time_constant: 0.274      # [s] first-order velocity response of the kinematic backend (fitted)
   max_acceleration: 2.87    # [m/s^2] horizontal acceleration bound of the kinematic backend (fitted)
 
-pybullet:  # the pybullet backend (env.backend=pybullet): Crazyflie 2.x motors and cascaded PID; FACTS.md section 3
+pybullet:  # the pybullet backend (env.backend=pybullet): Crazyflie 2.x motors and cascaded PID; docs/facts.md section 3
   gui: false                # show world 0 in pybullet's window (needs a display); other worlds stay DIRECT
   attitude_hz: 120.0        # [Hz] attitude loop rate; divides physics_hz, a multiple of control_hz. At 60 Hz
-                            #      FACTS' attitude gains limit-cycle; 240 Hz is a little cleaner, ~25 % slower (herdctl)
+                            #      DSLPIDControl's attitude gains limit-cycle; 240 Hz is a little cleaner, ~25 % slower (herdctl)
   # velocity command -> thrust vector. x, y: velocity loop; z: altitude loop. In velocity mode the horizontal
-  # position setpoint is the drone's own position (authors' code), so FACTS' x/y force P and I have no role.
-  velocity_gain: [0.2, 0.2, 0.5]       # [N/(m/s)] force D per axis (FACTS)
-  altitude_gain: 1.25                  # [N/m] force P, z (FACTS)
-  altitude_integral_gain: 0.05         # [N/(m s)] force I, z (FACTS)
+  # position setpoint is the drone's own position (authors' code), so DSLPIDControl's x/y force P and I have no role.
+  velocity_gain: [0.2, 0.2, 0.5]       # [N/(m/s)] force D per axis (DSLPIDControl)
+  altitude_gain: 1.25                  # [N/m] force P, z (DSLPIDControl)
+  altitude_integral_gain: 0.05         # [N/(m s)] force I, z (DSLPIDControl)
   altitude_integral_limit: 0.15        # [m s] anti-windup bound of the altitude error integral (DSL PID, gym-pybullet-drones)
   max_tilt: 20.0                       # [deg] the thrust leans at most this far (Crazyflie firmware rLimit/pLimit)
   # thrust vector -> attitude -> torque commands, in PWM units before mixing
-  attitude_gain: [70000.0, 70000.0, 60000.0]   # [PWM/rad] torque P (FACTS)
-  attitude_integral_gain: [0.0, 0.0, 500.0]    # [PWM/(rad s)] torque I (FACTS)
-  attitude_rate_gain: [20000.0, 20000.0, 12000.0]  # [PWM/(rad/s)] torque D, on the body rates (FACTS)
+  attitude_gain: [70000.0, 70000.0, 60000.0]   # [PWM/rad] torque P (DSLPIDControl)
+  attitude_integral_gain: [0.0, 0.0, 500.0]    # [PWM/(rad s)] torque I (DSLPIDControl)
+  attitude_rate_gain: [20000.0, 20000.0, 12000.0]  # [PWM/(rad/s)] torque D, on the body rates (DSLPIDControl)
   attitude_integral_limit: [1.0, 1.0, 1500.0]  # [rad s] anti-windup bound per axis (DSL PID, gym-pybullet-drones)
   max_torque_pwm: 3200.0               # [PWM] bound of each axis' torque command (DSL PID, gym-pybullet-drones)
   # motors: PWM -> rpm -> thrust kf rpm^2 and drag torque km rpm^2 per rotor
-  thrust_coefficient: 3.16e-10         # [N/rpm^2] kf (FACTS)
-  torque_coefficient: 7.94e-12         # [N m/rpm^2] km (FACTS)
-  pwm_to_rpm_scale: 0.2685             # [rpm/PWM] (FACTS)
-  pwm_to_rpm_offset: 4070.3            # [rpm] (FACTS)
-  pwm_min: 20000.0                     # [PWM] (FACTS)
-  pwm_max: 65535.0                     # [PWM] (FACTS)
+  thrust_coefficient: 3.16e-10         # [N/rpm^2] kf (DSLPIDControl)
+  torque_coefficient: 7.94e-12         # [N m/rpm^2] km (DSLPIDControl)
+  pwm_to_rpm_scale: 0.2685             # [rpm/PWM] (DSLPIDControl)
+  pwm_to_rpm_offset: 4070.3            # [rpm] (DSLPIDControl)
+  pwm_min: 20000.0                     # [PWM] (DSLPIDControl)
+  pwm_max: 65535.0                     # [PWM] (DSLPIDControl)
 
-scenario:  # spawn distribution; FACTS.md section 2
+scenario:  # spawn distribution; docs/facts.md section 2
   herd_distance_min: 8.0    # [m] herd centre at least this far from the origin (authors' code)
   herd_distance_max: 13.0   # [m] and at most this far, at a uniform bearing (authors' code)
   herd_half_width: 2.0      # [m] each cow within +- this of the herd centre per axis (authors' code);

@@ -1,6 +1,6 @@
-# herdctl's ring preset: the paper's terms, plus a ring that follows the herd (FACTS.md section 7).
+# herdctl's ring preset: the paper's terms, plus a ring that follows the herd (docs/facts.md section 7).
 # The paper's fixed spacing (0.8 m) and nearest-cow standoff are met as well by drones bunched on one side of
-# the herd as by a ring (FACTS section 7: 0 % effectiveness); here the desired spacing and the standoff follow
+# the herd as by a ring (docs/facts.md section 7: 0 % effectiveness); here the desired spacing and the standoff follow
 # the herd's size, the evaluation's score is a dense term, and near misses are penalised before they become
 # collisions. Formulas in herdctl/env/rewards.py. Units in brackets; sources in parentheses.
 # Every key is written out: this preset does not inherit from reward/paper.yaml, so that the paper's preset
@@ -10,7 +10,7 @@ weights:  # applied to the terms after each is normalised to [-1, 1]
   centroid: 1.0       # [-] drone centroid towards herd centroid, per step progress (paper 4.1)
   drone_drone: 0.0    # [-] the paper's fixed 0.8 m spacing: replaced by ring_spacing
   drone_cattle: 0.0   # [-] the paper's nearest-cow standoff: replaced by ring (standoff from the herd's edge)
-  centring: 1.0       # [-] exp(-centroid distance / 2 m): drones' centroid on the herd's (FACTS section 7)
+  centring: 1.0       # [-] exp(-centroid distance / 2 m): drones' centroid on the herd's (docs/facts.md section 7)
   terminal: 1.0       # [-] the paper's terminal bonus
   failure: 30.0       # [-] -30 when a failure (collision, isolation, lost herd) ends the episode (herdctl)
   ring: 1.0           # [-] exp(-|r - R| / 1.5 m), R = herd radius + standoff (herdctl)
@@ -59,9 +59,9 @@ drone_drone_simple:  # the authors' piecewise-linear spacing reward (unused: wei
   max_range: 7.0  # [m]
 
 centring:
-  scale: 2.0      # [m] decay length of the centring term (herdctl, FACTS section 7)
+  scale: 2.0      # [m] decay length of the centring term (herdctl, docs/facts.md section 7)
 
-ring:  # the ring's parameters (herdctl, FACTS section 7)
+ring:  # the ring's parameters (herdctl, docs/facts.md section 7)
   standoff: 1.0         # [m] the ring's distance beyond the herd's edge (farthest cow from its centroid)
   radius_scale: 1.5     # [m] decay length of the ring term exp(-|r - R| / scale)
   spacing_sigma: 0.25   # [fraction of d*] width of the spacing Gaussian, d* = 2 R sin(pi / N)

@@ -1,4 +1,4 @@
-# When an episode ends (herdctl.env.config.TerminationConfig; FACTS.md section 2, authors' code).
+# When an episode ends (herdctl.env.config.TerminationConfig; docs/facts.md section 2, authors' code).
 # Failures and success terminate (no bootstrap); the time limit truncates. Units in brackets.
 collision_distance: 0.2     # [m] two drones closer than this: collision (paper section 5; authors' code)
 isolation_distance: 8.0     # [m] a drone farther than this from every other drone (authors' code)

@@ -1,4 +1,5 @@
-"""The rule-based CBF herder of Nguyen et al. (2024), reimplemented from its equations (FACTS.md section 4).
+"""The rule-based CBF herder of Nguyen et al. (2024), reimplemented from its equations (docs/facts.md
+section 4).
 
 Agents: ``W`` worlds of ``D`` drone slots (``(W, D)`` active mask) around ``n`` cows. Action: planar
 velocity commands ``(W, D, 2)`` in m/s for :meth:`HerdingWorld.step`. Each step:
@@ -54,7 +55,7 @@ _N_VARS = 4  # [u_x, u_y, omega, delta]
 
 
 def attraction_repulsion(r: np.ndarray, d: np.ndarray | float, length_scale: float, cap: float) -> np.ndarray:
-    """Nguyen et al.'s law ``f(r) = -(1 - exp(-(r - d)/length_scale))^3`` (FACTS.md section 4), capped
+    """Nguyen et al.'s law ``f(r) = -(1 - exp(-(r - d)/length_scale))^3`` (docs/facts.md section 4), capped
     at ``cap`` from above: zero at ``r = d``, attraction towards -1 beyond, exponential repulsion inside.
 
     ``r`` and ``d`` broadcast; ``r = inf`` gives -1.

@@ -1,6 +1,6 @@
 """Typed configuration of the controllers (YAML values under ``conf/controller/``).
 
-:class:`CBFConfig` holds every parameter of the rule-based CBF herder of Nguyen et al. (2024), FACTS.md
+:class:`CBFConfig` holds every parameter of the rule-based CBF herder of Nguyen et al. (2024), docs/facts.md
 section 4; load it with :meth:`CBFConfig.from_mapping`, which rejects unknown keys and wrong types by name
 (:func:`herdctl.config.from_mapping`) and then checks ranges.
 """
@@ -20,7 +20,7 @@ from herdctl.errors import ConfigError
 @conf_defaults("controller/cbf", "nominal")
 class NominalConfig:
     """Edge following: ``u_nom = k_v (v_des - v_i)`` with
-    ``v_des = sum_j k_f f(||x_ij||) x_hat_ij + sum_k k_r f_r(||x_ik||) x_hat_ik`` (FACTS.md section 4).
+    ``v_des = sum_j k_f f(||x_ij||) x_hat_ij + sum_k k_r f_r(||x_ik||) x_hat_ik`` (docs/facts.md section 4).
 
     ``f(r) = -(1 - exp(-(r - d) / length_scale))^3`` is the attraction-repulsion law (zero at ``r = d``,
     attraction saturating at -1 beyond, exponential repulsion inside); ``x_ij = x_i - x_j`` points from the
@@ -114,7 +114,7 @@ class DriveConfig:
 @dataclass(frozen=True)
 @conf_defaults("controller/cbf", "safety")
 class SafetyConfig:
-    """The QP safety filter's constraints (FACTS.md section 4): minimum drone-drone and drone-animal
+    """The QP safety filter's constraints (docs/facts.md section 4): minimum drone-drone and drone-animal
     distances and the maximum drone-drone distance as braking-distance CBFs, and input bounds."""
 
     drone_distance: float
@@ -187,7 +187,8 @@ class QPConfig:
 @dataclass(frozen=True)
 @conf_defaults("controller/cbf")
 class CBFConfig:
-    """The rule-based CBF herder (Nguyen et al. 2024; FACTS.md section 4), ``conf/controller/cbf.yaml``."""
+    """The rule-based CBF herder (Nguyen et al. 2024; docs/facts.md section 4),
+    ``conf/controller/cbf.yaml``."""
 
     nominal: NominalConfig
     convergence: ConvergenceConfig

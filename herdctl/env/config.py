@@ -165,7 +165,8 @@ class CentroidConfig:
 
 @dataclass(frozen=True)
 class CentringConfig:
-    """herdctl's optional centring term ``exp(-distance / scale)`` (FACTS section 7); weight 0 in paper."""
+    """herdctl's optional centring term ``exp(-distance / scale)`` (docs/facts.md section 7); weight 0 in
+    paper."""
 
     scale: float = 2.0  # m
 
@@ -175,7 +176,7 @@ class CentringConfig:
 
 @dataclass(frozen=True)
 class RingConfig:
-    """herdctl's ring preset (FACTS section 7): the drones' ring follows the herd.
+    """herdctl's ring preset (docs/facts.md section 7): the drones' ring follows the herd.
 
     The ring's radius is the herd's radius (its farthest cow from its centroid) plus ``standoff``, so the
     standoff is measured from the herd's edge; the desired spacing is the side of the regular polygon of the
@@ -292,7 +293,8 @@ class RewardConfig:
 @dataclass(frozen=True)
 @conf_defaults("termination/default")
 class TerminationConfig:
-    """When an episode ends (FACTS section 2): failures and success terminate, the time limit truncates.
+    """When an episode ends (docs/facts.md section 2): failures and success terminate, the time limit
+    truncates.
 
     Success is off unless a success key is set; ``success_effectiveness`` then costs one winding-number
     test of every world per step. The keys, their units and defaults: ``conf/termination/default.yaml``.

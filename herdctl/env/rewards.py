@@ -18,7 +18,8 @@ How a drone's reward is formed each step (all terms are per drone, ``(W, D)``, a
 - ``drone_drone_simple`` (the authors' code, not the paper): :func:`simple_spacing` over the same neighbours.
 - With ``reward.team_average`` the three spacing terms are replaced by their mean over the world's flying
   drones, so every drone gets its team's value (the authors' code returns one reward for the whole team).
-- ``centring`` (herdctl, FACTS section 7, weight 0 in the paper preset): ``exp(-distance / scale)`` of the
+- ``centring`` (herdctl, docs/facts.md section 7, weight 0 in the paper preset): ``exp(-distance / scale)``
+  of the
   centroid distance, the same for every drone.
 - ``terminal_centroid`` and ``terminal_herding`` (section 4.1): the terminal bonus, only on the last step of
   an episode that ends without failure (time limit or success), the same for every drone.
@@ -380,7 +381,7 @@ def goal_progress(distance: np.ndarray, previous: np.ndarray, max_step: float) -
 
 
 def centring(distance: ArrayLike, scale: float) -> np.ndarray:
-    """herdctl's centring term ``exp(-distance / scale)`` in (0, 1] (FACTS section 7)."""
+    """herdctl's centring term ``exp(-distance / scale)`` in (0, 1] (docs/facts.md section 7)."""
     return _out(np.exp(-np.asarray(distance, dtype=float) / scale))
 
 
@@ -421,7 +422,7 @@ def terminal_bonus(
     return _out(centroid_part), _out(herding_part)
 
 
-# -- the ring preset (herdctl, FACTS section 7) --------------------------------------------------------------
+# -- the ring preset (herdctl, docs/facts.md section 7) ----------------------------------------------------
 def ring_radius(drone_xy: np.ndarray, cattle_xy: np.ndarray, herd_centroid: np.ndarray, standoff: float):
     """The ring's radius ``(W,)`` and each drone's distance from the herd's centroid ``(W, D)``, m.
 
@@ -444,7 +445,8 @@ def ring_radius(drone_xy: np.ndarray, cattle_xy: np.ndarray, herd_centroid: np.n
 def ring_spacing(radius: ArrayLike, active: ArrayLike) -> np.ndarray:
     """Desired spacing ``d* = 2 R sin(pi / N)``: the side of the regular N-gon on the ring of radius ``R``.
 
-    For one drone (no neighbour) it is 0. For many drones it tends to FACTS section 7's ``2 pi R / N``.
+    For one drone (no neighbour) it is 0. For many drones it tends to ``2 pi R / N`` (docs/facts.md
+    section 7).
     """
     n = np.maximum(np.asarray(active, dtype=float), 1.0)
     return _out(np.where(n >= 2, 2.0 * np.asarray(radius, dtype=float) * np.sin(np.pi / n), 0.0))

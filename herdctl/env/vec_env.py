@@ -1,7 +1,7 @@
 """The SB3 adaptor: a ``VecEnv`` of ``W`` worlds x ``D`` drone slots, every drone slot one sub-environment.
 
 Slot ``i`` is drone ``i % D`` of world ``i // D``, so one SB3 policy is a policy shared by all drones
-(MAPPO-style parameter sharing, FACTS section 5). It keeps SB3's VecEnv contract: ``step`` returns
+(MAPPO-style parameter sharing, docs/facts.md section 5). It keeps SB3's VecEnv contract: ``step`` returns
 ``(obs (W*D, obs_size) float32, rewards (W*D,) float32, dones (W*D,) bool, infos)``; a world whose episode
 ended is reset at once, all its slots done, and each of their infos holds ``terminal_observation``,
 ``TimeLimit.truncated`` (True for the time limit, False for a termination), ``terminal_global_state`` and

@@ -1,12 +1,11 @@
 """A rollout buffer that leaves padded drone slots out of the PPO loss.
 
 Worlds have fixed-size drone slots; an episode with fewer drones than slots pads the rest (zero observation,
-its "active" flag 0). Those rows must not train the policy or the critic (FACTS section 5), nor count in the
-advantage normalisation of a minibatch. The buffer reads each row's flag from the observation it stores and
-serves minibatches drawn from active rows only, so a rollout with padded slots yields exactly the gradient of
-the same rollout without them. GAE is per slot and cut at episode ends, so padded rows never leak into the
-returns of active ones.
-"""
+its "active" flag 0). Those rows must not train the policy or the critic (docs/facts.md section 5), nor count
+in the advantage normalisation of a minibatch. The buffer reads each row's flag from the observation it stores
+and serves minibatches drawn from active rows only, so a rollout with padded slots yields exactly the gradient
+of the same rollout without them. GAE is per slot and cut at episode ends, so padded rows never leak into the
+returns of active ones."""
 
 from __future__ import annotations
 

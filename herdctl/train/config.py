@@ -22,7 +22,8 @@ MINIBATCHES = ("world_steps", "rows")  # herdctl.train.buffer.WorldStepRolloutBu
 @dataclass(frozen=True)
 @conf_defaults("algo/ppo")
 class AlgoConfig:
-    """PPO with parameter sharing (MAPPO practice, FACTS section 5); names as in SB3's ``PPO``. The keys,
+    """PPO with parameter sharing (MAPPO practice, docs/facts.md section 5); names as in SB3's ``PPO``. The
+    keys,
     their units and defaults: ``conf/algo/ppo.yaml``."""
 
     n_worlds: int

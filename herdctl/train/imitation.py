@@ -1,6 +1,6 @@
 """Imitation warm start: the shared actor learns the rule-based CBF herder's commands before PPO.
 
-PPO from random weights has to discover encirclement by itself: FACTS section 7 and herdctl's own runs
+PPO from random weights has to discover encirclement by itself: docs/facts.md section 7 and herdctl's own runs
 found it settling on one side of the herd, fleeing it, or colliding for tens of millions of agent-steps.
 The CBF herder of :mod:`herdctl.control.cbf` encircles the herd in nearly every episode. Behaviour cloning
 fits the actor's mean action to the teacher's commands on the drones' own local observations (the teacher

@@ -1,9 +1,9 @@
 """MAPPO-style actor-critic for SB3: one actor shared by all drones, a centralised critic.
 
 Every VecEnv slot is one drone, so one SB3 policy is a policy shared by all drones (parameter sharing,
-FACTS section 5). The slot's observation is ``[local observation | global state]``: the actor reads only the
-first ``actor_obs_dim`` values (the drone's own local view, paper eq. 8), the critic reads all of it (the
-drone's view plus the global state), which is what centralised training with decentralised execution
+docs/facts.md section 5). The slot's observation is ``[local observation | global state]``: the actor reads
+only the first ``actor_obs_dim`` values (the drone's own local view, paper eq. 8), the critic reads all of it
+(the drone's view plus the global state), which is what centralised training with decentralised execution
 means. At execution time only the local slice is needed.
 
 The global state is the same for every drone of a world-step, and so is the critic's first layer on it:

@@ -1,4 +1,4 @@
-"""Seeded episode scenarios with the paper's spawn distribution (FACTS section 2).
+"""Seeded episode scenarios with the paper's spawn distribution (docs/facts.md section 2).
 
 A scenario is a function of ``(seed, scenario_id)`` alone: the herd, the drone spawn points and the drawn
 drone count each come from their own child of ``SeedSequence(seed, spawn_key=(scenario_id,))``. So the same

@@ -1,9 +1,9 @@
 <?xml version="1.0"?>
 <!--
-  Crazyflie 2.x quadrotor in X configuration, written for herdctl from the figures in FACTS.md section 3.
+  Crazyflie 2.x quadrotor in X configuration, written for herdctl from the figures in docs/facts.md section 3.
 
   Frame: x forward, y left, z up; the origin is the centre of mass.
-  - mass 0.027 kg; principal inertia Ixx = Iyy = 1.4e-5, Izz = 2.17e-5 kg m^2 (FACTS section 3)
+  - mass 0.027 kg; principal inertia Ixx = Iyy = 1.4e-5, Izz = 2.17e-5 kg m^2 (docs/facts.md section 3)
   - arm 0.0397 m from the centre to each motor, the arms at +-45 degrees to x: rotors at (+-0.028072, +-0.028072)
   - rotors are the visuals named rotor_<index>_<ccw|cw>; herdctl.world.pybullet.model reads their positions
     and spin directions from here. ccw: spins counter-clockwise seen from above, so its drag torque on the

@@ -1,11 +1,12 @@
-"""Rigid-body quadrotor drones in pybullet: ``env.backend=pybullet`` (FACTS section 3).
+"""Rigid-body quadrotor drones in pybullet: ``env.backend=pybullet`` (docs/facts.md section 3).
 
 Card:
     bodies: one Crazyflie 2.x per flying drone slot, from ``assets/cf2x.urdf`` (mass, inertia, rotor layout
         and collision cylinder are read from that file); inactive slots have no body.
     worlds: one pybullet client per world, DIRECT mode; ``env.pybullet.gui`` shows world 0 in a window.
     timing: ``physics_hz / control_hz`` physics steps per control step (240/60 Hz by default); the
-        attitude loop runs at ``env.pybullet.attitude_hz`` (120 Hz by default: at 60 Hz FACTS' attitude
+        attitude loop runs at ``env.pybullet.attitude_hz`` (120 Hz by default: at 60 Hz DSLPIDControl's
+        attitude
         gains limit-cycle). Rotor speeds are held over an attitude period, the thrust vector over a control
         period.
     command: planar velocity ``(W, D, 2)`` in m/s; altitude target ``drone.altitude``; yaw target 0.

@@ -87,7 +87,7 @@ class QuadrotorModel:
     def mixer(self) -> np.ndarray:
         """``(4, 3)`` map from roll, pitch and yaw torque commands (PWM) to each rotor's PWM offset: +-half
         the roll command left and right, +-half the pitch command back and front, +-the yaw command on the
-        rotors whose drag turns the body that way and against it (FACTS' gains assume this mixer)."""
+        rotors whose drag turns the body that way and against it (DSLPIDControl's gains assume this mixer)."""
         x, y = self.rotor_xy[:, 0], self.rotor_xy[:, 1]
         return np.stack([0.5 * np.sign(y), -0.5 * np.sign(x), -self.rotor_spin], axis=1)
 

@@ -30,7 +30,8 @@ class AttitudeTarget(NamedTuple):
 
 
 class CascadedPID:
-    """The cascaded PID of FACTS section 3 for ``n`` drone slots, every quantity an array over the slots.
+    """The cascaded PID of docs/facts.md section 3 for ``n`` drone slots, every quantity an array over the
+    slots.
 
     Velocity command -> thrust vector (:meth:`attitude_target`, once per control period) -> attitude ->
     motor PWM -> rpm (:meth:`rotor_rpm`, every attitude period). Integrator states are kept per slot
