@@ -14,9 +14,10 @@ CHILD = """
 import os, signal, sys, time
 from herdctl.tracking import McapLogWriter, RunFolder
 mode, root = sys.argv[1], sys.argv[2]
-# Python keeps SIGINT ignored when the process that started it ignored it (as a test runner's worker may):
-# Ctrl-C's default, raising KeyboardInterrupt, is what this child is about.
+# A child inherits its starter's SIGINT disposition and signal mask (a test runner's worker may ignore or
+# block it): Ctrl-C's default, raising KeyboardInterrupt, is what this child is about.
 signal.signal(signal.SIGINT, signal.default_int_handler)
+signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 with RunFolder.create(root, "child", seed=0) as run, McapLogWriter(run.log_path()) as log:
     print(run.path, flush=True)
     for i in range(50):
