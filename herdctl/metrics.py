@@ -182,10 +182,9 @@ def drone_collision(
     return bool(d < distance) if np.isscalar(d) else d < distance
 
 
-def herd_fragmentation(cattle_xy: np.ndarray, radius: float = 1.2) -> np.ndarray | int:
-    """Number of connected groups of cows, two cows joined when closer than ``radius`` (m; default the
-    alpha interaction range). 1 is a whole herd."""
-    cows, single = _batch(cattle_xy)
+def _cow_groups(cows: np.ndarray, radius: float) -> tuple[int, np.ndarray]:
+    """Connected groups of cows ``(W, n, 2)`` (two joined when closer than ``radius``, m): their number over
+    the batch and each cow's group label, flat ``(W * n,)``; a group never spans two worlds."""
     worlds, n, _ = cows.shape
     flat = cows.reshape(-1, 2)
     # Worlds are shifted apart so that one tree and one component labelling serve the whole batch.
@@ -194,7 +193,15 @@ def herd_fragmentation(cattle_xy: np.ndarray, radius: float = 1.2) -> np.ndarray
     shifted[:, 0] += np.repeat(np.arange(worlds) * stride, n)
     pairs = cKDTree(shifted).query_pairs(radius, output_type="ndarray")
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(worlds * n, worlds * n))
-    n_groups, labels = connected_components(graph, directed=False)
+    return connected_components(graph, directed=False)
+
+
+def herd_fragmentation(cattle_xy: np.ndarray, radius: float = 1.2) -> np.ndarray | int:
+    """Number of connected groups of cows, two cows joined when closer than ``radius`` (m; default the
+    alpha interaction range). 1 is a whole herd."""
+    cows, single = _batch(cattle_xy)
+    worlds, n, _ = cows.shape
+    n_groups, labels = _cow_groups(cows, radius)
     # A group never spans two worlds, so counting groups per world is counting their worlds.
     group_world = np.empty(n_groups, dtype=np.int64)
     group_world[labels] = np.repeat(np.arange(worlds), n)
@@ -225,13 +232,7 @@ def stray_cows(cattle_xy: np.ndarray, radius: float = 1.2, inside: np.ndarray | 
     outside the goal paddock too (a cow already penned is not lost, whichever group it is in)."""
     cows, _ = _batch(cattle_xy)
     worlds, n, _ = cows.shape
-    flat = cows.reshape(-1, 2)
-    stride = 4.0 * float(np.abs(flat).max(initial=0.0)) + 10.0 * radius + 1.0
-    shifted = flat.copy()
-    shifted[:, 0] += np.repeat(np.arange(worlds) * stride, n)
-    pairs = cKDTree(shifted).query_pairs(radius, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(worlds * n, worlds * n))
-    n_groups, labels = connected_components(graph, directed=False)
+    n_groups, labels = _cow_groups(cows, radius)
     sizes = np.bincount(labels, minlength=n_groups)
     per_world = labels.reshape(worlds, n)
     # The largest group of each world (groups never span worlds): its label is the world's most common one.

@@ -11,11 +11,10 @@ Shapes: ``k`` episodes, centres ``(k, 2)`` m.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from herdctl.config import GoalConfig
+from herdctl.world.scenario import unit_vector
 
 _GOAL_CHILD = 4  # child of SeedSequence(seed, spawn_key=(scenario_id,)) that draws a random goal bearing
 _TINY = 1e-9  # m: a herd centre this close to the origin has no "away" direction (+x is taken)
@@ -26,11 +25,7 @@ def _random_bearing(seed: int, scenario_id: int) -> np.ndarray:
     rng = np.random.Generator(
         np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(scenario_id, _GOAL_CHILD)))
     )
-    while True:
-        v = rng.uniform(-1.0, 1.0, size=2)
-        r2 = float(v @ v)
-        if 1e-6 < r2 <= 1.0:
-            return v / math.sqrt(r2)
+    return unit_vector(rng)
 
 
 def goal_centres(

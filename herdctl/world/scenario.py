@@ -343,7 +343,7 @@ class _SpawnGrid:
         return ok.reshape(shape)
 
 
-def _unit_vector(rng: np.random.Generator) -> np.ndarray:
+def unit_vector(rng: np.random.Generator) -> np.ndarray:
     """A uniform random bearing by rejection from the unit square (no trigonometry, see module doc)."""
     while True:
         v = rng.uniform(-1.0, 1.0, size=2)
@@ -395,7 +395,7 @@ def sample_scenarios(
             for s in np.random.SeedSequence(seed, spawn_key=(int(sid),)).spawn(3)
         )
         distance = herd_rng.uniform(sc.herd_distance_min, sc.herd_distance_max)
-        centres[row] = distance * _unit_vector(herd_rng)
+        centres[row] = distance * unit_vector(herd_rng)
         cattle[row] = centres[row] + _place(herd_rng, n_cows, herd_half, sc.cow_min_separation)
         if sc.drone_spawn == "box":
             drones[row] = _place(drone_rng, n_slots, drone_half, sc.drone_min_separation)
