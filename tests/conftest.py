@@ -151,23 +151,29 @@ def resumed_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     late in its run, its ``interrupted.zip`` removed (a kill -9 writes none), then resumed from its last
     periodic checkpoint to the end. So it has two attempts (``train.mcap``, ``train-2.mcap``), the second
     repeating the updates and the /train/eval points the first made after that checkpoint."""
+    run_dir = interrupt_and_resume(list(RESUMED_TRAIN), tmp_path_factory.mktemp("resumed-run"))
+    return run_dir
+
+
+def interrupt_and_resume(args: list[str], root: Path, at_step: int = 330) -> Path:
+    """Train ``args`` in ``root``, stopped at its ``at_step``-th env step as a kill -9 would leave it (the
+    ``interrupted.zip`` a Ctrl-C writes removed), then resumed to the end; the run folder."""
     from herdctl.train.callback import CurriculumCallback
     from herdctl.train.launch import train_from_args
 
-    root = tmp_path_factory.mktemp("resumed-run")
     original = CurriculumCallback._on_step
     calls = {"n": 0}
 
     def interrupt_later(self: CurriculumCallback) -> bool:
         calls["n"] += 1
-        if calls["n"] == 330:
+        if calls["n"] == at_step:
             raise KeyboardInterrupt
         return original(self)
 
     with working_directory(root), pytest.MonkeyPatch.context() as patch:
         patch.setattr(CurriculumCallback, "_on_step", interrupt_later)
         with pytest.raises(KeyboardInterrupt):
-            train_from_args(list(RESUMED_TRAIN))
+            train_from_args(args)
     (run_dir,) = list((root / "runs").glob("*/*-smoke"))
     (run_dir / "checkpoints" / "interrupted.zip").unlink()
     with working_directory(root):

@@ -10,7 +10,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import pytest
 import torch as th
-from conftest import TINY_TRAIN, working_directory
+from conftest import TINY_TRAIN, interrupt_and_resume, working_directory
 from stable_baselines3 import PPO
 from stable_baselines3.common.save_util import load_from_zip_file
 
@@ -22,7 +22,6 @@ from herdctl.protocol.play import run_protocol
 from herdctl.tracking import McapLogReader, RunFolder, flatten_metrics
 from herdctl.tracking.checkpoint import read_state
 from herdctl.tracking.formats import TRAIN_EVAL
-from herdctl.train.callback import CurriculumCallback
 from herdctl.train.launch import train_from_args
 from herdctl.train.periodic_eval import PeriodicEvaluator
 from herdctl.train.plan import plan_training
@@ -173,32 +172,15 @@ def test_eval_points_best_zip_and_untouched_training(tmp_path: Path, evaluated_r
 
 
 def test_resume_across_an_eval_point_gives_the_uninterrupted_points(
-    tmp_path: Path, monkeypatch, scored, evaluated_run: EvaluatedRun
+    tmp_path: Path, scored, evaluated_run: EvaluatedRun
 ) -> None:
     reference = evaluated_run.path
     (expected,) = _messages(reference, TRAIN_EVAL)
     # Stop late in the run, then resume from the periodic checkpoint before the last evaluations (as after a
     # kill -9: interrupted.zip removed), so the resumed attempt evaluates again at points the first made.
-    original = CurriculumCallback._on_step
-    calls = {"n": 0}
-
-    def interrupt_later(self: CurriculumCallback) -> bool:
-        calls["n"] += 1
-        if calls["n"] == 330:
-            raise KeyboardInterrupt
-        return original(self)
-
-    (tmp_path / "cut").mkdir()
-    monkeypatch.chdir(tmp_path / "cut")
-    monkeypatch.setattr(CurriculumCallback, "_on_step", interrupt_later)
-    with pytest.raises(KeyboardInterrupt):
-        train_from_args([*RUN, *EVAL])
-    monkeypatch.setattr(CurriculumCallback, "_on_step", original)
-    (run_dir,) = list((tmp_path / "cut" / "runs").glob("*/*-smoke"))
-    (run_dir / "checkpoints" / "interrupted.zip").unlink()
-    first = _messages(run_dir, TRAIN_EVAL)[0]
-    train_from_args([f"resume={run_dir}"])
+    run_dir = interrupt_and_resume([*RUN, *EVAL], tmp_path)
     attempts = _messages(run_dir, TRAIN_EVAL)
+    first = attempts[0]  # the first attempt's log, as it stopped
     assert len(attempts) == 2 and first and attempts[1]
     start = int(attempts[1][0]["agent_steps"])
     redone = [p for p in first if int(p["agent_steps"]) >= start]
