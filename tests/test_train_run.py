@@ -60,8 +60,13 @@ def test_train_mcap_has_metrics_per_update_and_trajectories(tiny_run) -> None:
         "success_rate",
         "collisions",
         "agent_steps_per_s",
+        "episode_return",
     ):
         assert key in metrics[-1]
+    # the return per drone of the episodes that ended: logged where any did, null where none did
+    ended = [m for m in metrics if m["episodes"]]
+    assert ended and all(isinstance(m["episode_return"], float) for m in ended)
+    assert all(m["episode_return"] is None for m in metrics if not m["episodes"])
     steps = [m["agent_steps"] for m in metrics]
     assert steps == sorted(steps) and steps[-1] > steps[0]
     topics = reader.topic_counts()

@@ -19,6 +19,8 @@ For a trainer, beyond SB3's contract (all reachable through SB3's VecEnv wrapper
   :class:`herdctl.train.policy.SharedActorCentralCriticPolicy` does), the critic may read all, and the
   terminal observation carries the terminal global state for bootstrapping at the time limit.
 - :attr:`reward_terms`: name -> ``(W*D,)`` every unweighted reward term of the last step.
+- :attr:`last_reward`: ``(W*D,)`` the reward of the last step as the environment gave it, before any
+  wrapper (return normalisation, time-limit bootstrapping) changed it: what an episode's return sums.
 - :attr:`last_endings`: name -> ``(W,)`` bool, how each world's episode ended in the last step.
 - :meth:`set_task`: switch reward weights, terminations, episode length and drone counts (curriculum).
 """
@@ -108,6 +110,7 @@ class HerdingVecEnv(VecEnv):
         self._closed = False
         self._out_of_step = False  # a step failed after some shards had stepped
         self.reward_terms: dict[str, np.ndarray] = {}
+        self.last_reward = np.zeros(self.num_envs, dtype=np.float32)
         self.last_endings: dict[str, np.ndarray] = {}
         self.last_terminal: TerminalSnapshot | None = None
 
@@ -272,6 +275,7 @@ class HerdingVecEnv(VecEnv):
         joined = (lambda xs: xs[0]) if one else np.concatenate
         ended = joined([p.ended for p in parts])
         reward = joined([p.reward for p in parts]).reshape(-1)
+        self.last_reward = reward
         self.reward_terms = {n: joined([p.terms[n] for p in parts]).reshape(-1) for n in parts[0].terms}
         self.last_endings = {name: joined([p.endings[name] for p in parts]) for name in parts[0].endings}
         ends = [p for p in parts if p.terminal is not None]

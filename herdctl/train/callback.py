@@ -55,6 +55,9 @@ class CurriculumCallback(BaseCallback):
         self.tracker: PromotionTracker | None = None
         self.level = 0
         self.trajectory: list[tuple[float, np.ndarray, np.ndarray, np.ndarray]] | None = None
+        # Each slot's reward summed since its world's episode began (an episode under way when the run
+        # resumed counts from the resume).
+        self.returns = np.zeros(0)
         self._reset_window()
 
     @property
@@ -85,6 +88,7 @@ class CurriculumCallback(BaseCallback):
         self.successes = 0
         self.endings: dict[str, int] = {}
         self.final_effectiveness: list[float] = []
+        self.episode_returns: list[float] = []
 
     def _on_rollout_start(self) -> None:
         assert self.tracker is not None
@@ -103,6 +107,7 @@ class CurriculumCallback(BaseCallback):
         self.tracker.add_steps(active)
         for name, term in herding.reward_terms.items():
             self.term_sums[name] = self.term_sums.get(name, 0.0) + float(term[mask].sum())
+        self._add_returns(mask)
         self._sample_trajectory()
         terminal = herding.last_terminal
         if terminal is not None and terminal.worlds.size:
@@ -137,6 +142,27 @@ class CurriculumCallback(BaseCallback):
             while counters["next_eval"] <= trainer.state["agent_steps"]:
                 counters["next_eval"] += eval_every
         return not self.tracker.done
+
+    def _add_returns(self, mask: np.ndarray) -> None:
+        """Sum each flying drone's reward over its episode; at a world's episode end, keep the mean over
+        its drones (the episode return per drone) and start its sums again.
+
+        :param mask: ``(W*D,)`` the slots that flew this transition.
+        """
+        herding = self.trainer.herding
+        reward = np.asarray(herding.last_reward, dtype=float)
+        if self.returns.shape != reward.shape:
+            self.returns = np.zeros(reward.shape)
+        self.returns += np.where(mask, reward, 0.0)
+        terminal = herding.last_terminal
+        if terminal is None or not terminal.worlds.size:
+            return
+        slots = self.returns.shape[0] // herding.n_worlds
+        sums = self.returns.reshape(herding.n_worlds, slots)
+        flew = mask.reshape(herding.n_worlds, slots)[terminal.worlds]
+        per_drone = sums[terminal.worlds].sum(1) / np.maximum(flew.sum(1), 1)
+        self.episode_returns.extend(per_drone.tolist())
+        sums[terminal.worlds] = 0.0
 
     def _sample_trajectory(self) -> None:
         """World 0's every n-th episode goes to the MCAP log at ``trajectory_hz``."""
@@ -198,6 +224,9 @@ class CurriculumCallback(BaseCallback):
             "level_episodes": tracker.episodes,
             "episodes": self.episodes,
             "effectiveness": float(np.mean(self.final_effectiveness)) if self.final_effectiveness else None,
+            # the mean over the window's ended episodes of their return per drone (undiscounted, the
+            # environment's reward before return normalisation); null in updates where no episode ended
+            "episode_return": float(np.mean(self.episode_returns)) if self.episode_returns else None,
             "collisions": self.endings.get("collision", 0),
             "failures": sum(self.endings.get(name, 0) for name in FAILURES),
         }
