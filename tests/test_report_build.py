@@ -17,6 +17,8 @@ from rich.console import Console
 from herdctl import cli
 from herdctl.report.build import FIGURE_FILES, ReportOptions, make_report
 from herdctl.report.cli import render_command, report_command
+from herdctl.report.document import fmt
+from herdctl.report.eval_data import timing_gaps
 from herdctl.report.inputs import load_training_run, read_scene
 from herdctl.report.render import DEFAULT_FPS, frame_indices
 
@@ -103,6 +105,14 @@ def test_tables_carry_the_numbers_of_the_figure_data(report, inputs: dict[str, P
     runs = [inputs["tiny"].name, f"{sweep}/0", f"{sweep}/1", inputs["run"].name]
     assert [r[0] for r in training.rows] == runs
     assert "Paired differences on the same scenarios" in tables
+    # Figure 4's table in steps and in the seconds the figure draws; what the figure leaves out, in the notes
+    timing = tables["Mean time of the first non-zero and of the peak score (Figure 4)"]
+    for row, r in zip(timing.rows, report.data.timing, strict=True):
+        assert r.step_s is not None and row[7] == fmt(r.seconds(r.first_nonzero_mean), 2)
+    assert r.step_s == pytest.approx(1 / 60)  # the tiny evaluations' 60 Hz control (conf/env)
+    labels = [lab.label for lab in report.data.labels]
+    gaps = [f"Figure 4: {gap}" for gap in timing_gaps(report.data.timing, labels, 8)]
+    assert [n for n in report.data.notes if n.startswith("Figure 4: ")] == gaps
 
 
 def test_the_time_to_quality_table_holds_the_best_and_last_evaluation(

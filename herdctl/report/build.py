@@ -42,6 +42,8 @@ from herdctl.report.train_data import (
     curve_band,
     last_finite,
     learning_curve,
+    smoothed,
+    smoothing_window,
     time_to_quality,
 )
 from herdctl.tracking.formats import eval_scene_topic, train_scene_topic
@@ -130,6 +132,10 @@ def _compute_eval(data: ReportData, options: ReportOptions) -> None:
     data.table = table = ev.combined_table(sources, data.labels)
     data.boxes = ev.effectiveness_boxes(table)
     data.timing = ev.timing_means(table)
+    data.notes.extend(
+        f"Figure 4: {gap}"
+        for gap in ev.timing_gaps(data.timing, [lab.label for lab in data.labels], ev.PAPER_FOCUS_DRONES)
+    )
     data.collisions = ev.collision_counts(table)
     data.comparison = ev.comparison_rows(table, data.labels)
     pairs, notes = ev.comparable_pairs(sources, data.labels)
@@ -195,7 +201,8 @@ def _episode_figure(data: ReportData, choice: ev.EpisodeChoice) -> ev.EpisodeFig
         bands=bands,
         sample_to_step=(1.0 / step_s) if step_s else None,
         convergence=ev.convergence_steps(table),
-        labels=[lab.label for lab in data.labels],
+        labels=list(data.labels),
+        controller=choice.controller,
     )
 
 
@@ -204,12 +211,14 @@ def _compute_train(data: ReportData) -> None:
     groups: dict[str, list[tuple[TrainingRun, LearningCurve]]] = {}
     for run, curve in data.run_curves:
         groups.setdefault(run.group, []).append((run, curve))
+    window = smoothing_window(max(curve.steps.size for _, curve in data.run_curves))
     for key, members in groups.items():
         runs = [run for run, _ in members]
         curves = [curve for _, curve in members]
         name = runs[0].name if len(runs) == 1 else f"{key}, {len(runs)} seeds"
-        bands = {m: curve_band(curves, m) for m in CURVE_METRICS} if len(runs) > 1 else {}
-        data.curve_groups.append(CurveGroup(name, curves, bands))
+        smooth = [smoothed(curve, window) for curve in curves]
+        bands = {m: curve_band(smooth, m) for m in CURVE_METRICS} if len(runs) > 1 else {}
+        data.curve_groups.append(CurveGroup(name, curves, bands, window))
     data.quality = [q for q in (time_to_quality(run.name, run.evals) for run in data.inputs.runs) if q]
     for run in data.inputs.runs:
         if run.superseded:
@@ -370,7 +379,7 @@ def effectiveness_table(boxes: Sequence[ev.BoxGroup]) -> Table:
 
 
 def timing_table(rows: Sequence[ev.TimingRow]) -> Table:
-    """Figure 4's numbers."""
+    """Figure 4's numbers, in control steps and in seconds (what the figure draws)."""
     out = []
     for r in rows:
         gap = (
@@ -387,14 +396,29 @@ def timing_table(rows: Sequence[ev.TimingRow]) -> Table:
                 fmt(r.first_nonzero_mean),
                 fmt(r.peak_mean),
                 fmt(gap),
+                fmt(r.seconds(r.first_nonzero_mean), 2),
+                fmt(r.seconds(r.peak_mean), 2),
+                fmt(r.seconds(gap), 2),
             )
         )
     return Table(
-        "Mean step of the first non-zero and of the peak score (Figure 4)",
-        ("controller", "drones", "episodes", "scored", "first non-zero", "peak", "peak - first"),
+        "Mean time of the first non-zero and of the peak score (Figure 4)",
+        (
+            "controller",
+            "drones",
+            "episodes",
+            "scored",
+            "first non-zero (steps)",
+            "peak (steps)",
+            "peak - first (steps)",
+            "first non-zero (s)",
+            "peak (s)",
+            "peak - first (s)",
+        ),
         tuple(out),
-        "means over the episodes that ever scored above zero ('scored'); paper at 8 drones: RL about "
-        "90 steps from first score to peak, CBF about 105",
+        "means over the episodes that ever scored above zero ('scored'); seconds: control steps x the "
+        "episodes' seconds per step; paper at 8 drones: RL about 90 steps from first score to peak, CBF "
+        "about 105",
     )
 
 
@@ -584,10 +608,11 @@ def report_sections(data: ReportData, figures: dict[str, Path]) -> list[Section]
         sections.append(
             Section(
                 "Figure 5: one episode",
-                f"Shown: {shown}. Top: drones (green) and cattle (red) over four consecutive segments. "
-                "Bottom: this episode (solid) over the median and quartiles (dotted, shaded) of all "
-                "episodes of its controller and drone count; convergence: steps until the centroid "
-                "distance settles.",
+                f"Shown: {shown}. Top: the drones (in their controller's colour) and cattle (brown) "
+                "over four consecutive segments, positions in metres. Bottom: this episode (solid) over "
+                "the median and quartiles (dotted, shaded) of all episodes of its controller and drone "
+                "count, against the episode's time in seconds; convergence: control steps until the "
+                "centroid distance settles.",
                 figure=figures.get("fig5"),
             )
         )
@@ -615,8 +640,15 @@ def report_sections(data: ReportData, figures: dict[str, Path]) -> list[Section]
         sections.append(
             Section(
                 "Learning curves",
-                "Per PPO update; dashed lines: where the runs entered each curriculum level (mean over "
-                "seeds); several seeds of one config: mean and ± one standard deviation.",
+                "Per logged PPO update, over agent-steps (one agent-step: one drone's control step). Each "
+                "curve is smoothed by a trailing mean over the number of logged updates the figure's "
+                "title names, the raw values faint behind it; several seeds of one config: the mean of "
+                "their smoothed curves and ± one standard deviation. Dashed lines, marked L<n>: where the "
+                "runs entered curriculum level n (mean over seeds). Episode return: the reward each drone "
+                "summed over its episode (the environment's, before return normalisation), mean over the "
+                "episodes that ended since the last logged update; collision rate: the share of those "
+                "episodes ended by a drone-drone collision. The last panel: every reward term the first "
+                "run logged (unweighted, mean per agent-step).",
                 figure=figures.get("learning_curves"),
                 tables=(training_table(data),),
             )
@@ -669,7 +701,7 @@ def draw_figures(data: ReportData, out_dir: Path) -> dict[str, Path]:
     from herdctl.report import plots
 
     figures: dict[str, Path] = {}
-    labels = [lab.label for lab in data.labels]
+    labels = list(data.labels)
 
     def write(name: str, fig: Figure) -> None:
         figures[name] = plots.save_png(fig, out_dir / FIGURE_FILES[name])

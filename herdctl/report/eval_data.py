@@ -123,6 +123,7 @@ class TimingRow(NamedTuple):
     :param first_nonzero_mean: mean step of the first non-zero score over episodes that scored (else None).
     :param peak_mean: mean step of the peak score over those episodes (else None).
     :param scored: episodes that ever scored above zero (the others have step -1 and are left out).
+    :param step_s: seconds per control step of the group's episodes (None: unknown).
     """
 
     label: str
@@ -131,6 +132,11 @@ class TimingRow(NamedTuple):
     first_nonzero_mean: float | None
     peak_mean: float | None
     scored: int
+    step_s: float | None = None
+
+    def seconds(self, steps: float | None) -> float | None:
+        """``steps`` control steps of this group in seconds (None when either is unknown)."""
+        return None if steps is None or self.step_s is None else steps * self.step_s
 
 
 def _timing(label: str, count: int | None, group: EpisodeTable) -> TimingRow:
@@ -145,6 +151,7 @@ def _timing(label: str, count: int | None, group: EpisodeTable) -> TimingRow:
         float(first.mean()) if first.size else None,
         float(peak.mean()) if peak.size else None,
         int(first.size),
+        control_step_s(group),
     )
 
 
@@ -157,6 +164,28 @@ def timing_means(table: EpisodeTable) -> list[TimingRow]:
             rows.append(_timing(label, int(count), mine.where(drone_count=count)))
         rows.append(_timing(label, None, mine))
     return rows
+
+
+def timing_gaps(rows: Sequence[TimingRow], labels: Sequence[str], focus: int) -> list[str]:
+    """Why Figure 4 draws no bar for a label at ``focus`` drones, and no line over the drone counts: one
+    sentence per label that lacks them (not evaluated at ``focus`` drones, or no episode scored above 0)."""
+    notes = []
+    for label in labels:
+        mine = [r for r in rows if r.label == label and r.drone_count is not None]
+        at = next((r for r in mine if r.drone_count == focus), None)
+        if at is None:
+            notes.append(f"{label}: no bars, not evaluated at {focus} drones")
+        elif not at.scored:
+            notes.append(
+                f"{label}: no bars, none of its {at.episodes} episodes at {focus} drones scored above 0"
+            )
+        never = [r.drone_count for r in mine if not r.scored]
+        if mine and len(never) == len(mine):
+            notes.append(f"{label}: no line, no episode scored above 0 at any drone count")
+        elif never:
+            counts = ", ".join(str(c) for c in never)
+            notes.append(f"{label}: no point at {counts} drones, no episode there scored above 0")
+    return notes
 
 
 # -- collisions ------------------------------------------------------------------------------------------
@@ -532,7 +561,9 @@ class EpisodeFigure(NamedTuple):
     :param bands: name -> band over all episodes of its controller and drone count.
     :param sample_to_step: multiply a sample's time in seconds by this to get control steps (None: seconds).
     :param convergence: label -> convergence steps of its episodes.
-    :param labels: label order.
+    :param labels: the labels, in order.
+    :param controller: the episode's controller (whose colour its drones take:
+        :func:`herdctl.tracking.formats.controller_colour`).
     """
 
     title: str
@@ -542,7 +573,8 @@ class EpisodeFigure(NamedTuple):
     bands: Mapping[str, SeriesBand]
     sample_to_step: float | None
     convergence: Mapping[str, np.ndarray]
-    labels: Sequence[str]
+    labels: Sequence[Label]
+    controller: str = ""
 
 
 class DriveGroup(NamedTuple):

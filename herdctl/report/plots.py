@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import to_hex, to_rgb
 from matplotlib.figure import Figure
 
 from herdctl.report.eval_data import (
@@ -21,15 +22,26 @@ from herdctl.report.eval_data import (
     BoxGroup,
     DriveGroup,
     EpisodeFigure,
+    Label,
     TimingRow,
     TrajectorySegments,
+    timing_gaps,
 )
-from herdctl.report.train_data import CURVE_METRICS, CurveGroup, TimeToQuality, mean_level_starts
+from herdctl.report.train_data import (
+    CURVE_PANELS,
+    REWARD_TERMS,
+    CurveGroup,
+    LearningCurve,
+    TimeToQuality,
+    mean_level_starts,
+    smoothed,
+)
+from herdctl.tracking.formats import COW_COLOUR, INK_COLOUR, controller_colour
 
 DPI = 100
-DRONE_COLOUR = "#2ca02c"  # the paper draws drones green
-COW_COLOUR = "#d62728"  # and cattle red
-_PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22")
+LEARNED = "rl"  # the controller whose colour training runs take
+# Line styles that tell apart several runs or folders of one controller (which share its colour's hue).
+_STYLES = ("-", "--", ":", "-.")
 
 
 def new_figure(width: float, height: float) -> Figure:
@@ -39,9 +51,35 @@ def new_figure(width: float, height: float) -> Figure:
     return fig
 
 
-def colours(labels: Sequence[str]) -> dict[str, str]:
-    """A colour per label, the same in every figure of a report."""
-    return {label: _PALETTE[i % len(_PALETTE)] for i, label in enumerate(labels)}
+def shade(colour: str, k: int) -> str:
+    """The ``k``-th shade of ``colour``: itself for 0, then alternately lighter and darker (the same hue), for
+    several folders or runs of one controller."""
+    if k == 0:
+        return colour
+    amount = 0.3 * ((k + 1) // 2)
+    rgb = np.array(to_rgb(colour))
+    towards = np.ones(3) if k % 2 else np.zeros(3)
+    return to_hex(rgb + (towards - rgb) * min(amount, 0.8))
+
+
+def colours(labels: Sequence[Label]) -> dict[str, str]:
+    """A colour per label: its controller's (:func:`herdctl.tracking.formats.controller_colour`), the second
+    and later folders of one controller in shades of it; the same in every figure of a report."""
+    seen: dict[str, int] = {}
+    out = {}
+    for lab in labels:
+        k = seen.get(lab.controller, 0)
+        seen[lab.controller] = k + 1
+        out[lab.label] = shade(controller_colour(lab.controller), k)
+    return out
+
+
+def run_colours(names: Sequence[str]) -> dict[str, tuple[str, str]]:
+    """Per training run (or group of seeds): a shade of the learned controller's colour and a line style."""
+    return {
+        name: (shade(controller_colour(LEARNED), i), _STYLES[i % len(_STYLES)])
+        for i, name in enumerate(names)
+    }
 
 
 def save_png(fig: Figure, path: Path) -> Path:
@@ -51,19 +89,27 @@ def save_png(fig: Figure, path: Path) -> Path:
     return path
 
 
+def _darker(colour: str) -> str:
+    return to_hex(np.array(to_rgb(colour)) * 0.55)
+
+
 # -- Figure 3 --------------------------------------------------------------------------------------------
 
 
-def plot_effectiveness_boxes(boxes: Sequence[BoxGroup], labels: Sequence[str]) -> Figure:
-    """Paper Figure 3: per drone count, one box per label of the final effectiveness (mean as a marker)."""
+def plot_effectiveness_boxes(boxes: Sequence[BoxGroup], labels: Sequence[Label]) -> Figure:
+    """Paper Figure 3: per drone count, one box per label of the final effectiveness, every episode as a dot
+    over it. Box, median, mean and dots all take the label's colour (the median and mean a darker shade of
+    it), so that a box collapsed to one value still reads as its controller."""
     colour = colours(labels)
+    names = [lab.label for lab in labels]
     counts = sorted({b.drone_count for b in boxes})
-    width = 0.8 / max(len(labels), 1)
-    fig = new_figure(max(6.0, 0.8 * len(counts) * max(1, len(labels))), 4.2)
+    width = 0.8 / max(len(names), 1)
+    fig = new_figure(max(6.0, 0.8 * len(counts) * max(1, len(names))), 4.2)
     ax = fig.add_subplot()
     for b in boxes:
-        k = labels.index(b.label)
-        x = counts.index(b.drone_count) + (k - (len(labels) - 1) / 2) * width
+        k = names.index(b.label)
+        c, dark = colour[b.label], _darker(colour[b.label])
+        x = counts.index(b.drone_count) + (k - (len(names) - 1) / 2) * width
         parts = ax.boxplot(
             [b.values],
             positions=[x],
@@ -71,82 +117,115 @@ def plot_effectiveness_boxes(boxes: Sequence[BoxGroup], labels: Sequence[str]) -
             patch_artist=True,
             showmeans=True,
             manage_ticks=False,
+            medianprops={"color": dark, "linewidth": 2.0},
+            meanprops={
+                "marker": "^",
+                "color": dark,
+                "markerfacecolor": dark,
+                "markeredgecolor": dark,
+                "markersize": 5,
+            },
+            boxprops={"edgecolor": dark},
+            whiskerprops={"color": dark},
+            capprops={"color": dark},
+            flierprops={"color": dark, "markeredgecolor": dark, "markersize": 3},
         )
         for patch in parts["boxes"]:
-            patch.set_facecolor(colour[b.label])
+            patch.set_facecolor(c)
             patch.set_alpha(0.55)
+        spread = np.linspace(-0.3, 0.3, b.values.size) * width if b.values.size > 1 else np.zeros(1)
+        ax.scatter(x + spread, b.values, s=9, color=c, edgecolors=dark, linewidths=0.4, zorder=3)
     ax.set_xticks(range(len(counts)), [str(c) for c in counts])
     ax.set_xlabel("drones")
     ax.set_ylabel("final effectiveness (%)")
     ax.set_ylim(-5, 105)
-    ax.set_title("Effectiveness per drone count (box: quartiles, line: median, triangle: mean)")
-    _legend(ax, labels, colour)
+    ax.set_title(
+        "Effectiveness per drone count (box: quartiles, line: median, triangle: mean, dots: episodes)"
+    )
+    _legend(ax, names, colour)
     return fig
 
 
-def _legend(ax: Axes, labels: Sequence[str], colour: Mapping[str, str]) -> None:
+def _legend(ax: Axes, labels: Sequence[str], colour: Mapping[str, str], **where: object) -> None:
     from matplotlib.patches import Patch
 
-    ax.legend(handles=[Patch(color=colour[lab], alpha=0.7, label=lab) for lab in labels], fontsize=8)
+    handles = [Patch(facecolor=colour[lab], edgecolor=_darker(colour[lab]), label=lab) for lab in labels]
+    ax.legend(handles=handles, fontsize=8, **where)  # type: ignore[arg-type]
 
 
 # -- Figure 4 --------------------------------------------------------------------------------------------
 
 
-def plot_timing(rows: Sequence[TimingRow], labels: Sequence[str], focus: int = PAPER_FOCUS_DRONES) -> Figure:
-    """Paper Figure 4: mean steps of the first non-zero and of the peak score; left at ``focus`` drones
-    (the paper's 8), right for every drone count."""
+def plot_timing(
+    rows: Sequence[TimingRow], labels: Sequence[Label], focus: int = PAPER_FOCUS_DRONES
+) -> Figure:
+    """Paper Figure 4: mean time (s) of the first non-zero and of the peak score over the episodes that
+    scored; left at ``focus`` drones (the paper's 8), right for every drone count evaluated. A label without
+    bars or points is named under the axes with the reason (:func:`herdctl.report.eval_data.timing_gaps`)."""
     colour = colours(labels)
-    fig = new_figure(11, 4)
+    names = [lab.label for lab in labels]
+    fig = new_figure(11, 4.4)
     left, right = fig.subplots(1, 2)
     at = {r.label: r for r in rows if r.drone_count == focus}
-    width = 0.8 / max(len(labels), 1)
-    for k, label in enumerate(labels):
+    width = 0.8 / max(len(names), 1)
+    for k, label in enumerate(names):
         r = at.get(label)
-        if r is None:
+        if r is None or not r.scored:
             continue
-        values = [np.nan if v is None else v for v in (r.first_nonzero_mean, r.peak_mean)]
+        values = [
+            np.nan if v is None else v for v in (r.seconds(r.first_nonzero_mean), r.seconds(r.peak_mean))
+        ]
         left.bar(
-            np.arange(2) + (k - (len(labels) - 1) / 2) * width,
+            np.arange(2) + (k - (len(names) - 1) / 2) * width,
             values,
             width * 0.9,
             color=colour[label],
+            edgecolor=_darker(colour[label]),
             label=label,
         )
     left.set_xticks([0, 1], ["first non-zero score", "peak score"])
-    left.set_ylabel("mean step")
+    left.set_xlim(-0.6, 1.6)
+    left.set_ylabel("mean time into the episode (s)")
     left.set_title(f"{focus} drones" if at else f"{focus} drones: not evaluated")
-    if at:
-        left.legend(fontsize=8)
-    for label in labels:
+    drawn = [lab for lab in names if lab in at and at[lab].scored]
+    _legend(left, drawn, colour, loc="upper left")
+    counts: set[int] = set()
+    for label in names:
         mine = [r for r in rows if r.label == label and r.drone_count is not None]
+        counts.update(r.drone_count for r in mine if r.drone_count is not None)
         x = [r.drone_count for r in mine]
-        right.plot(
-            x,
-            [np.nan if r.first_nonzero_mean is None else r.first_nonzero_mean for r in mine],
-            "o-",
-            color=colour[label],
-            label=f"{label}: first non-zero",
-        )
-        right.plot(
-            x,
-            [np.nan if r.peak_mean is None else r.peak_mean for r in mine],
-            "s--",
-            color=colour[label],
-            label=f"{label}: peak",
-        )
+        for what, marker, key in (
+            ("first non-zero", "o-", "first_nonzero_mean"),
+            ("peak", "s--", "peak_mean"),
+        ):
+            seconds = [r.seconds(getattr(r, key)) for r in mine]
+            y = [np.nan if v is None else v for v in seconds]
+            if np.isfinite(y).any():
+                right.plot(x, y, marker, color=colour[label], label=f"{label}: {what}")
+    right.set_xticks(sorted(counts), [str(c) for c in sorted(counts)])
     right.set_xlabel("drones")
-    right.set_ylabel("mean step")
-    right.set_title("All drone counts")
-    right.legend(fontsize=7)
+    right.set_ylabel("mean time into the episode (s)")
+    right.set_title("All drone counts (circles: first non-zero, squares: peak)")
+    if right.get_legend_handles_labels()[0]:
+        right.legend(fontsize=7)
+    for ax in (left, right):
+        ax.set_ylim(bottom=0)
+    gaps = timing_gaps(rows, names, focus)
+    if gaps:
+        fig.text(0.01, -0.02, "Not drawn: " + "; ".join(gaps), fontsize=8, color="0.25", va="top", wrap=True)
+    fig.tight_layout()
     return fig
 
 
 # -- Figure 5 --------------------------------------------------------------------------------------------
 
 
-def draw_segments(axes: Sequence[Axes], segments: TrajectorySegments) -> None:
-    """Figure 5 (a-d): each segment's paths, with the drones and cows at its end as markers."""
+def draw_segments(axes: Sequence[Axes], segments: TrajectorySegments, drone_colour: str) -> None:
+    """Figure 5 (a-d): each segment's paths, with the drones and cows at its end as markers; axes in metres,
+    the legend outside the last panel (right of it), so that it covers no cow.
+
+    :param drone_colour: the colour of the controller flying the drones.
+    """
     f = segments.frames
     pts = np.concatenate([f.drones.reshape(-1, 2), f.cows.reshape(-1, 2)])
     lo, hi = pts.min(0) - 1.0, pts.max(0) + 1.0
@@ -154,26 +233,29 @@ def draw_segments(axes: Sequence[Axes], segments: TrajectorySegments) -> None:
     for k, (ax, (a, b)) in enumerate(zip(axes, segments.bounds, strict=True)):
         d, c = f.drones[a : b + 1], f.cows[a : b + 1]
         for j in range(d.shape[1]):
-            ax.plot(d[:, j, 0], d[:, j, 1], color=DRONE_COLOUR, lw=0.8, alpha=0.6)
+            ax.plot(d[:, j, 0], d[:, j, 1], color=drone_colour, lw=0.8, alpha=0.6)
         for j in range(c.shape[1]):
             ax.plot(c[:, j, 0], c[:, j, 1], color=COW_COLOUR, lw=0.6, alpha=0.4)
-        ax.scatter(d[-1, :, 0], d[-1, :, 1], s=22, marker="s", color=DRONE_COLOUR, label="drones")
-        ax.scatter(c[-1, :, 0], c[-1, :, 1], s=14, color=COW_COLOUR, label="cattle")
+        ax.scatter(d[-1, :, 0], d[-1, :, 1], s=22, marker="s", color=drone_colour, label="drones (end)")
+        ax.scatter(c[-1, :, 0], c[-1, :, 1], s=14, color=COW_COLOUR, label="cattle (end)")
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal")
         ax.set_title(
             f"({'abcd'[k] if k < 4 else k}) {f.times[a]:.{digits}f}-{f.times[b]:.{digits}f} s", fontsize=9
         )
+        ax.set_xlabel("x (m)", fontsize=8)
+        if k == 0:
+            ax.set_ylabel("y (m)", fontsize=8)
         ax.tick_params(labelsize=7)
-    axes[0].legend(fontsize=7, loc="upper left")
+    axes[-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.03, 1.0), borderaxespad=0.0)
 
 
 def plot_trajectory(segments: TrajectorySegments, title: str) -> Figure:
-    """An episode's trajectory panel alone (a sampled training episode)."""
+    """An episode's trajectory panel alone (a sampled training episode: the learned controller's colour)."""
     fig = new_figure(3.2 * len(segments.bounds), 3.4)
     axes = fig.subplots(1, len(segments.bounds))
-    draw_segments(np.atleast_1d(axes), segments)
+    draw_segments(np.atleast_1d(axes), segments, controller_colour(LEARNED))
     fig.suptitle(title, fontsize=10)
     return fig
 
@@ -181,13 +263,12 @@ def plot_trajectory(segments: TrajectorySegments, title: str) -> Figure:
 def _series_axis(
     ax: Axes, p: EpisodeFigure, names: Sequence[tuple[str, str, str]], title: str, ylabel: str
 ) -> None:
-    scale = p.sample_to_step or 1.0
     for name, label, colour in names:
         band = p.bands.get(name)
         if band is not None and band.time.size:
-            ax.fill_between(band.time * scale, band.q1, band.q3, color=colour, alpha=0.15, lw=0)
+            ax.fill_between(band.time, band.q1, band.q3, color=colour, alpha=0.15, lw=0)
             ax.plot(
-                band.time * scale,
+                band.time,
                 band.median,
                 color=colour,
                 lw=0.8,
@@ -196,9 +277,9 @@ def _series_axis(
             )
         if p.episode is not None and name in p.episode:
             v = p.episode[name]
-            ax.plot(np.arange(v.size) * p.dt * scale, v, color=colour, lw=1.4, label=f"{label}: this episode")
+            ax.plot(np.arange(v.size) * p.dt, v, color=colour, lw=1.4, label=f"{label}: this episode")
     ax.set_title(title, fontsize=9)
-    ax.set_xlabel("step" if p.sample_to_step else "time (s)", fontsize=8)
+    ax.set_xlabel("time (s)", fontsize=8)
     ax.set_ylabel(ylabel, fontsize=8)
     ax.tick_params(labelsize=7)
     if ax.get_legend_handles_labels()[0]:
@@ -209,80 +290,180 @@ def _series_axis(
 
 def plot_episode(p: EpisodeFigure) -> Figure:
     """Paper Figure 5: (a-d) trajectories over four segments, (e) centroid distance, (f) distribution
-    ranges, (g) drone evenness, (h) convergence steps per label."""
+    ranges, (g) drone evenness, all over the episode's time in seconds, (h) convergence steps per label; the
+    drones and their series in the colour of the episode's controller."""
     top = p.segments is not None
-    fig = new_figure(14, 7.2 if top else 3.8)
+    drone = controller_colour(p.controller or LEARNED)
+    fig = new_figure(14, 7.4 if top else 3.8)
     grid = fig.subplots(2 if top else 1, 4, squeeze=False)
     if top:
-        draw_segments(grid[0], p.segments)  # type: ignore[arg-type]
+        draw_segments(grid[0], p.segments, drone)  # type: ignore[arg-type]
     e, f, g, h = grid[-1]
-    _series_axis(e, p, [("centroid_distance", "centroid distance", "#1f77b4")], "(e) centroid distance", "m")
+    _series_axis(
+        e, p, [("centroid_distance", "centroid distance", drone)], "(e) centroid distance", "distance (m)"
+    )
     _series_axis(
         f,
         p,
-        [("drone_range", "drones", DRONE_COLOUR), ("cattle_range", "cattle", COW_COLOUR)],
+        [("drone_range", "drones", drone), ("cattle_range", "cattle", COW_COLOUR)],
         "(f) distribution range",
-        "m",
+        "range (m)",
     )
-    _series_axis(g, p, [("evenness", "evenness", "#9467bd")], "(g) drone evenness", "variance (m²)")
-    labels = [lab for lab in p.labels if p.convergence.get(lab) is not None and p.convergence[lab].size]
+    _series_axis(g, p, [("evenness", "evenness", drone)], "(g) drone evenness", "variance (m²)")
+    colour = colours(p.labels)
+    labels = [lab.label for lab in p.labels if lab.label in p.convergence and p.convergence[lab.label].size]
     if labels:
-        h.boxplot([p.convergence[lab] for lab in labels], tick_labels=labels, showmeans=True)
+        parts = h.boxplot(
+            [p.convergence[lab] for lab in labels],
+            tick_labels=labels,
+            showmeans=True,
+            patch_artist=True,
+            medianprops={"color": INK_COLOUR},
+            meanprops={
+                "marker": "^",
+                "color": INK_COLOUR,
+                "markerfacecolor": INK_COLOUR,
+                "markeredgecolor": INK_COLOUR,
+            },
+        )
+        for patch, lab in zip(parts["boxes"], labels, strict=True):
+            patch.set_facecolor(colour[lab])
+            patch.set_alpha(0.55)
         h.tick_params(axis="x", labelrotation=20, labelsize=7)
     h.set_title("(h) centroid convergence (all counts)", fontsize=9)
-    h.set_ylabel("step", fontsize=8)
+    h.set_ylabel("control steps", fontsize=8)
     fig.suptitle(p.title, fontsize=10)
+    fig.tight_layout()
     return fig
 
 
 # -- learning curves -------------------------------------------------------------------------------------
 
 
-def plot_learning_curves(groups: Sequence[CurveGroup], metrics: Sequence[str] = CURVE_METRICS) -> Figure:
-    """Each metric over agent-steps; several runs of a group as mean +- one standard deviation; dashed
-    lines where the (first) group entered each curriculum level, mean over its runs."""
+def plot_learning_curves(groups: Sequence[CurveGroup]) -> Figure:
+    """The learning curves over agent-steps: a panel per :data:`~herdctl.report.train_data.CURVE_PANELS`
+    entry (episode return, success rate, effectiveness, collision rate, the PPO diagnostics), then the reward
+    terms together in one panel. Each run's curves are smoothed over its group's window (the trailing mean
+    of that many logged updates, raw values faint behind them); several seeds of one config as the mean of
+    their smoothed curves +- one standard deviation; dashed lines where the (first) group entered each
+    curriculum level (mean over its runs), marked with the level's number."""
+    panels = list(CURVE_PANELS)
     cols = 3
-    rows = -(-len(metrics) // cols)
-    fig = new_figure(5 * cols, 3.2 * rows)
+    rows = -(-(len(panels) + 1) // cols)
+    fig = new_figure(5.2 * cols, 3.0 * rows + 0.6)
     axes = np.atleast_1d(fig.subplots(rows, cols)).ravel()
-    colour = colours([g.name for g in groups])
+    style = run_colours([g.name for g in groups])
     starts = mean_level_starts(groups[0].curves) if groups else []
-    for ax, metric in zip(axes, metrics, strict=False):
+    window = max((g.window for g in groups), default=1)
+    for ax, metric in zip(axes, panels, strict=False):
+        drawn = False
         for g in groups:
-            c = colour[g.name]
+            c, ls = style[g.name]
             if len(g.curves) == 1:
-                curve = g.curves[0]
-                v = curve.values[metric]
-                ok = np.isfinite(v)
-                ax.plot(curve.steps[ok], v[ok], color=c, lw=1.0, label=g.name)
+                raw = g.curves[0]
+                ok = np.isfinite(raw.values[metric])
+                if not ok.any():
+                    continue
+                ax.plot(raw.steps[ok], raw.values[metric][ok], color=c, lw=0.6, alpha=0.25)
+                smooth = smoothed(raw, g.window).values[metric]
+                ok = np.isfinite(smooth)
+                ax.plot(raw.steps[ok], smooth[ok], color=c, lw=1.4, ls=ls, label=g.name)
             else:
                 band = g.bands[metric]
-                ax.fill_between(
-                    band.steps, band.mean - band.std, band.mean + band.std, color=c, alpha=0.2, lw=0
-                )
-                ax.plot(band.steps, band.mean, color=c, lw=1.2, label=f"{g.name}: mean ± sd")
-        for _, _, step in starts[1:]:
-            ax.axvline(step, color="0.5", ls="--", lw=0.7)
-        ax.set_title(metric, fontsize=9)
-        ax.set_xlabel("agent-steps", fontsize=8)
-        ax.tick_params(labelsize=7)
-    if starts:
-        top = axes[0]
-        for _, name, step in starts:
-            top.annotate(
-                name,
-                (step, 1.0),
-                xycoords=("data", "axes fraction"),
-                fontsize=6,
-                rotation=90,
-                va="top",
-                ha="left",
+                ok = np.isfinite(band.mean)
+                if not ok.any():
+                    continue
+                lo, hi = band.mean - band.std, band.mean + band.std
+                ax.fill_between(band.steps[ok], lo[ok], hi[ok], color=c, alpha=0.2, lw=0)
+                ax.plot(band.steps[ok], band.mean[ok], color=c, lw=1.4, ls=ls, label=f"{g.name}: mean ± sd")
+            drawn = True
+        title, unit = CURVE_PANELS[metric]
+        _curve_axis(ax, title, unit, starts)
+        if unit.endswith("(%)"):
+            ax.set_ylim(-3, 103)
+        if not drawn:
+            ax.text(
+                0.5,
+                0.5,
+                "not logged by these runs",
+                transform=ax.transAxes,
+                ha="center",
+                fontsize=8,
+                color="0.4",
             )
-    for ax in axes[len(metrics) :]:
+    terms = axes[len(panels)]
+    if groups:
+        _reward_terms(terms, groups[0].curves[0], groups[0].window)
+    _curve_axis(
+        terms, f"reward terms of {groups[0].name if groups else '-'}", "unweighted, per agent-step", starts
+    )
+    for ax in axes[len(panels) + 1 :]:
         ax.set_visible(False)
-    axes[0].legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
+    handles, names = axes[0].get_legend_handles_labels()
+    if not handles:
+        handles, names = next(
+            (a.get_legend_handles_labels() for a in axes if a.get_legend_handles_labels()[0]), ([], [])
+        )
+    if handles:
+        fig.legend(
+            handles, names, loc="upper left", ncols=min(3, len(names)), fontsize=8, bbox_to_anchor=(0.0, 1.0)
+        )
+    levels = ", ".join(f"L{level} {name}" for level, name, _ in starts)
+    fig.suptitle(
+        f"smoothed: trailing mean of {window} logged update{'s' if window > 1 else ''} (faint: every update);"
+        f" dashed: curriculum level starts ({levels or 'no levels logged'})",
+        fontsize=9,
+        x=0.99,
+        ha="right",
+    )
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.94))
     return fig
+
+
+def _curve_axis(ax: Axes, title: str, unit: str, starts: Sequence[tuple[int, str, float]]) -> None:
+    """Title, units, agent-steps ticks and the level boundaries of one learning-curve panel."""
+    from matplotlib.ticker import EngFormatter
+
+    for level, _, step in starts[1:]:
+        ax.axvline(step, color="0.55", ls="--", lw=0.7)
+        ax.annotate(
+            f"L{level}",
+            (step, 1.0),
+            xycoords=("data", "axes fraction"),
+            fontsize=6,
+            va="top",
+            ha="left",
+            color="0.35",
+        )
+    ax.set_title(title, fontsize=9)
+    ax.set_ylabel(unit, fontsize=8)
+    ax.set_xlabel("agent-steps", fontsize=8)
+    ax.xaxis.set_major_formatter(EngFormatter(sep=""))
+    ax.tick_params(labelsize=7)
+
+
+def _reward_terms(ax: Axes, curve: LearningCurve, window: int) -> None:
+    """The reward terms a run logged (those not zero throughout), each smoothed, in one panel."""
+    from matplotlib import colormaps
+
+    smooth = smoothed(curve, window)
+    terms = [
+        t
+        for t in REWARD_TERMS
+        if np.isfinite(curve.values[f"reward/{t}"]).any()
+        and np.nanmax(np.abs(curve.values[f"reward/{t}"])) > 0
+    ]
+    cmap = colormaps["tab20"]
+    for i, term in enumerate(terms):
+        v = smooth.values[f"reward/{term}"]
+        ok = np.isfinite(v)
+        ax.plot(curve.steps[ok], v[ok], color=cmap(i % 20), lw=1.0, label=term)
+    if terms:
+        ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+    else:
+        ax.text(
+            0.5, 0.5, "no reward terms logged", transform=ax.transAxes, ha="center", fontsize=8, color="0.4"
+        )
 
 
 def plot_time_to_quality(curves: Sequence[TimeToQuality]) -> Figure:
@@ -290,15 +471,16 @@ def plot_time_to_quality(curves: Sequence[TimeToQuality]) -> Figure:
     training wall time (right); a marker at the best point."""
     fig = new_figure(10, 3.4)
     left, right = fig.subplots(1, 2)
-    colour = colours([q.run for q in curves])
+    style = run_colours([q.run for q in curves])
     for q in curves:
-        c = colour[q.run]
+        c, ls = style[q.run]
         for ax, x in ((left, q.steps), (right, q.wall_s / 60.0)):
             ax.plot(
                 x,
                 q.effectiveness,
                 color=c,
                 lw=1.0,
+                ls=ls,
                 marker=".",
                 ms=3,
                 label=f"{q.run} ({q.drone_count} drones)",
@@ -326,7 +508,7 @@ def plot_drive(groups: Sequence[DriveGroup]) -> Figure:
     fig = new_figure(11.0, 4.2)
     paths_ax, frac_ax = fig.subplots(1, 2)
     names = [f"{g.controller}, {g.drone_count} drones" for g in groups]
-    colour = colours(names)
+    colour = colours([Label(name, g.controller, 0) for name, g in zip(names, groups, strict=True)])
     for name, g in zip(names, groups, strict=True):
         for i, path in enumerate(g.paths):
             paths_ax.plot(

@@ -2,8 +2,9 @@
 
 The episode's positions come from its scene topic ``/eval/scenes/<controller>/<drone_count>/<episode>`` in
 the evaluation folder's ``logs/eval.mcap`` (recorded for the first few episodes of each controller and drone
-count). Each frame shows the drones (green squares) joined in angular order, the polygon whose winding
-number scores the episode, and the cows (red; filled when inside), with the time and the effectiveness
+count). Each frame shows the drones (squares in their controller's colour,
+:func:`herdctl.tracking.formats.controller_colour`) joined in angular order, the polygon whose winding
+number scores the episode, and the cows (brown; filled when inside), with the time and the effectiveness
 computed from the frame by :func:`herdctl.metrics.effectiveness`.
 """
 
@@ -24,7 +25,7 @@ from PIL import Image
 from herdctl import metrics
 from herdctl.report.errors import RenderError
 from herdctl.report.inputs import SceneFrames, SceneKey, folder_kind, load_eval_source, read_scene
-from herdctl.report.plots import COW_COLOUR, DRONE_COLOUR
+from herdctl.tracking.formats import COW_COLOUR, controller_colour
 
 FORMATS = (".gif", ".mp4")
 DEFAULT_FPS = 10.0
@@ -122,9 +123,9 @@ class _Scene(NamedTuple):
     update: Callable[[int], None]
 
 
-def _scene(frames: SceneFrames, indices: np.ndarray, title: str, blit: bool) -> _Scene:
+def _scene(frames: SceneFrames, indices: np.ndarray, title: str, blit: bool, drone_colour: str) -> _Scene:
     """The figure with its static parts, and the artists that change from frame to frame (``animated``
-    when blitting, so that a full draw leaves them out)."""
+    when blitting, so that a full draw leaves them out); the drones in ``drone_colour``."""
     drones, cows = frames.drones[indices], frames.cows[indices]
     inside = metrics.enclosed(drones, cows)  # (F, C)
     score = 100.0 * inside.mean(-1) if cows.shape[1] else np.zeros(len(indices))
@@ -141,11 +142,13 @@ def _scene(frames: SceneFrames, indices: np.ndarray, title: str, blit: bool) -> 
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title, fontsize=9)
-    (ring,) = ax.plot([], [], color=DRONE_COLOUR, ls="--", lw=0.8, animated=blit)
-    drone_dots = ax.scatter([], [], s=40, marker="s", color=DRONE_COLOUR, label="drones", animated=blit)
-    cow_dots = ax.scatter([], [], s=24, edgecolors=COW_COLOUR, label="cattle", animated=blit)
+    (ring,) = ax.plot([], [], color=drone_colour, ls="--", lw=0.8, animated=blit)
+    drone_dots = ax.scatter([], [], s=40, marker="s", color=drone_colour, label="drones", animated=blit)
+    cow_dots = ax.scatter([], [], s=24, color=COW_COLOUR, label="cattle", animated=blit)
     clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=9, animated=blit)
-    ax.legend(loc="upper right", fontsize=8)
+    # under the axes, so that it covers no cow
+    fig.legend(handles=[drone_dots, cow_dots], loc="lower right", ncols=2, fontsize=8, frameon=False)
+    fig.subplots_adjust(bottom=0.15)
     filled, hollow = np.array(to_rgba(COW_COLOUR)), np.zeros(4)
 
     def update(k: int) -> None:
@@ -188,14 +191,16 @@ def _write_mp4(scene: _Scene, count: int, path: Path, fps: float) -> None:
             writer.grab_frame()
 
 
-def write_animation(frames: SceneFrames, indices: np.ndarray, path: Path, title: str, fps: float) -> None:
+def write_animation(
+    frames: SceneFrames, indices: np.ndarray, path: Path, title: str, fps: float, controller: str = "rl"
+) -> None:
     """Draw the frames ``indices`` of ``frames`` into the animation file ``path`` (.gif, or .mp4 with
-    ffmpeg)."""
+    ffmpeg), the drones in ``controller``'s colour."""
     mp4 = path.suffix.lower() == ".mp4"
     if mp4:
         _check_mp4()
     path.parent.mkdir(parents=True, exist_ok=True)
-    scene = _scene(frames, indices, title, blit=not mp4)
+    scene = _scene(frames, indices, title, blit=not mp4, drone_colour=controller_colour(controller))
     (_write_mp4 if mp4 else _write_gif)(scene, len(indices), path, fps)
 
 
@@ -241,5 +246,5 @@ def render_episode(
         )
     path = path or default_render_path(folder, key)
     title = f"{key[0]}, {key[1]} drones, episode {key[2]}"
-    write_animation(frames, indices, path, title, fps)
+    write_animation(frames, indices, path, title, fps, controller=key[0])
     return Rendered(path, int(indices.size), key[0], key[1], key[2])

@@ -29,12 +29,26 @@ from herdctl.env.rewards import TERM_NAMES
 
 # The reward terms training logs, in the environment's order.
 REWARD_TERMS: tuple[str, ...] = TERM_NAMES
-# The panels of the learning-curve figure, in order.
-CURVE_METRICS: tuple[str, ...] = (
-    *(f"reward/{term}" for term in REWARD_TERMS),
-    "success_rate",
-    "effectiveness",
-)
+# The panels of the learning-curve figure, in order: name -> (title, y-axis label with its unit). The names
+# are /train/metrics keys, but for the derived ``collision_rate`` (:func:`learning_curve`) and ``entropy``
+# (SB3 logs its negative, ``loss/entropy_loss``).
+CURVE_PANELS: dict[str, tuple[str, str]] = {
+    "episode_return": ("episode return", "return per drone (reward units)"),
+    "success_rate": ("success rate (the level's promotion test)", "episodes (%)"),
+    "effectiveness": ("final effectiveness (winding number)", "cows enclosed (%)"),
+    "collision_rate": ("episodes ended by a collision", "episodes (%)"),
+    "loss/value_loss": ("value loss (critic)", "mean squared error (return units²)"),
+    "entropy": ("policy entropy", "nats per action"),
+    "loss/approx_kl": ("approx. KL per update", "nats"),
+    "loss/explained_variance": ("explained variance (critic)", "fraction (1: perfect)"),
+}
+# Every series the learning-curve figure draws: the panels, then the reward terms (mean per agent-step,
+# unweighted), drawn together in one panel.
+CURVE_METRICS: tuple[str, ...] = (*CURVE_PANELS, *(f"reward/{term}" for term in REWARD_TERMS))
+# The smoothing of the learning curves: the mean of the last SMOOTH_FRACTION of a run's logged updates
+# (at least 1, at most SMOOTH_MAX updates).
+SMOOTH_FRACTION = 0.05
+SMOOTH_MAX = 50
 BAND_POINTS = 200
 _SEED_OVERRIDE = re.compile(r"^\+{0,2}seed=")
 
@@ -119,12 +133,57 @@ def learning_curve(
     run: str, records: Sequence[Mapping[str, Any]], metrics: Sequence[str] = CURVE_METRICS
 ) -> LearningCurve:
     """The :class:`LearningCurve` of flat ``/train/metrics`` records; records without ``agent_steps`` are
-    skipped, and metrics a record lacks (or logged as null) are NaN."""
+    skipped, and metrics a record lacks (or logged as null) are NaN.
+
+    Two metrics are derived: ``collision_rate``, 100 x ``collisions`` / ``episodes`` of the update's window
+    (NaN where no episode ended), and ``entropy``, ``-loss/entropy_loss``.
+    """
     usable = [r for r in records if np.isfinite(_steps(r))]
     steps = np.array([_steps(r) for r in usable], dtype=float)
-    values = {name: np.array([_number(r.get(name)) for r in usable], dtype=float) for name in metrics}
+    values = {name: np.array([_metric(r, name) for r in usable], dtype=float) for name in metrics}
     spans = level_spans(steps, [r.get("level") for r in usable], [r.get("level_name") for r in usable])
     return LearningCurve(run, steps, values, spans)
+
+
+def _metric(record: Mapping[str, Any], name: str) -> float:
+    if name == "collision_rate":
+        episodes = _number(record.get("episodes"))
+        return 100.0 * _number(record.get("collisions")) / episodes if episodes > 0 else float("nan")
+    if name == "entropy":
+        return -_number(record.get("loss/entropy_loss"))
+    return _number(record.get(name))
+
+
+def smoothed(curve: LearningCurve, window: int) -> LearningCurve:
+    """``curve`` with every metric replaced by its :func:`smooth` over ``window`` updates."""
+    values = {name: smooth(v, window) for name, v in curve.values.items()}
+    return LearningCurve(curve.run, curve.steps, values, curve.levels)
+
+
+def smoothing_window(updates: int) -> int:
+    """How many logged updates the learning curves average: :data:`SMOOTH_FRACTION` of ``updates``, at
+    least 1 and at most :data:`SMOOTH_MAX`."""
+    return int(min(SMOOTH_MAX, max(1, round(SMOOTH_FRACTION * updates))))
+
+
+def smooth(values: np.ndarray, window: int) -> np.ndarray:
+    """The trailing mean of the last ``window`` finite values at each point (NaN values skipped; NaN where
+    the window holds none).
+
+    :param values: ``(N,)``.
+    :param window: >= 1 points.
+    :return: ``(N,)``.
+    """
+    if window < 1:
+        raise ValueError(f"window={window} is out of range: allowed >= 1")
+    finite = np.isfinite(values)
+    total = np.concatenate([[0.0], np.cumsum(np.where(finite, values, 0.0))])
+    count = np.concatenate([[0], np.cumsum(finite)])
+    n = np.arange(1, values.size + 1)
+    lo = np.maximum(n - window, 0)
+    held = count[n] - count[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(held > 0, (total[n] - total[lo]) / held, np.nan)
 
 
 def _number(value: Any) -> float:
@@ -214,12 +273,14 @@ class CurveGroup(NamedTuple):
 
     :param name: the group's name (the run, or the overrides the seeds share).
     :param curves: its runs' curves.
-    :param bands: metric -> band (only when the group has several runs).
+    :param bands: metric -> band of the smoothed curves (only when the group has several runs).
+    :param window: the smoothing window, logged updates (:func:`smoothing_window`).
     """
 
     name: str
     curves: Sequence[LearningCurve]
     bands: Mapping[str, CurveBand]
+    window: int = 1
 
 
 class TimeToQuality(NamedTuple):
