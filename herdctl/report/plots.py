@@ -142,7 +142,9 @@ def plot_effectiveness_boxes(boxes: Sequence[BoxGroup], labels: Sequence[Label])
     ax.set_title(
         "Effectiveness per drone count (box: quartiles, line: median, triangle: mean, dots: episodes)"
     )
-    _legend(ax, names, colour)
+    _legend(
+        ax, names, colour, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0
+    )  # off the boxes
     return fig
 
 
@@ -406,17 +408,23 @@ def plot_learning_curves(groups: Sequence[CurveGroup]) -> Figure:
         )
     if handles:
         fig.legend(
-            handles, names, loc="upper left", ncols=min(3, len(names)), fontsize=8, bbox_to_anchor=(0.0, 1.0)
+            handles,
+            names,
+            loc="upper left",
+            ncols=min(3, len(names)),
+            fontsize=9,
+            bbox_to_anchor=(0.0, 0.975),
         )
     levels = ", ".join(f"L{level} {name}" for level, name, _ in starts)
     fig.suptitle(
         f"smoothed: trailing mean of {window} logged update{'s' if window > 1 else ''} (faint: every update);"
         f" dashed: curriculum level starts ({levels or 'no levels logged'})",
-        fontsize=9,
-        x=0.99,
-        ha="right",
+        fontsize=10,
+        x=0.005,
+        y=0.995,
+        ha="left",
     )
-    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.94))
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.93))
     return fig
 
 
@@ -430,16 +438,17 @@ def _curve_axis(ax: Axes, title: str, unit: str, starts: Sequence[tuple[int, str
             f"L{level}",
             (step, 1.0),
             xycoords=("data", "axes fraction"),
-            fontsize=6,
+            fontsize=7,
+            rotation=90,
             va="top",
-            ha="left",
-            color="0.35",
+            ha="right",
+            color="0.3",
         )
-    ax.set_title(title, fontsize=9)
-    ax.set_ylabel(unit, fontsize=8)
-    ax.set_xlabel("agent-steps", fontsize=8)
+    ax.set_title(title, fontsize=10)
+    ax.set_ylabel(unit, fontsize=9)
+    ax.set_xlabel("agent-steps", fontsize=9)
     ax.xaxis.set_major_formatter(EngFormatter(sep=""))
-    ax.tick_params(labelsize=7)
+    ax.tick_params(labelsize=8)
 
 
 def _reward_terms(ax: Axes, curve: LearningCurve, window: int) -> None:
@@ -459,7 +468,7 @@ def _reward_terms(ax: Axes, curve: LearningCurve, window: int) -> None:
         ok = np.isfinite(v)
         ax.plot(curve.steps[ok], v[ok], color=cmap(i % 20), lw=1.0, label=term)
     if terms:
-        ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     else:
         ax.text(
             0.5, 0.5, "no reward terms logged", transform=ax.transAxes, ha="center", fontsize=8, color="0.4"
