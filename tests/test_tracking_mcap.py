@@ -5,11 +5,12 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 
 from herdctl.tracking import (
     McapLogError,
@@ -20,10 +21,9 @@ from herdctl.tracking import (
     nest_metrics,
     read_topic,
     scene_positions,
-    scene_update,
 )
-from herdctl.tracking.foxglove import scene_update_json, scene_update_schema
 from herdctl.tracking.mcap_log import json_schema_of, sanitize_metric_name
+from herdctl.tracking.palette import controller_colour, rgba
 
 
 def test_metrics_round_trip_nested_with_schema(tmp_path: Path) -> None:
@@ -92,35 +92,12 @@ def test_nesting_of_metric_names() -> None:
     assert sanitize_metric_name("eval//8drones") == "eval/_8drones"
 
 
-def _check(value: Any, schema: dict[str, Any], where: str = "$") -> None:
-    """A small JSON-schema check (type, properties, required, items, oneOf/const) for the schemas here."""
-    types = {
-        "object": dict,
-        "array": list,
-        "string": str,
-        "boolean": bool,
-        "integer": int,
-        "number": (int, float),
-    }
-    if "oneOf" in schema:
-        assert any(value == option.get("const") for option in schema["oneOf"]), where
-        return
-    if "type" in schema:
-        assert isinstance(value, types[schema["type"]]), f"{where}: {value!r} is not {schema['type']}"
-        if schema["type"] in ("number", "integer"):
-            assert not isinstance(value, bool), where
-    for key in schema.get("required", []):
-        assert key in value, f"{where}: missing {key}"
-    for key, sub in schema.get("properties", {}).items():
-        if isinstance(value, dict) and key in value:
-            _check(value[key], sub, f"{where}.{key}")
-    if "minimum" in schema:
-        assert value >= schema["minimum"], where
-    if "maximum" in schema:
-        assert value <= schema["maximum"], where
-    if "items" in schema and isinstance(value, list):
-        for i, item in enumerate(value):
-            _check(item, schema["items"], f"{where}[{i}]")
+def _foxglove_messages(path: Path) -> list[tuple[Any, Any, Any, Any]]:
+    """(schema, channel, message, decoded) of every message, read with mcap's own reader and Foxglove's
+    protobuf decoder (mcap_protobuf), not herdctl's."""
+    with open(path, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[ProtobufDecoderFactory()])
+        return list(reader.iter_decoded_messages())
 
 
 def test_scene_round_trip_as_foxglove_scene_updates(tmp_path: Path) -> None:
@@ -130,6 +107,7 @@ def test_scene_round_trip_as_foxglove_scene_updates(tmp_path: Path) -> None:
     cows = rng.uniform(-10, 10, (steps, 16, 2))
     mask = np.array([True] * 6 + [False] * 2)  # two padded drone slots
     path = tmp_path / "eval.mcap"
+    style = SceneStyle.for_controller("cbf")
     with McapLogWriter(path) as log:
         for t in range(steps):
             log.write_scene(
@@ -138,46 +116,126 @@ def test_scene_round_trip_as_foxglove_scene_updates(tmp_path: Path) -> None:
                 drones[t],
                 cows[t],
                 drone_mask=mask,
+                style=style,
                 metadata={"episode": 3},
             )
 
-    got = McapLogReader(path).read("/eval/episodes/3/scene")
-    assert len(got) == steps and {m.schema_name for m in got} == {"foxglove.SceneUpdate"}
-    schema = scene_update_schema()
-    for t, message in enumerate(got):
-        assert message.log_time_ns == round((100.0 + t * dt) * 1e9)
-        _check(message.data, schema)
-        positions = scene_positions(message.data)
-        np.testing.assert_allclose(positions.drones, drones[t][mask], atol=5e-5)
-        np.testing.assert_allclose(positions.cows, cows[t], atol=5e-5)
-        for entity in message.data["entities"]:
-            stamp = entity["timestamp"]
-            assert stamp["sec"] * 10**9 + stamp["nsec"] == message.log_time_ns
-            assert entity["frame_id"] == "world" and entity["metadata"] == [{"key": "episode", "value": "3"}]
-        assert message.data["entities"][0]["cubes"][0]["pose"]["position"]["z"] == SceneStyle().drone_z
-
-
-@pytest.mark.parametrize(
-    ("drones", "style", "metadata"),
-    [
-        (np.array([[1.23456789, -2.0], [0.0, 1e-7]]), SceneStyle(), None),
-        (np.array([[1.0, 2.0, 3.0]]), SceneStyle(frame_id="map%s", decimals=2), {"k": 'q"uote%d', 5: 1.5}),
-        (np.zeros((0, 2)), SceneStyle(drone_z=2), {}),
-        (np.array([[np.nan, 1.0]]), SceneStyle(), None),  # not finite: falls back, written as null
-    ],
-)
-def test_fast_scene_json_decodes_to_the_reference_message(
-    drones: np.ndarray, style: SceneStyle, metadata
-) -> None:
-    cows = np.array([[3.0, 4.0], [-5.5, 6.25]])
-    fast = json.loads(scene_update_json(1_234_567_890_123, drones, cows, None, style, metadata))
-    reference = json.loads(
-        json.dumps(scene_update(1_234_567_890_123, drones, cows, None, style, metadata)).replace(
-            "NaN", "null"
+    decoded = _foxglove_messages(path)
+    assert len(decoded) == steps
+    for t, (schema, channel, message, scene) in enumerate(decoded):
+        # Foxglove's terms: its protobuf schema, by the name its panels recognise.
+        assert (schema.name, schema.encoding, channel.message_encoding) == (
+            "foxglove.SceneUpdate",
+            "protobuf",
+            "protobuf",
         )
-    )
-    assert fast == reference
-    assert fast["entities"][0]["timestamp"] == {"sec": 1234, "nsec": 567_890_123}
+        assert scene.DESCRIPTOR.full_name == "foxglove.SceneUpdate"
+        assert message.log_time == round((100.0 + t * dt) * 1e9)
+        by_id = {entity.id: entity for entity in scene.entities}
+        assert set(by_id) == {"drones", "cows"}
+        cubes, spheres = by_id["drones"].cubes, by_id["cows"].spheres
+        got_drones = np.array([(c.pose.position.x, c.pose.position.y) for c in cubes])
+        got_cows = np.array([(s.pose.position.x, s.pose.position.y) for s in spheres])
+        np.testing.assert_array_equal(got_drones, drones[t][mask])  # doubles: written exactly
+        np.testing.assert_array_equal(got_cows, cows[t])
+        assert {c.pose.position.z for c in cubes} == {SceneStyle().drone_z}
+        assert {s.pose.position.z for s in spheres} == {SceneStyle().cow_z}
+        colour = cubes[0].color
+        assert (colour.r, colour.g, colour.b, colour.a) == pytest.approx(rgba(controller_colour("cbf")))
+        for entity in scene.entities:
+            stamp = entity.timestamp
+            assert stamp.seconds * 10**9 + stamp.nanos == message.log_time
+            assert entity.frame_id == "world"
+            assert [(kv.key, kv.value) for kv in entity.metadata] == [("episode", "3")]
+    # herdctl's reader gives the same positions through scene_positions.
+    got = McapLogReader(path).read("/eval/episodes/3/scene")
+    assert {m.schema_name for m in got} == {"foxglove.SceneUpdate"}
+    positions = scene_positions(got[4].data)
+    np.testing.assert_array_equal(positions.drones, drones[4][mask])
+    np.testing.assert_array_equal(positions.cows, cows[4])
+
+
+def test_scene_with_altitudes_and_no_drones_decodes(tmp_path: Path) -> None:
+    path = tmp_path / "s.mcap"
+    with McapLogWriter(path) as log:
+        log.write_scene(
+            "/a", 1.5, np.array([[1.0, 2.0, 3.0]]), np.array([[3.0, 4.0]]), style=SceneStyle(frame_id="map")
+        )
+        log.write_scene("/b", 2.0, np.zeros((0, 2)), np.array([[-5.5, 6.25]]), metadata={"k": 'q"uote'})
+    (_, _, _, a), (_, _, _, b) = _foxglove_messages(path)
+    assert a.entities[0].cubes[0].pose.position.z == 3.0 and a.entities[0].frame_id == "map"
+    assert a.entities[0].timestamp.seconds == 1 and a.entities[0].timestamp.nanos == 500_000_000
+    assert len(b.entities[0].cubes) == 0 and b.entities[1].spheres[0].pose.position.y == 6.25
+    assert b.entities[1].metadata[0].value == 'q"uote'
+
+
+def test_scene_positions_of_logs_written_as_json() -> None:
+    """Evaluation folders written before foxglove-sdk hold JSON scenes: the report still reads them."""
+
+    def prim(x: float, y: float) -> dict[str, Any]:
+        return {"pose": {"position": {"x": x, "y": y, "z": 0.4}}}
+
+    old = {
+        "deletions": [],
+        "entities": [
+            {"id": "drones", "cubes": [prim(1.0, 2.0), prim(3.0, 4.0)]},
+            {"id": "cows", "spheres": [prim(-1.0, 0.5)]},
+        ],
+    }
+    positions = scene_positions(old)
+    np.testing.assert_array_equal(positions.drones, [[1.0, 2.0], [3.0, 4.0]])
+    np.testing.assert_array_equal(positions.cows, [[-1.0, 0.5]])
+    with pytest.raises(McapLogError, match="not a herdctl scene message: no cows entity"):
+        scene_positions({"entities": [{"id": "drones", "cubes": []}]})
+
+
+def test_channels_of_one_schema_share_one_schema_record(tmp_path: Path) -> None:
+    path = tmp_path / "e.mcap"
+    with McapLogWriter(path) as log:
+        for episode in range(4):
+            log.write_scene(f"/eval/scenes/cbf/4/{episode}", 0.0, np.zeros((2, 2)), np.ones((3, 2)))
+            log.write_metrics(f"/eval/steps/{episode}", {"effectiveness": 50.0}, 0.0)
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert len(summary.channels) == 8
+    names = sorted(schema.name for schema in summary.schemas.values())
+    assert names == ["foxglove.SceneUpdate", "herdctl.metrics"]
+
+
+class _Recorder:
+    def __init__(self) -> None:
+        self.got: list[tuple[str, str, str, bytes, int]] = []
+
+    def log(self, topic: str, schema: Any, message_encoding: str, data: bytes, log_time_ns: int) -> None:
+        self.got.append((topic, schema.name, message_encoding, data, log_time_ns))
+
+
+def test_a_mirror_receives_what_the_file_receives_from_then_on(tmp_path: Path) -> None:
+    path = tmp_path / "m.mcap"
+    mirror = _Recorder()
+    with McapLogWriter(path) as log:
+        log.write_metrics("/before", {"a": 1}, 0.0)
+        log.mirror_to(mirror)
+        log.write_metrics("/m", {"a": 2}, 1.0)
+        log.write_scene("/s", 2.0, np.zeros((1, 2)), np.ones((1, 2)))
+        log.mirror_to(None)
+        log.write_metrics("/m", {"a": 3}, 3.0)
+    assert [(t, n, e, ns) for t, n, e, _, ns in mirror.got] == [
+        ("/m", "herdctl.metrics", "json", 1_000_000_000),
+        ("/s", "foxglove.SceneUpdate", "protobuf", 2_000_000_000),
+    ]
+    raw = {m.channel.topic: m.message.data for m in _raw_messages(path) if m.message.log_time in (1e9, 2e9)}
+    assert mirror.got[0][3] == raw["/m"] and mirror.got[1][3] == raw["/s"]
+
+
+class _Raw(NamedTuple):
+    channel: Any
+    message: Any
+
+
+def _raw_messages(path: Path) -> list[_Raw]:
+    with open(path, "rb") as fh:
+        return [_Raw(c, m) for _, c, m in make_reader(fh).iter_messages()]
 
 
 def _write_metric_stream(path: Path, n: int, chunk_size: int) -> list[dict[str, Any]]:
@@ -291,6 +349,11 @@ def test_writer_errors_name_the_problem(tmp_path: Path) -> None:
             log.write_scene("/train/metrics", 0.0, np.zeros((1, 2)), np.zeros((1, 2)))
         with pytest.raises(McapLogError, match=r"drone_mask must have shape \(2,\)"):
             log.write_scene("/s", 0.0, np.zeros((2, 2)), np.zeros((1, 2)), drone_mask=np.ones(3, bool))
+        log.write_scene("/s", 0.0, np.zeros((2, 2)), np.zeros((1, 2)))
+        with pytest.raises(
+            McapLogError, match=r"topic /s carries foxglove.SceneUpdate messages \(protobuf\)"
+        ):
+            log.write("/s", {"a": 1}, 0.0)
         with pytest.raises(McapLogError, match=r"topic /s carries foxglove.SceneUpdate messages"):
             log.write_metrics("/s", {"a": 1}, 0.0)
     McapLogWriter(tmp_path / "exists.mcap", overwrite=True).close()

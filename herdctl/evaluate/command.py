@@ -59,7 +59,9 @@ from herdctl.protocol.play import SERIES, BatchResult, ControllerFactory, run_pr
 from herdctl.tracking import McapLogWriter, RunFolder, formats
 from herdctl.tracking.atomic import atomic_file, write_atomic
 from herdctl.tracking.checkpoint import CheckpointError, latest_checkpoint, read_state
-from herdctl.tracking.formats import EPISODE_COLUMNS, HERD_COLUMNS, SHIELD_COLUMNS
+from herdctl.tracking.formats import EPISODE_COLUMNS, HERD_COLUMNS, SHIELD_COLUMNS, STEP_FIELDS
+from herdctl.tracking.foxglove import SceneStyle
+from herdctl.tracking.live import LiveView
 from herdctl.tracking.signals import deferred_stops, stop_signals
 from herdctl.world.scenario import SPLITS
 
@@ -99,6 +101,22 @@ EPISODE_SCHEMA: dict[str, Any] = {
             "description": "task=drive: the goal paddock (centre x, y and radius, m) and the episode's goal "
             "metrics (episodes.csv's HERD_COLUMNS); null without a paddock",
         },
+    },
+}
+
+
+# JSON schema of an /eval/steps message: plain numbers Foxglove's Plot panel plots (formats.STEP_FIELDS).
+STEP_SCHEMA: dict[str, Any] = {
+    "title": "herdctl.eval.Step",
+    "type": "object",
+    "properties": {
+        "effectiveness": {
+            "type": ["number", "null"],
+            "description": "% of the herd inside the drones' polygon",
+        },
+        "centroid_distance": {"type": ["number", "null"], "description": "m, drones' centroid to the herd's"},
+        "min_drone_distance": {"type": ["number", "null"], "description": "m, the closest two drones"},
+        "min_cow_distance": {"type": ["number", "null"], "description": "m, the closest drone to any cow"},
     },
 }
 
@@ -357,6 +375,12 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
             folder = stack.enter_context(_output_folder(plan, force, argv, _split(args)[2]))
             mcap = stack.enter_context(McapLogWriter(folder.log_path(formats.EVAL_LOG)))
         mcap.register_json_channel(formats.EVAL_EPISODES, EPISODE_SCHEMA, "herdctl.eval.Episode")
+        if ev.live:
+            live = stack.enter_context(LiveView(ev.live_host, ev.live_port, ev.live_wait_s))
+            mcap.mirror_to(live)
+            console.print(f"herdctl eval: live view at {live.url} (Foxglove: Open connection, WebSocket)")
+        episode_s = task.episode_steps(plan.env.world) * plan.env.world.env.dt  # a time segment's length
+        written = 0  # episodes logged so far: the next one's segment (formats.episode_start_s)
         sizes = herd_sizes(plan)
         display = EvalProgress(
             plan.controller,
@@ -384,7 +408,8 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
                 ):
                     new = episode_rows(batch, plan.controller, task.collision_distance, ev.min_cow_distance)
                     rows.extend(new)
-                    _log_batch(mcap, batch, new, plan.controller, ev)
+                    _log_batch(mcap, batch, new, plan.controller, ev, written, episode_s)
+                    written += len(new)
         summary = summarise(rows)
         _write_table(folder.path / formats.EPISODES_CSV, rows)
         wall = time.perf_counter() - started
@@ -440,11 +465,21 @@ def _write_table(path: Path, rows: list[dict[str, Any]]) -> None:
 
 
 def _log_batch(
-    mcap: McapLogWriter, batch: BatchResult, rows: list[dict[str, Any]], controller: str, ev: EvalConfig
+    mcap: McapLogWriter,
+    batch: BatchResult,
+    rows: list[dict[str, Any]],
+    controller: str,
+    ev: EvalConfig,
+    first_index: int,
+    episode_s: float,
 ) -> None:
+    """Log a batch's episodes: episode ``j`` on the time segment ``first_index + j``
+    (:func:`formats.episode_start_s`, ``episode_s`` long), its scenes and step scalars if it is recorded."""
     stride = batch.fragmentation_stride
     first_id = SPLITS[ev.split].start
+    style = SceneStyle.for_controller(controller)
     for j, episode in enumerate(batch.scenario_ids.tolist()):
+        start_s = formats.episode_start_s(first_index + j, episode_s)
         row = rows[j]
         last = int(batch.steps[j])
         series = {name: _finite(batch.series[name][: last + 1 : stride, j]) for name in SERIES}
@@ -462,15 +497,23 @@ def _log_batch(
                 "series": series,
                 "goal": _goal_record(batch, j, row),
             },
-            mcap.elapsed_s(),
+            start_s,
         )
         if batch.trajectories is not None and episode - first_id < ev.trajectory_episodes:
             topic = formats.eval_scene_topic(controller, batch.drone_count, episode)
-            for t in range(0, last + 1, stride):
+            step_topic = formats.eval_step_topic(controller, batch.drone_count, episode)
+            mcap.register_json_channel(step_topic, STEP_SCHEMA)
+            meta = {"controller": controller, "drones": batch.drone_count, "episode": episode}
+            scalars = {name: _finite(batch.series[name][: last + 1 : stride, j]) for name in STEP_FIELDS}
+            for i, t in enumerate(range(0, last + 1, stride)):
                 frame = batch.trajectories[t, j]
                 drones, cows = frame[: batch.n_slots], frame[batch.n_slots :]
                 mask = ~np.isnan(drones[:, 0])
-                mcap.write_scene(topic, t * batch.dt, np.nan_to_num(drones), cows, drone_mask=mask)
+                at = start_s + t * batch.dt
+                mcap.write_scene(
+                    topic, at, np.nan_to_num(drones), cows, drone_mask=mask, style=style, metadata=meta
+                )
+                mcap.write(step_topic, {name: scalars[name][i] for name in STEP_FIELDS}, at)
 
 
 def _goal_record(batch: BatchResult, j: int, row: dict[str, Any]) -> dict[str, Any] | None:

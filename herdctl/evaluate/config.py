@@ -32,6 +32,10 @@ class EvalConfig:
     display: str  # progress: live bars on a terminal (auto), always (live) or plain lines
     display_every: float  # [s] between plain progress lines
     herd_sizes: tuple[int, ...] | None  # cows: every size plays every drone count (None: env's count)
+    live: bool  # serve the scenes, step scalars and episodes to Foxglove over WebSocket as they are logged
+    live_host: str  # the live view's bind address
+    live_port: int  # its TCP port (0: any free port)
+    live_wait_s: float  # [s] wait for a Foxglove client to subscribe before the first scene
 
     def validate(self, prefix: str = "eval") -> None:
         require(
@@ -79,3 +83,13 @@ class EvalConfig:
             )
             require(all(n >= 1 for n in sizes), f"{prefix}.herd_sizes", sizes, "herd sizes >= 1 cow")
             require(len(set(sizes)) == len(sizes), f"{prefix}.herd_sizes", sizes, "distinct sizes")
+        require(
+            0 <= self.live_port <= 65535, f"{prefix}.live_port", self.live_port, "a TCP port in [0, 65535]"
+        )
+        require(bool(self.live_host.strip()), f"{prefix}.live_host", self.live_host, "a host name or address")
+        require(self.live_wait_s >= 0, f"{prefix}.live_wait_s", self.live_wait_s, ">= 0 s")
+        if self.live and self.trajectory_episodes == 0:
+            raise ConfigError(
+                f"{prefix}.live=true shows the recorded episodes, but {prefix}.trajectory_episodes=0 records "
+                "none: allowed trajectory_episodes >= 1 with live=true"
+            )

@@ -22,8 +22,18 @@ An evaluation folder::
     episodes.csv                EPISODES_CSV: a row per episode, EPISODE_, SHIELD_, HERD_COLUMNS
     summary.json                SUMMARY_JSON: SUMMARY_KEYS; "rows": one object per controller and drone count
     logs/eval.mcap              EVAL_LOG
-        /eval/episodes          EVAL_EPISODES: one message per episode with its series
-        /eval/scenes/<controller>/<drones>/<episode>   eval_scene_topic(...): Foxglove scenes
+        /eval/episodes          EVAL_EPISODES: one message per episode with its series (JSON arrays)
+        /eval/scenes/<controller>/<drones>/<episode>   eval_scene_topic(...): foxglove.SceneUpdate per
+                                sampled step (protobuf, foxglove-sdk's schema; eval.trajectory_episodes)
+        /eval/steps/<controller>/<drones>/<episode>    eval_step_topic(...): the same steps' scalars,
+                                STEP_FIELDS, one plain number per field (Foxglove's Plot panel plots them)
+
+Time base of an evaluation's log: one clock for the whole file, on which the k-th episode the evaluation
+writes (k = 0, 1, ...: herd size, then drone count, then scenario id, in the order the protocol plays them)
+has the segment ``[episode_start_s(k, episode_s), episode_start_s(k, episode_s) + episode_s]``, where
+``episode_s`` is the episode time limit (``eval.episode_seconds``), followed by EPISODE_GAP_S seconds of
+nothing. Its ``/eval/episodes`` message is at the segment's start, its scene and step messages at the start
+plus their simulated time, so episodes never overlap on Foxglove's timeline.
 
 A sweep folder (``herdctl train -m``) holds ``sweep.json`` (SWEEP_JSON): ``{"jobs": [...]}``, one object per
 job with SWEEP_JOB_KEYS.
@@ -47,6 +57,18 @@ TRAIN_EVAL = "/train/eval"
 TRAIN_PRETRAIN = "/train/pretrain"
 EVAL_EPISODES = "/eval/episodes"
 EVAL_SCENE_PREFIX = "/eval/scenes/"
+EVAL_STEP_PREFIX = "/eval/steps/"
+# The fields of an /eval/steps message (herdctl.protocol.play's series of the same names): the
+# effectiveness (%, the winding number's share of the herd encircled), the drones' centroid distance to the
+# herd's (m), the closest two drones (m) and the closest drone to any cow (m); JSON null where not finite.
+STEP_FIELDS: tuple[str, ...] = (
+    "effectiveness",
+    "centroid_distance",
+    "min_drone_distance",
+    "min_cow_distance",
+)
+# [s] between the end of one evaluation episode's time segment and the start of the next.
+EPISODE_GAP_S = 10.0
 
 _TRAIN_SCENE = re.compile(r"/train/episodes/(\d+)/scene")
 _TRAIN_LOG = re.compile(r"train(?:-(\d+))?\.mcap")
@@ -77,6 +99,21 @@ def parse_train_scene_topic(topic: str) -> int | None:
 def eval_scene_topic(controller: str, drone_count: int, episode: int) -> str:
     """The topic of an evaluation episode's Foxglove scene."""
     return f"{EVAL_SCENE_PREFIX}{controller}/{drone_count}/{episode}"
+
+
+def eval_step_topic(controller: str, drone_count: int, episode: int) -> str:
+    """The topic of an evaluation episode's per-step scalars (STEP_FIELDS)."""
+    return f"{EVAL_STEP_PREFIX}{controller}/{drone_count}/{episode}"
+
+
+def episode_start_s(index: int, episode_s: float) -> float:
+    """Where the ``index``-th episode (0-based) of an evaluation's log starts on its clock, in seconds:
+    ``index * (episode_s + EPISODE_GAP_S)`` (see the module docstring).
+
+    :param index: the episode's place in the order the evaluation writes them.
+    :param episode_s: the episode time limit in seconds.
+    """
+    return index * (float(episode_s) + EPISODE_GAP_S)
 
 
 def parse_eval_scene_topic(topic: str) -> tuple[str, int, int] | None:

@@ -11,17 +11,23 @@ complete.
   (``{"reward/centroid": 0.4, "success_rate": 0.1}``) and writes them nested
   (``{"reward": {"centroid": 0.4}, ...}``), so Foxglove plots them as ``/train/metrics.reward.centroid``.
   The channel's JSON schema is taken from the first message; non-finite numbers are written as ``null``.
-- Trajectories: :meth:`McapLogWriter.write_scene` writes one ``foxglove.SceneUpdate`` per step
-  (:mod:`herdctl.tracking.foxglove`), which plays in Foxglove's 3D panel.
+- Trajectories: :meth:`McapLogWriter.write_scene` writes one ``foxglove.SceneUpdate`` per step, built and
+  protobuf-encoded by foxglove-sdk (:mod:`herdctl.tracking.foxglove`), which plays in Foxglove's 3D panel;
+  :meth:`McapLogWriter.write_foxglove` writes any other foxglove-sdk message.
+- Schemas are written once per file: channels of one schema (every episode's scene topic) share its record.
+- Mirror: :meth:`McapLogWriter.mirror_to` sends every message written from then on to a second sink as well
+  (the live view, :class:`herdctl.tracking.live.LiveView`), with the same topic, schema and log time.
 
 Times. MCAP log times are nanoseconds; herdctl passes seconds. Convention: metrics at the seconds elapsed
 since the writer opened (:meth:`McapLogWriter.elapsed_s`); an episode's steps at the episode's start on that
 clock plus its simulated time, one topic per sampled episode (``/train/episodes/<n>/scene``), so playback
-runs at simulated speed and each episode sits where it happened during training.
+runs at simulated speed and each episode sits where it happened during training. An evaluation's log puts
+each episode on a time segment of its own (:func:`herdctl.tracking.formats.episode_start_s`).
 
-Reading. :class:`McapLogReader` iterates a topic's messages with JSON decoded. A complete file is read through
-its index (chunks of other topics are skipped); a file whose writer died is read linearly up to its last
-whole chunk, and the reader reports it incomplete instead of failing.
+Reading. :class:`McapLogReader` iterates a topic's messages decoded: JSON channels as Python values,
+protobuf channels (Foxglove's schemas) as protobuf messages through ``mcap_protobuf``'s decoder. A complete
+file is read through its index (chunks of other topics are skipped); a file whose writer died is read
+linearly up to its last whole chunk, and the reader reports it incomplete instead of failing.
 """
 
 from __future__ import annotations
@@ -36,19 +42,21 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any, NamedTuple
+from typing import IO, Any, NamedTuple, Protocol
 
 import numpy as np
 import zstandard
+from foxglove import Schema as FoxgloveSchema
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Channel, Message, Schema
 from mcap.writer import CompressionType, Writer
+from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 
 from herdctl._version import __version__
 from herdctl.tracking._json import encode_json
 from herdctl.tracking.errors import McapLogError
-from herdctl.tracking.foxglove import SCENE_UPDATE, SceneStyle, scene_update_json, scene_update_schema
+from herdctl.tracking.foxglove import SceneStyle, scene_update
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 # 256 KiB of JSON is about one second of a 28-agent scene at 60 Hz, or hours of per-update metrics.
@@ -169,6 +177,17 @@ def json_schema_of(value: Any, title: str | None = None) -> dict[str, Any]:
 class _Channel(NamedTuple):
     id: int
     schema_name: str
+    schema: FoxgloveSchema
+    message_encoding: str
+
+
+class MessageSink(Protocol):
+    """Where :meth:`McapLogWriter.mirror_to` sends a copy of each message (e.g. a live view)."""
+
+    def log(
+        self, topic: str, schema: FoxgloveSchema, message_encoding: str, data: bytes, log_time_ns: int
+    ) -> None:
+        """Send one encoded message of ``topic`` (``schema``: name, encoding and data of its schema)."""
 
 
 class McapLogWriter:
@@ -220,7 +239,9 @@ class McapLogWriter:
             self._writer.add_metadata("herdctl", {str(k): str(v) for k, v in metadata.items()})
         self._writer.flush()  # the header (and metadata) reach the OS at once: never a 0-byte file
         self._channels: dict[str, _Channel] = {}
+        self._schemas: dict[tuple[str, str, bytes], int] = {}
         self._sequence: dict[int, int] = {}
+        self._mirror: MessageSink | None = None
         self._pending = 0
         self._opened_at = clock()
         self._last_flush = self._opened_at
@@ -246,23 +267,50 @@ class McapLogWriter:
 
         Registering a topic again with the same schema name does nothing; with another it is an error.
         """
-        self._check_open()
         name = schema_name or str(schema.get("title") or topic)
         existing = self._channels.get(topic)
+        if existing is not None and existing.schema_name == name:
+            return  # registered already: the schema is not encoded again
+        self._register(
+            topic, FoxgloveSchema(name=name, encoding="jsonschema", data=encode_json(schema)), "json"
+        )
+
+    def register_foxglove_channel(self, topic: str, message_type: type) -> None:
+        """Declare a topic of one foxglove-sdk message type (e.g. :class:`foxglove.messages.SceneUpdate`),
+        protobuf-encoded with the schema the SDK ships (``message_type.get_schema()``).
+
+        Registering a topic again with the same type does nothing; with another it is an error.
+        """
+        existing = self._channels.get(topic)
+        if existing is not None and existing.schema_name == f"foxglove.{message_type.__name__}":
+            return
+        self._register(topic, message_type.get_schema(), "protobuf")
+
+    def _register(self, topic: str, schema: FoxgloveSchema, message_encoding: str) -> None:
+        self._check_open()
+        existing = self._channels.get(topic)
         if existing is not None:
-            if existing.schema_name != name:
+            if existing.schema_name != schema.name:
                 raise McapLogError(
                     f"topic {topic} is registered with schema {existing.schema_name}: "
-                    f"cannot register it as {name}"
+                    f"cannot register it as {schema.name}"
                 )
             return
         if not isinstance(topic, str) or not _TOPIC.fullmatch(topic):
             raise McapLogError(
                 f"topic {topic!r} is not allowed: start with '/' and use letters, digits, '_', '.', '-', '/'"
             )
-        schema_id = self._writer.register_schema(name=name, encoding="jsonschema", data=encode_json(schema))
-        channel_id = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=schema_id)
-        self._channels[topic] = _Channel(channel_id, name)
+        key = (schema.name, schema.encoding, schema.data)
+        schema_id = self._schemas.get(key)
+        if schema_id is None:  # one schema record per file, however many channels use it
+            schema_id = self._writer.register_schema(
+                name=schema.name, encoding=schema.encoding, data=schema.data
+            )
+            self._schemas[key] = schema_id
+        channel_id = self._writer.register_channel(
+            topic=topic, message_encoding=message_encoding, schema_id=schema_id
+        )
+        self._channels[topic] = _Channel(channel_id, schema.name, schema, message_encoding)
         self._sequence[channel_id] = 0
 
     # -- messages ------------------------------------------------------------------------------------
@@ -276,11 +324,16 @@ class McapLogWriter:
             raise McapLogError(
                 f"topic {topic!r} is not registered (registered: {known}): call register_json_channel first"
             )
+        if channel.message_encoding != "json":
+            raise McapLogError(
+                f"topic {topic} carries {channel.schema_name} messages ({channel.message_encoding}): "
+                "write JSON on another topic"
+            )
         try:
             data = encode_json(message)
         except TypeError as exc:
             raise McapLogError(f"message on {topic} cannot be written as JSON: {exc}") from exc
-        self._add(channel.id, data, seconds_to_ns(log_time_s))
+        self._add(topic, channel, data, seconds_to_ns(log_time_s))
 
     def write_metrics(self, topic: str, metrics: Mapping[str, Any], log_time_s: float) -> None:
         """Write one set of metrics, e.g. ``{"timesteps": 4096, "reward/centroid": 0.4}`` (see module doc).
@@ -290,9 +343,9 @@ class McapLogWriter:
         """
         nested = nest_metrics(metrics)
         channel = self._channels.get(topic)
-        if channel is not None and channel.schema_name == SCENE_UPDATE:
+        if channel is not None and channel.message_encoding != "json":
             raise McapLogError(
-                f"topic {topic} carries {SCENE_UPDATE} messages: write metrics on another topic"
+                f"topic {topic} carries {channel.schema_name} messages: write metrics on another topic"
             )
         if channel is None:
             self.register_json_channel(
@@ -320,32 +373,45 @@ class McapLogWriter:
         :param style: sizes and colours (:class:`~herdctl.tracking.foxglove.SceneStyle`).
         :param metadata: key-values attached to the step's entities, e.g. ``{"episode": 17}``.
         """
-        channel = self._channels.get(topic)
-        if channel is None:
-            self.register_json_channel(topic, scene_update_schema(), SCENE_UPDATE)
-        elif channel.schema_name != SCENE_UPDATE:
-            raise McapLogError(
-                f"topic {topic} is registered with schema {channel.schema_name}: "
-                f"cannot write {SCENE_UPDATE} on it"
-            )
         time_ns = seconds_to_ns(log_time_s)
         try:
-            data = scene_update_json(time_ns, drones, cows, drone_mask, style or SceneStyle(), metadata)
+            message = scene_update(time_ns, drones, cows, drone_mask, style or SceneStyle(), metadata)
         except ValueError as exc:
             raise McapLogError(f"scene on {topic}: {exc}") from exc
+        self.write_foxglove(topic, message, log_time_s)
+
+    def write_foxglove(self, topic: str, message: Any, log_time_s: float) -> None:
+        """Write one foxglove-sdk message (any of :mod:`foxglove.messages`), protobuf-encoded; the first
+        message on a topic registers it with the SDK's schema of the message's type."""
+        name = f"foxglove.{type(message).__name__}"
+        channel = self._channels.get(topic)
+        if channel is None:
+            self.register_foxglove_channel(topic, type(message))
+            channel = self._channels[topic]
+        elif channel.schema_name != name:
+            raise McapLogError(
+                f"topic {topic} is registered with schema {channel.schema_name}: cannot write {name} on it"
+            )
+        time_ns = seconds_to_ns(log_time_s)
         self._check_open()
-        self._add(self._channels[topic].id, data, time_ns)
+        self._add(topic, channel, message.encode(), time_ns)
+
+    def mirror_to(self, sink: MessageSink | None) -> None:
+        """Send every message written from now on to ``sink`` too (``None``: stop)."""
+        self._mirror = sink
 
     def elapsed_s(self) -> float:
         """Seconds since this writer opened (the clock for metrics' log times)."""
         return self._clock() - self._opened_at
 
-    def _add(self, channel_id: int, data: bytes, time_ns: int) -> None:
-        seq = self._sequence[channel_id]
-        self._sequence[channel_id] = seq + 1
+    def _add(self, topic: str, channel: _Channel, data: bytes, time_ns: int) -> None:
+        seq = self._sequence[channel.id]
+        self._sequence[channel.id] = seq + 1
         self._writer.add_message(
-            channel_id=channel_id, log_time=time_ns, data=data, publish_time=time_ns, sequence=seq
+            channel_id=channel.id, log_time=time_ns, data=data, publish_time=time_ns, sequence=seq
         )
+        if self._mirror is not None:
+            self._mirror.log(topic, channel.schema, channel.message_encoding, data, time_ns)
         self.messages_written += 1
         self._pending += len(data) + _MESSAGE_OVERHEAD
         if self._pending >= self._chunk_size or (
@@ -398,13 +464,15 @@ class McapLogWriter:
 
 # -- reading ----------------------------------------------------------------------------------------------
 
+_PROTOBUF = ProtobufDecoderFactory()
+
 
 class LoggedMessage(NamedTuple):
     """One decoded message.
 
     :param topic: its topic.
     :param log_time_ns: its log time in nanoseconds.
-    :param data: the decoded JSON.
+    :param data: the decoded JSON, or the protobuf message of a Foxglove schema (``foxglove.SceneUpdate``).
     :param schema_name: e.g. ``herdctl.metrics`` or ``foxglove.SceneUpdate``.
     """
 
@@ -448,11 +516,28 @@ class McapLogReader:
     def iter_messages(self, topics: str | Iterable[str] | None = None) -> Iterator[LoggedMessage]:
         """The messages of ``topics`` (one, several, or all when ``None``) in file order, JSON decoded."""
         wanted = [topics] if isinstance(topics, str) else (None if topics is None else list(topics))
+        decoders: dict[int, Callable[[bytes], Any]] = {}
         for schema, channel, message in self._iter_raw(wanted):
+            if channel.message_encoding == "protobuf" and schema is not None:
+                decode = decoders.get(schema.id)
+                if decode is None:
+                    found = _PROTOBUF.decoder_for("protobuf", schema)
+                    if found is None:
+                        raise McapLogError(f"{self.path}: topic {channel.topic} has no protobuf schema")
+                    decode = decoders[schema.id] = found
+                try:
+                    data = decode(message.data)
+                except Exception as exc:  # protobuf raises its own DecodeError
+                    raise McapLogError(
+                        f"{self.path}: message on {channel.topic} at {message.log_time} ns "
+                        f"is not a valid {schema.name} ({exc})"
+                    ) from exc
+                yield LoggedMessage(channel.topic, message.log_time, data, schema.name)
+                continue
             if channel.message_encoding != "json":
                 raise McapLogError(
                     f"{self.path}: topic {channel.topic} is encoded as {channel.message_encoding!r}: "
-                    "herdctl reads json channels only"
+                    "herdctl reads json and protobuf channels only"
                 )
             try:
                 data = json.loads(message.data)
