@@ -4,17 +4,35 @@ from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+from mcap.decoder import DecoderFactory as McapDecoderFactory
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
 
 from herdctl.errors import ConfigError, HerdctlError
 from herdctl.evaluate.command import evaluate, plan_evaluation
 from herdctl.protocol.episodes import convergence_step
 from herdctl.tracking import McapLogReader, RunFolder, RunFolderError
 from herdctl.tracking.checkpoint import CheckpointError
-from herdctl.tracking.formats import EPISODE_COLUMNS, HERD_COLUMNS, SHIELD_COLUMNS, SUMMARY_JSON, SUMMARY_KEYS
+from herdctl.tracking.formats import (
+    EPISODE_COLUMNS,
+    EPISODE_GAP_S,
+    EVAL_EPISODES,
+    HERD_COLUMNS,
+    SHIELD_COLUMNS,
+    STEP_FIELDS,
+    SUMMARY_JSON,
+    SUMMARY_KEYS,
+    episode_start_s,
+    eval_scene_topic,
+    eval_step_topic,
+)
+from herdctl.tracking.palette import controller_colour, rgba
 
 SMALL = ["eval.drone_counts=[4,8]", "eval.episodes=3", "eval.episode_seconds=8", "eval.trajectory_episodes=1"]
 
@@ -57,6 +75,49 @@ def test_eval_folder_holds_table_summary_and_log(cbf_eval: Path) -> None:
     assert len(e["series"]["effectiveness"]) == e["steps"] // 6 + 1  # 10 Hz of 60 Hz
     scenes = [t for t in reader.topic_counts() if t.startswith("/eval/scenes/cbf/")]
     assert sorted(scenes) == ["/eval/scenes/cbf/4/0", "/eval/scenes/cbf/8/0"]
+
+
+class _JsonDecoders(McapDecoderFactory):
+    """mcap's reader ships no JSON decoder: json channels decode with json.loads."""
+
+    def decoder_for(self, message_encoding: str, schema: Any) -> Callable[[bytes], Any] | None:
+        return json.loads if message_encoding == "json" else None
+
+
+def test_eval_log_has_one_time_base_and_plottable_steps_in_foxglove_terms(cbf_eval: Path) -> None:
+    """Read with mcap's reader and Foxglove's protobuf decoder, not herdctl's: each episode on its own time
+    segment (k x (8 s + EPISODE_GAP_S)), scenes as foxglove.SceneUpdate, steps as plain numbers."""
+    with open(cbf_eval / "logs" / "eval.mcap", "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory(), _JsonDecoders()])
+        decoded = list(reader.iter_decoded_messages())
+    by_topic: dict[str, list[tuple[float, Any, str]]] = {}
+    for schema, channel, message, value in decoded:
+        by_topic.setdefault(channel.topic, []).append((message.log_time / 1e9, value, schema.name))
+    segment = 8.0 + EPISODE_GAP_S
+    starts = [t for t, _, _ in by_topic[EVAL_EPISODES]]
+    assert starts == pytest.approx([k * segment for k in range(6)])  # 4 drones: 0..2, 8 drones: 3..5
+    assert starts == pytest.approx([episode_start_s(k, 8.0) for k in range(6)])
+    episodes = {(e["drone_count"], e["episode"]): e for _, e, _ in by_topic[EVAL_EPISODES]}
+    for drones, k in ((4, 0), (8, 3)):  # episode 0 of each drone count is recorded
+        scene = by_topic[eval_scene_topic("cbf", drones, 0)]
+        steps = by_topic[eval_step_topic("cbf", drones, 0)]
+        assert {name for _, _, name in scene} == {"foxglove.SceneUpdate"}
+        assert {name for _, _, name in steps} == {"herdctl.eval.Step"}
+        times = [t for t, _, _ in scene]
+        assert times[0] == pytest.approx(k * segment) and times[-1] <= k * segment + 8.0 + 1e-9
+        assert [t for t, _, _ in steps] == times
+        first = scene[0][1]
+        assert first.DESCRIPTOR.full_name == "foxglove.SceneUpdate"
+        drones_entity = next(e for e in first.entities if e.id == "drones")
+        assert len(drones_entity.cubes) == drones
+        colour = drones_entity.cubes[0].color
+        assert (colour.r, colour.g, colour.b) == pytest.approx(rgba(controller_colour("cbf"))[:3])
+        rows = [value for _, value, _ in steps]
+        assert set(rows[0]) == set(STEP_FIELDS)
+        assert all(isinstance(v, float | int) for row in rows for v in row.values() if v is not None)
+        series = episodes[(drones, 0)]["series"]
+        for name in STEP_FIELDS:  # the same samples as the episode's series
+            assert [row[name] for row in rows] == series[name]
 
 
 def test_cbf_is_safe_and_a_random_herder_is_worse(cbf_eval: Path, tmp_path: Path) -> None:

@@ -60,8 +60,9 @@ from herdctl.tracking import McapLogWriter, RunFolder, formats
 from herdctl.tracking.atomic import atomic_file, write_atomic
 from herdctl.tracking.checkpoint import CheckpointError, latest_checkpoint, read_state
 from herdctl.tracking.formats import EPISODE_COLUMNS, HERD_COLUMNS, SHIELD_COLUMNS, STEP_FIELDS
-from herdctl.tracking.foxglove import SceneStyle
+from herdctl.tracking.foxglove import SceneStyle, scene_schema
 from herdctl.tracking.live import LiveView
+from herdctl.tracking.mcap_log import json_schema
 from herdctl.tracking.signals import deferred_stops, stop_signals
 from herdctl.world.scenario import SPLITS
 
@@ -104,6 +105,9 @@ EPISODE_SCHEMA: dict[str, Any] = {
     },
 }
 
+
+# The live view serves every recorded episode's scene and steps on one topic each (herdctl.tracking.live).
+LIVE_TOPICS = {formats.EVAL_SCENE_PREFIX: formats.LIVE_SCENE, formats.EVAL_STEP_PREFIX: formats.LIVE_STEPS}
 
 # JSON schema of an /eval/steps message: plain numbers Foxglove's Plot panel plots (formats.STEP_FIELDS).
 STEP_SCHEMA: dict[str, Any] = {
@@ -376,9 +380,14 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
             mcap = stack.enter_context(McapLogWriter(folder.log_path(formats.EVAL_LOG)))
         mcap.register_json_channel(formats.EVAL_EPISODES, EPISODE_SCHEMA, "herdctl.eval.Episode")
         if ev.live:
-            live = stack.enter_context(LiveView(ev.live_host, ev.live_port, ev.live_wait_s))
+            live = stack.enter_context(LiveView(ev.live_host, ev.live_port, LIVE_TOPICS))
+            _advertise(live)
             mcap.mirror_to(live)
             console.print(f"herdctl eval: live view at {live.url} (Foxglove: Open connection, WebSocket)")
+            if ev.live_wait_s > 0 and not live.wait_for_subscriber(ev.live_wait_s):
+                console.print(
+                    f"herdctl eval: no Foxglove client subscribed in {ev.live_wait_s:g} s; going on"
+                )
         episode_s = task.episode_steps(plan.env.world) * plan.env.world.env.dt  # a time segment's length
         written = 0  # episodes logged so far: the next one's segment (formats.episode_start_s)
         sizes = herd_sizes(plan)
@@ -462,6 +471,13 @@ def _write_table(path: Path, rows: list[dict[str, Any]]) -> None:
         writer = csv.DictWriter(fh, fieldnames=[*EPISODE_COLUMNS, *SHIELD_COLUMNS, *HERD_COLUMNS])
         writer.writeheader()
         writer.writerows(rows)
+
+
+def _advertise(live: LiveView) -> None:
+    """The live view's channels, advertised before the first episode so a client can subscribe to them."""
+    live.advertise(formats.LIVE_SCENE, scene_schema(), "protobuf")
+    live.advertise(formats.LIVE_STEPS, json_schema(STEP_SCHEMA), "json")
+    live.advertise(formats.EVAL_EPISODES, json_schema(EPISODE_SCHEMA), "json")
 
 
 def _log_batch(

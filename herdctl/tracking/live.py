@@ -2,30 +2,38 @@
 
 :class:`LiveView` starts foxglove-sdk's server (https://docs.foxglove.dev/docs/sdk/websocket-server) in a
 context of its own and takes messages as :meth:`herdctl.tracking.McapLogWriter.mirror_to` hands them over:
-the same topics, schemas (Foxglove's protobuf ``SceneUpdate``, herdctl's JSON schemas) and log times as the
-file. In Foxglove: *Open connection*, *Foxglove WebSocket*, ``ws://<host>:<port>``. The server sends a
-message only to clients subscribed to its topic when it is logged; nothing is kept for clients that
-connect later (the MCAP file has everything).
+the same schemas (Foxglove's protobuf ``SceneUpdate``, herdctl's JSON schemas) and log times as the file. In
+Foxglove: *Open connection*, *Foxglove WebSocket*, ``ws://<host>:<port>``.
+
+Topics. The server sends a message only to the clients subscribed to its channel at that moment, and a
+client can subscribe to a channel only after it is advertised; a channel made for a new topic mid-run would
+lose its first messages. So ``merge`` maps topic prefixes to one topic each, whose channel is advertised
+once, up front (:meth:`LiveView.advertise`): every evaluation episode's scene goes to one live scene topic
+(the episodes follow each other on the file's time base, and each step's entities replace the last), its
+step scalars to one live steps topic. Other topics are served under their own names from their first
+message. Nothing is kept for clients that connect later: the MCAP file has everything.
 """
 
 from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Mapping
 from types import TracebackType
 
 import foxglove
-from foxglove.websocket import ChannelView, Client
+from foxglove.websocket import ChannelView, Client, ServerListener
 
 from herdctl.tracking.errors import TrackingError
 
 
 class LiveViewError(TrackingError):
-    """The live view's server could not start."""
+    """The live view's server could not start, or a topic was given two schemas."""
 
 
-class _Subscriptions:
-    """foxglove-sdk's ``ServerListener``: sets an event once a client subscribes to any topic."""
+class _Subscriptions(ServerListener):
+    """foxglove-sdk's ``ServerListener``: sets an event once a client subscribes to any topic (its other
+    callbacks are the protocol's no-ops)."""
 
     def __init__(self) -> None:
         self.subscribed = threading.Event()
@@ -35,17 +43,24 @@ class _Subscriptions:
 
 
 class LiveView:
-    """A foxglove-sdk WebSocket server that serves the messages it is given (a :class:`MessageSink`).
+    """A foxglove-sdk WebSocket server that serves the messages it is given (a ``MessageSink`` of
+    :mod:`herdctl.tracking.mcap_log`).
 
     :param host: the address to bind to (``127.0.0.1``: this machine only; ``0.0.0.0``: every interface).
     :param port: the TCP port (Foxglove's default is 8765); 0 picks a free one (:attr:`port` says which).
-    :param wait_s: before the first message on the first topic is sent, wait up to this many seconds for a
-        client to subscribe (0: do not wait), so that a viewer opened beforehand misses nothing.
+    :param merge: topic prefix -> the live topic that serves every topic starting with it (see the module
+        docstring), e.g. ``{"/eval/scenes/": "/eval/live/scene"}``.
     :param name: the server's name, shown in Foxglove.
     :raises LiveViewError: the server cannot bind (the port is taken, the host is not an address here).
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 8765, wait_s: float = 0.0, name: str = "herdctl"):
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 8765,
+        merge: Mapping[str, str] | None = None,
+        name: str = "herdctl",
+    ) -> None:
         self._context = foxglove.Context()
         self._listener = _Subscriptions()
         try:
@@ -59,9 +74,8 @@ class LiveView:
             ) from exc
         self.host = host
         self.port = int(self._server.port)
-        self.wait_s = float(wait_s)
-        self._channels: dict[str, foxglove.Channel] = {}
-        self._waited = False
+        self._merge = dict(merge or {})
+        self._channels: dict[str, tuple[foxglove.Channel, str]] = {}
         self._stopped = False
 
     @property
@@ -69,22 +83,36 @@ class LiveView:
         """The address to open in Foxglove."""
         return f"ws://{self.host}:{self.port}"
 
+    def live_topic(self, topic: str) -> str:
+        """The topic that serves ``topic``: its ``merge`` target, else itself."""
+        for prefix, target in self._merge.items():
+            if topic.startswith(prefix):
+                return target
+        return topic
+
+    def advertise(self, topic: str, schema: foxglove.Schema, message_encoding: str) -> None:
+        """Advertise ``topic``'s channel now, so clients can subscribe before its first message."""
+        existing = self._channels.get(topic)
+        if existing is not None:
+            if existing[1] != schema.name:
+                raise LiveViewError(
+                    f"live topic {topic} serves {existing[1]} messages: cannot serve {schema.name} on it"
+                )
+            return
+        channel = foxglove.Channel(
+            topic, schema=schema, message_encoding=message_encoding, context=self._context
+        )
+        self._channels[topic] = (channel, schema.name)
+
     def log(
         self, topic: str, schema: foxglove.Schema, message_encoding: str, data: bytes, log_time_ns: int
     ) -> None:
-        """Serve one encoded message on ``topic`` (advertised with ``schema`` on its first message)."""
+        """Serve one encoded message of ``topic`` (on :meth:`live_topic`) at its log time."""
         if self._stopped:
             return
-        channel = self._channels.get(topic)
-        if channel is None:
-            channel = foxglove.Channel(
-                topic, schema=schema, message_encoding=message_encoding, context=self._context
-            )
-            self._channels[topic] = channel
-            if not self._waited:
-                self._waited = True
-                self.wait_for_subscriber(self.wait_s)
-        channel.log(data, log_time=int(log_time_ns))
+        target = self.live_topic(topic)
+        self.advertise(target, schema, message_encoding)
+        self._channels[target][0].log(data, log_time=int(log_time_ns))
 
     def wait_for_subscriber(self, timeout_s: float) -> bool:
         """Wait up to ``timeout_s`` seconds until a client subscribes to a topic; whether one did."""
@@ -101,7 +129,7 @@ class LiveView:
         if self._stopped:
             return
         self._stopped = True
-        for channel in self._channels.values():
+        for channel, _ in self._channels.values():
             channel.close()
         self._server.stop()
 

@@ -171,6 +171,14 @@ def json_schema_of(value: Any, title: str | None = None) -> dict[str, Any]:
     return schema
 
 
+def json_schema(schema: Mapping[str, Any], name: str | None = None) -> FoxgloveSchema:
+    """A JSON schema as a schema record (``jsonschema`` encoding) named ``name``, else its ``title``."""
+    title = name or str(schema.get("title") or "")
+    if not title:
+        raise McapLogError("a JSON schema needs a name: give name= or a 'title'")
+    return FoxgloveSchema(name=title, encoding="jsonschema", data=encode_json(schema))
+
+
 # -- writing ----------------------------------------------------------------------------------------------
 
 
@@ -271,9 +279,7 @@ class McapLogWriter:
         existing = self._channels.get(topic)
         if existing is not None and existing.schema_name == name:
             return  # registered already: the schema is not encoded again
-        self._register(
-            topic, FoxgloveSchema(name=name, encoding="jsonschema", data=encode_json(schema)), "json"
-        )
+        self._register(topic, json_schema(schema, name), "json")
 
     def register_foxglove_channel(self, topic: str, message_type: type) -> None:
         """Declare a topic of one foxglove-sdk message type (e.g. :class:`foxglove.messages.SceneUpdate`),
