@@ -3,7 +3,7 @@
 Two workloads, each timed over repeats (median reported, after one warm-up):
 
 - metrics: one JSON metric set as train writes once per PPO update (12 numbers in 3 groups);
-- scene: one ``foxglove.SceneUpdate`` per episode step with 12 drones and 16 cows.
+- scene: one ``foxglove.SceneUpdate`` per episode step with 12 drones and 16 cows (foxglove-sdk, protobuf).
 
 Run: ``make bench`` or ``.venv/bin/python benchmarks/bench_tracking.py [--repeats N] [--messages N]``.
 """
