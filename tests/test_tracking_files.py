@@ -9,7 +9,8 @@ from types import SimpleNamespace
 
 import pytest
 
-from herdctl.tracking import atomic, formats
+from herdctl.evaluate.config import CONTROLLERS
+from herdctl.tracking import atomic, formats, palette
 from herdctl.tracking.checkpoint import CheckpointError, check_layout, layout_record, remove_partial_writes
 
 
@@ -90,6 +91,26 @@ def test_scene_topics_round_trip_and_others_are_not_scenes() -> None:
         formats.parse_train_log_name("train-x.mcap") is None
         and formats.parse_train_log_name("eval.mcap") is None
     )
+
+
+def test_evaluation_episodes_get_disjoint_time_segments_and_step_topics_are_not_scenes() -> None:
+    length = 80.0
+    starts = [formats.episode_start_s(k, length) for k in range(5)]
+    assert starts == [k * (length + formats.EPISODE_GAP_S) for k in range(5)]
+    assert all(b - a > length for a, b in zip(starts, starts[1:], strict=False))  # a gap between episodes
+    step = formats.eval_step_topic("cbf", 8, 3)
+    assert step == "/eval/steps/cbf/8/3" and formats.parse_eval_scene_topic(step) is None
+
+
+def test_the_palette_gives_every_controller_a_colour_and_rgba_in_foxglove_terms() -> None:
+    named = {name: palette.controller_colour(name) for name in CONTROLLERS}
+    assert len(set(named.values())) == len(CONTROLLERS)  # one colour each, told apart in a figure
+    assert palette.COW_COLOUR not in named.values()
+    assert palette.controller_colour("rl/best") == named["rl"]
+    assert palette.controller_colour("someone-new") == palette.OTHER_CONTROLLER_COLOUR
+    assert palette.rgba("#ff8000", 0.5) == (1.0, 128 / 255, 0.0, 0.5)
+    with pytest.raises(ValueError, match="colour 'red' is not allowed: expected '#rrggbb'"):
+        palette.rgba("red")
 
 
 def test_the_episode_table_columns_are_unique_and_apart_from_the_shield_columns() -> None:

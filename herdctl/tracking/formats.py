@@ -13,7 +13,8 @@ A run folder (``runs/<date>/<time>-<name>/``)::
         /train/sb3              TRAIN_SB3: SB3's logger
         /train/eval             TRAIN_EVAL: the periodic evaluations (train.eval)
         /train/pretrain         TRAIN_PRETRAIN: the imitation warm start's epochs
-        /train/episodes/<n>/scene   train_scene_topic(n): sampled episodes as Foxglove scenes
+        /train/episodes/<n>/scene   train_scene_topic(n): sampled episodes as foxglove.SceneUpdate
+                                (protobuf), at the episode's start on the log's clock plus simulated time
     evals/<date>/<time>-<controller>/   an evaluation folder (a baseline's is a run folder of its own)
 
 An evaluation folder::
@@ -59,8 +60,9 @@ EVAL_EPISODES = "/eval/episodes"
 EVAL_SCENE_PREFIX = "/eval/scenes/"
 EVAL_STEP_PREFIX = "/eval/steps/"
 # The fields of an /eval/steps message (herdctl.protocol.play's series of the same names): the
-# effectiveness (%, the winding number's share of the herd encircled), the drones' centroid distance to the
-# herd's (m), the closest two drones (m) and the closest drone to any cow (m); JSON null where not finite.
+# effectiveness (% of the cows inside the drones' polygon by the winding number, paper section 4.2), the
+# distance from the drones' centroid to the herd's (m), the closest two drones (m) and the closest drone to
+# any cow (m); JSON null where not finite.
 STEP_FIELDS: tuple[str, ...] = (
     "effectiveness",
     "centroid_distance",
