@@ -51,7 +51,6 @@ from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Channel, Message, Schema
 from mcap.writer import CompressionType, Writer
-from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoderFactory
 
 from herdctl._version import __version__
 from herdctl.tracking._json import encode_json
@@ -470,7 +469,14 @@ class McapLogWriter:
 
 # -- reading ----------------------------------------------------------------------------------------------
 
-_PROTOBUF = ProtobufDecoderFactory()
+
+@functools.lru_cache(maxsize=1)
+def _protobuf_decoders() -> Any:
+    """mcap_protobuf's decoder factory, imported on first use (half a second that metrics-only readers,
+    and every command that imports tracking, need not pay)."""
+    from mcap_protobuf.decoder import DecoderFactory
+
+    return DecoderFactory()
 
 
 class LoggedMessage(NamedTuple):
@@ -527,7 +533,7 @@ class McapLogReader:
             if channel.message_encoding == "protobuf" and schema is not None:
                 decode = decoders.get(schema.id)
                 if decode is None:
-                    found = _PROTOBUF.decoder_for("protobuf", schema)
+                    found = _protobuf_decoders().decoder_for("protobuf", schema)
                     if found is None:
                         raise McapLogError(f"{self.path}: topic {channel.topic} has no protobuf schema")
                     decode = decoders[schema.id] = found
