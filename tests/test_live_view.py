@@ -138,10 +138,14 @@ def test_herdctl_eval_live_serves_its_scenes(tmp_path: Path) -> None:
     assert meta == {"controller": "cbf", "drones": "4", "episode": "0"}
 
 
-def test_live_view_errors_name_the_problem() -> None:
+def test_live_view_errors_name_the_problem(tmp_path: Path) -> None:
     with LiveView("127.0.0.1", 0) as taken:
         with pytest.raises(LiveViewError, match=rf"cannot serve on 127.0.0.1:{taken.port} .*choose another"):
             LiveView("127.0.0.1", taken.port)
+        out = tmp_path / "eval"
+        with pytest.raises(LiveViewError, match="cannot serve on"):  # before the folder is made
+            evaluate([*TINY, "eval.live=true", f"eval.live_port={taken.port}", f"out={out}"])
+        assert not out.exists()
     with pytest.raises(ConfigError, match=r"eval.live_port=70000 is out of range: allowed a TCP port"):
         plan_evaluation([*TINY, "eval.live_port=70000"])
     with pytest.raises(

@@ -375,15 +375,19 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
     task = plan.env.task.termination
     argv = ["herdctl", "eval", *args, *(["--force"] if force else [])]
     with stop_signals(), contextlib.ExitStack() as stack:
+        # The live view's port is bound before the folder is made: a port in use leaves no folder behind.
+        live = stack.enter_context(LiveView(ev.live_host, ev.live_port, LIVE_TOPICS)) if ev.live else None
         with deferred_stops():  # the folder is made and marked running only inside its `with` block
             folder = stack.enter_context(_output_folder(plan, force, argv, _split(args)[2]))
             mcap = stack.enter_context(McapLogWriter(folder.log_path(formats.EVAL_LOG)))
         mcap.register_json_channel(formats.EVAL_EPISODES, EPISODE_SCHEMA, "herdctl.eval.Episode")
-        if ev.live:
-            live = stack.enter_context(LiveView(ev.live_host, ev.live_port, LIVE_TOPICS))
+        if live is not None:
             _advertise(live)
             mcap.mirror_to(live)
-            console.print(f"herdctl eval: live view at {live.url} (Foxglove: Open connection, WebSocket)")
+            console.print(
+                f"herdctl eval: live view at {live.url} (Foxglove: Open connection, Foxglove WebSocket)",
+                soft_wrap=True,  # one line, the address whole, however narrow the terminal
+            )
             if ev.live_wait_s > 0 and not live.wait_for_subscriber(ev.live_wait_s):
                 console.print(
                     f"herdctl eval: no Foxglove client subscribed in {ev.live_wait_s:g} s; going on"
@@ -520,7 +524,6 @@ def _log_batch(
             step_topic = formats.eval_step_topic(controller, batch.drone_count, episode)
             mcap.register_json_channel(step_topic, STEP_SCHEMA)
             meta = {"controller": controller, "drones": batch.drone_count, "episode": episode}
-            scalars = {name: _finite(batch.series[name][: last + 1 : stride, j]) for name in STEP_FIELDS}
             for i, t in enumerate(range(0, last + 1, stride)):
                 frame = batch.trajectories[t, j]
                 drones, cows = frame[: batch.n_slots], frame[batch.n_slots :]
@@ -529,7 +532,7 @@ def _log_batch(
                 mcap.write_scene(
                     topic, at, np.nan_to_num(drones), cows, drone_mask=mask, style=style, metadata=meta
                 )
-                mcap.write(step_topic, {name: scalars[name][i] for name in STEP_FIELDS}, at)
+                mcap.write(step_topic, {name: series[name][i] for name in STEP_FIELDS}, at)
 
 
 def _goal_record(batch: BatchResult, j: int, row: dict[str, Any]) -> dict[str, Any] | None:
