@@ -59,7 +59,10 @@ from herdctl.protocol.play import SERIES, BatchResult, ControllerFactory, run_pr
 from herdctl.tracking import McapLogWriter, RunFolder, formats
 from herdctl.tracking.atomic import atomic_file, write_atomic
 from herdctl.tracking.checkpoint import CheckpointError, latest_checkpoint, read_state
-from herdctl.tracking.formats import EPISODE_COLUMNS, HERD_COLUMNS, SHIELD_COLUMNS
+from herdctl.tracking.formats import EPISODE_COLUMNS, HERD_COLUMNS, SHIELD_COLUMNS, STEP_FIELDS
+from herdctl.tracking.foxglove import SceneStyle, scene_schema
+from herdctl.tracking.live import LiveView
+from herdctl.tracking.mcap_log import json_schema
 from herdctl.tracking.signals import deferred_stops, stop_signals
 from herdctl.world.scenario import SPLITS
 
@@ -99,6 +102,25 @@ EPISODE_SCHEMA: dict[str, Any] = {
             "description": "task=drive: the goal paddock (centre x, y and radius, m) and the episode's goal "
             "metrics (episodes.csv's HERD_COLUMNS); null without a paddock",
         },
+    },
+}
+
+
+# The live view serves every recorded episode's scene and steps on one topic each (herdctl.tracking.live).
+LIVE_TOPICS = {formats.EVAL_SCENE_PREFIX: formats.LIVE_SCENE, formats.EVAL_STEP_PREFIX: formats.LIVE_STEPS}
+
+# JSON schema of an /eval/steps message: plain numbers Foxglove's Plot panel plots (formats.STEP_FIELDS).
+STEP_SCHEMA: dict[str, Any] = {
+    "title": "herdctl.eval.Step",
+    "type": "object",
+    "properties": {
+        "effectiveness": {
+            "type": ["number", "null"],
+            "description": "% of the herd inside the drones' polygon",
+        },
+        "centroid_distance": {"type": ["number", "null"], "description": "m, drones' centroid to the herd's"},
+        "min_drone_distance": {"type": ["number", "null"], "description": "m, the closest two drones"},
+        "min_cow_distance": {"type": ["number", "null"], "description": "m, the closest drone to any cow"},
     },
 }
 
@@ -353,10 +375,25 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
     task = plan.env.task.termination
     argv = ["herdctl", "eval", *args, *(["--force"] if force else [])]
     with stop_signals(), contextlib.ExitStack() as stack:
+        # The live view's port is bound before the folder is made: a port in use leaves no folder behind.
+        live = stack.enter_context(LiveView(ev.live_host, ev.live_port, LIVE_TOPICS)) if ev.live else None
         with deferred_stops():  # the folder is made and marked running only inside its `with` block
             folder = stack.enter_context(_output_folder(plan, force, argv, _split(args)[2]))
             mcap = stack.enter_context(McapLogWriter(folder.log_path(formats.EVAL_LOG)))
         mcap.register_json_channel(formats.EVAL_EPISODES, EPISODE_SCHEMA, "herdctl.eval.Episode")
+        if live is not None:
+            _advertise(live)
+            mcap.mirror_to(live)
+            console.print(
+                f"herdctl eval: live view at {live.url} (Foxglove: Open connection, Foxglove WebSocket)",
+                soft_wrap=True,  # one line, the address whole, however narrow the terminal
+            )
+            if ev.live_wait_s > 0 and not live.wait_for_subscriber(ev.live_wait_s):
+                console.print(
+                    f"herdctl eval: no Foxglove client subscribed in {ev.live_wait_s:g} s; going on"
+                )
+        episode_s = task.episode_steps(plan.env.world) * plan.env.world.env.dt  # a time segment's length
+        written = 0  # episodes logged so far: the next one's segment (formats.episode_start_s)
         sizes = herd_sizes(plan)
         display = EvalProgress(
             plan.controller,
@@ -384,7 +421,8 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
                 ):
                     new = episode_rows(batch, plan.controller, task.collision_distance, ev.min_cow_distance)
                     rows.extend(new)
-                    _log_batch(mcap, batch, new, plan.controller, ev)
+                    _log_batch(mcap, batch, new, plan.controller, ev, written, episode_s)
+                    written += len(new)
         summary = summarise(rows)
         _write_table(folder.path / formats.EPISODES_CSV, rows)
         wall = time.perf_counter() - started
@@ -439,12 +477,29 @@ def _write_table(path: Path, rows: list[dict[str, Any]]) -> None:
         writer.writerows(rows)
 
 
+def _advertise(live: LiveView) -> None:
+    """The live view's channels, advertised before the first episode so a client can subscribe to them."""
+    live.advertise(formats.LIVE_SCENE, scene_schema(), "protobuf")
+    live.advertise(formats.LIVE_STEPS, json_schema(STEP_SCHEMA), "json")
+    live.advertise(formats.EVAL_EPISODES, json_schema(EPISODE_SCHEMA), "json")
+
+
 def _log_batch(
-    mcap: McapLogWriter, batch: BatchResult, rows: list[dict[str, Any]], controller: str, ev: EvalConfig
+    mcap: McapLogWriter,
+    batch: BatchResult,
+    rows: list[dict[str, Any]],
+    controller: str,
+    ev: EvalConfig,
+    first_index: int,
+    episode_s: float,
 ) -> None:
+    """Log a batch's episodes: episode ``j`` on the time segment ``first_index + j``
+    (:func:`formats.episode_start_s`, ``episode_s`` long), its scenes and step scalars if it is recorded."""
     stride = batch.fragmentation_stride
     first_id = SPLITS[ev.split].start
+    style = SceneStyle.for_controller(controller)
     for j, episode in enumerate(batch.scenario_ids.tolist()):
+        start_s = formats.episode_start_s(first_index + j, episode_s)
         row = rows[j]
         last = int(batch.steps[j])
         series = {name: _finite(batch.series[name][: last + 1 : stride, j]) for name in SERIES}
@@ -462,15 +517,22 @@ def _log_batch(
                 "series": series,
                 "goal": _goal_record(batch, j, row),
             },
-            mcap.elapsed_s(),
+            start_s,
         )
         if batch.trajectories is not None and episode - first_id < ev.trajectory_episodes:
             topic = formats.eval_scene_topic(controller, batch.drone_count, episode)
-            for t in range(0, last + 1, stride):
+            step_topic = formats.eval_step_topic(controller, batch.drone_count, episode)
+            mcap.register_json_channel(step_topic, STEP_SCHEMA)
+            meta = {"controller": controller, "drones": batch.drone_count, "episode": episode}
+            for i, t in enumerate(range(0, last + 1, stride)):
                 frame = batch.trajectories[t, j]
                 drones, cows = frame[: batch.n_slots], frame[batch.n_slots :]
                 mask = ~np.isnan(drones[:, 0])
-                mcap.write_scene(topic, t * batch.dt, np.nan_to_num(drones), cows, drone_mask=mask)
+                at = start_s + t * batch.dt
+                mcap.write_scene(
+                    topic, at, np.nan_to_num(drones), cows, drone_mask=mask, style=style, metadata=meta
+                )
+                mcap.write(step_topic, {name: series[name][i] for name in STEP_FIELDS}, at)
 
 
 def _goal_record(batch: BatchResult, j: int, row: dict[str, Any]) -> dict[str, Any] | None:
