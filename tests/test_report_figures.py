@@ -32,7 +32,7 @@ from herdctl.report.train_data import (
     smoothed,
     smoothing_window,
 )
-from herdctl.tracking.formats import CONTROLLER_COLOURS, COW_COLOUR, controller_colour, rgba
+from herdctl.tracking.palette import CONTROLLER_COLOURS, COW_COLOUR, controller_colour, rgba
 
 RL, CBF = controller_colour("rl"), controller_colour("cbf")
 MPL_ORANGE = (

@@ -107,7 +107,7 @@ def test_the_palette_gives_every_controller_a_colour_and_rgba_in_foxglove_terms(
     assert len(set(named.values())) == len(CONTROLLERS)  # one colour each, told apart in a figure
     assert palette.COW_COLOUR not in named.values()
     assert palette.controller_colour("rl/best") == named["rl"]
-    assert palette.controller_colour("someone-new") == palette.OTHER_CONTROLLER_COLOUR
+    assert palette.controller_colour("someone-new") in palette.EXTRA_COLOURS
     assert palette.rgba("#ff8000", 0.5) == (1.0, 128 / 255, 0.0, 0.5)
     with pytest.raises(ValueError, match="colour 'red' is not allowed: expected '#rrggbb'"):
         palette.rgba("red")

@@ -563,7 +563,7 @@ class EpisodeFigure(NamedTuple):
     :param convergence: label -> convergence steps of its episodes.
     :param labels: the labels, in order.
     :param controller: the episode's controller (whose colour its drones take:
-        :func:`herdctl.tracking.formats.controller_colour`).
+        :func:`herdctl.tracking.palette.controller_colour`).
     """
 
     title: str

@@ -36,7 +36,7 @@ from herdctl.report.train_data import (
     mean_level_starts,
     smoothed,
 )
-from herdctl.tracking.formats import COW_COLOUR, INK_COLOUR, controller_colour
+from herdctl.tracking.palette import COW_COLOUR, INK_COLOUR, controller_colour
 
 DPI = 100
 LEARNED = "rl"  # the controller whose colour training runs take
@@ -63,7 +63,7 @@ def shade(colour: str, k: int) -> str:
 
 
 def colours(labels: Sequence[Label]) -> dict[str, str]:
-    """A colour per label: its controller's (:func:`herdctl.tracking.formats.controller_colour`), the second
+    """A colour per label: its controller's (:func:`herdctl.tracking.palette.controller_colour`), the second
     and later folders of one controller in shades of it; the same in every figure of a report."""
     seen: dict[str, int] = {}
     out = {}

@@ -3,7 +3,7 @@
 The episode's positions come from its scene topic ``/eval/scenes/<controller>/<drone_count>/<episode>`` in
 the evaluation folder's ``logs/eval.mcap`` (recorded for the first few episodes of each controller and drone
 count). Each frame shows the drones (squares in their controller's colour,
-:func:`herdctl.tracking.formats.controller_colour`) joined in angular order, the polygon whose winding
+:func:`herdctl.tracking.palette.controller_colour`) joined in angular order, the polygon whose winding
 number scores the episode, and the cows (brown; filled when inside), with the time and the effectiveness
 computed from the frame by :func:`herdctl.metrics.effectiveness`.
 """
@@ -25,7 +25,7 @@ from PIL import Image
 from herdctl import metrics
 from herdctl.report.errors import RenderError
 from herdctl.report.inputs import SceneFrames, SceneKey, folder_kind, load_eval_source, read_scene
-from herdctl.tracking.formats import COW_COLOUR, controller_colour
+from herdctl.tracking.palette import COW_COLOUR, controller_colour
 
 FORMATS = (".gif", ".mp4")
 DEFAULT_FPS = 10.0
