@@ -468,8 +468,10 @@ class ScenarioConfig:
         require(self.drone_grid_spacing > 0, f"{prefix}.drone_grid_spacing", self.drone_grid_spacing, "> 0 m")
 
 
-# The shield's solvers (``shield.solver``): exact enumeration in NumPy, or DAQP one problem at a time.
-SHIELD_SOLVERS: tuple[str, ...] = ("numpy", "daqp")
+# The shield's solvers (``shield.solver``): exact enumeration per drone in a compiled loop, or DAQP one
+# problem at a time on polygons. Configs saved before the compiled loop (solver "numpy", the same answers
+# batched in NumPy) read as "exact" (herdctl.configuration.world_config).
+SHIELD_SOLVERS: tuple[str, ...] = ("exact", "daqp")
 
 
 @dataclass(frozen=True)
@@ -492,7 +494,7 @@ class ShieldConfig:
     decay_rate: float = 2.0  # 1/s, alpha of h_dot >= -alpha h
     sensing_range: float = 4.0  # m, drones and cows within this get a barrier each; farther ones none
     cow_speed: float | None = None  # m/s, a cow is taken to come straight at the drone this fast; None: top
-    solver: str = "numpy"  # numpy: exact enumeration, batched; daqp: one C call per problem
+    solver: str = "exact"  # exact: enumeration, compiled per drone; daqp: one C call per problem
     polygon_sides: int = 32  # daqp only: the speed and acceleration discs as inscribed polygons
     tolerance: float = 1.0e-9  # m/s, a command that meets every barrier within this passes unchanged
 

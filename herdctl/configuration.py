@@ -96,7 +96,8 @@ def to_container(cfg: DictConfig | dict[str, Any]) -> dict[str, Any]:
 def world_config(cfg: DictConfig | dict[str, Any]) -> WorldConfig:
     """The validated :class:`WorldConfig` of a composed config (its ``env``, ``drones`` and ``shield``
     groups). A config saved before the ``shield`` group (herdctl 43b66e6 and older) reads as
-    :func:`legacy_shield` says."""
+    :func:`legacy_shield` says; one saved with ``shield.solver=numpy`` (before the compiled loop) as
+    ``exact``, the same solutions."""
     data = to_container(cfg)
     env = dict(data.get("env", {}))
     avoidance = env.pop("avoidance", None)
@@ -105,6 +106,9 @@ def world_config(cfg: DictConfig | dict[str, Any]) -> WorldConfig:
         raise ConfigError(
             "env.avoidance was replaced by the shield group: allowed shield=off|drones|full (conf/shield/)"
         )
+    if isinstance(shield, Mapping) and shield.get("solver") == "numpy":
+        # Saved before the compiled shield loop: "numpy" was the same exact enumeration, batched in NumPy.
+        shield = {**shield, "solver": "exact"}
     world = WorldConfig(
         env=from_mapping(EnvConfig, env, "env"),
         drones=from_mapping(DronesConfig, data.get("drones", {}), "drones"),

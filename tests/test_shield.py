@@ -213,7 +213,7 @@ def test_daqp_on_polygons_is_feasible_for_the_exact_problem_and_never_nearer(sce
     feasible for the exact problem, which the NumPy projection then solves at least as well."""
     shields = {
         name: Shield(dataclasses.replace(FULL.shield, solver=name), DRONE, FULL.env.cattle.max_speed)
-        for name in ("numpy", "daqp")
+        for name in ("exact", "daqp")
     }
     (u_n, rep_n, rows, u_ref), (u_d, rep_d, _, _) = (_filter(s, scene) for s in shields.values())
     vel = scene[1][0]
@@ -225,6 +225,67 @@ def test_daqp_on_polygons_is_feasible_for_the_exact_problem_and_never_nearer(sce
         assert np.linalg.norm(u_d[k]) <= shields["daqp"].max_speed + 1e-9
         assert np.linalg.norm(u_d[k] - vel[k]) <= shields["daqp"].reach + 1e-9
         assert np.linalg.norm(u_n[k] - u_ref[k]) <= np.linalg.norm(u_d[k] - u_ref[k]) + 1e-9
+
+
+# -- the compiled loop against the batched NumPy reference ----------------------------------------------
+@st.composite
+def batches(draw):
+    """1-4 worlds of 2-8 drone slots (some not flying) and 0-8 cows crowded into a 4 m square, velocities
+    up to 1.2 x top speed (pybullet overshoots it), commands up to 1.5 x, sometimes two drones at one point
+    or a drone on a cow: every branch of the barriers, the QP and the infeasible fallback."""
+    worlds, slots, cows = draw(st.integers(1, 4)), draw(st.integers(2, 8)), draw(st.integers(0, 8))
+    speed = DRONE.max_speed
+    pos = draw(arrays(float, (worlds, slots, 2), elements=st.floats(-2, 2, **finite)))
+    vel = draw(arrays(float, (worlds, slots, 2), elements=st.floats(-1.2 * speed, 1.2 * speed, **finite)))
+    cmd = draw(arrays(float, (worlds, slots, 2), elements=st.floats(-1.5 * speed, 1.5 * speed, **finite)))
+    herd = draw(arrays(float, (worlds, cows, 2), elements=st.floats(-2.5, 2.5, **finite)))
+    mask = draw(arrays(bool, (worlds, slots)))
+    if draw(st.booleans()):
+        pos[:, 1] = pos[:, 0]  # a collision already: the barrier's direction is arbitrary
+    if cows and draw(st.booleans()):
+        herd[:, 0] = pos[:, 0]
+    return cmd, pos, vel, mask, herd
+
+
+@PROPERTY
+@given(batches(), st.sampled_from([FULL.shield, dataclasses.replace(FULL.shield, cattle=False)]))
+def test_the_compiled_loop_gives_the_batched_numpy_results_bit_for_bit(batch, config):
+    """The loop does the reference's floating-point operations in the same order, one drone at a time
+    (no FMA contraction or reassociation: numba compiles without fastmath), so the commands, the report
+    and the counters agree exactly, not to a tolerance (``shield=full`` and ``shield=drones``)."""
+    compiled, batched = (Shield(config, DRONE, FULL.env.cattle.max_speed) for _ in range(2))
+    out, report = compiled.filter(*batch)
+    ref, ref_report = batched.filter_batched(*batch)
+    np.testing.assert_array_equal(out, ref)
+    for got, want in zip(report, ref_report, strict=True):
+        np.testing.assert_array_equal(got, want)
+    counters = ("problems", "solved", "infeasible")
+    assert [getattr(compiled, c) for c in counters] == [getattr(batched, c) for c in counters]
+
+
+def test_the_compiled_loop_meets_rush_in_the_herd_as_the_reference_does():
+    """Rush at 12 drones pressed into the herd: hundreds of active QPs and infeasible ones a step, the
+    workload the bench's second table times: the two paths fly the same worlds."""
+    config = world_config(compose(["shield=full", "drones.min=12", "drones.max=12"]))
+    worlds = {solver: HerdingWorld(config, 3, seed=2) for solver in ("compiled", "batched")}
+    batched = worlds["batched"].shield
+    batched.filter = batched.filter_batched  # type: ignore[method-assign]
+    rush = RushController()
+    for world in worlds.values():
+        world.reset(drone_counts=12)
+    for _ in range(330):  # 5.5 s: in the herd from about 4 s
+        for world in worlds.values():
+            world.step(rush.act(world))
+    compiled = worlds["compiled"]
+    np.testing.assert_array_equal(compiled.drone_pos, worlds["batched"].drone_pos)
+    assert compiled.shield.infeasible == batched.infeasible > 0
+    assert compiled.shield.solved == batched.solved
+
+
+def test_a_config_saved_with_the_numpy_solver_reads_as_exact():
+    """``shield.solver=numpy`` (runs saved before the compiled loop) named the same exact enumeration."""
+    old = {"shield": {**dataclasses.asdict(FULL.shield), "solver": "numpy"}}
+    assert world_config(old).shield == FULL.shield
 
 
 def test_a_drone_squeezed_between_a_cow_and_a_drone_gets_the_fallback():
@@ -353,7 +414,7 @@ def test_presets_and_their_labels():
 @pytest.mark.parametrize(
     ("override", "message"),
     [
-        ("shield.solver=cplex", r"shield.solver='cplex' is unknown: allowed numpy, daqp"),
+        ("shield.solver=cplex", r"shield.solver='cplex' is unknown: allowed exact, daqp"),
         ("shield.braking_acceleration=3.5", r"braking_acceleration=3.5 .* <= env.drone.max_acceleration"),
         ("shield.braking_acceleration=0", r"braking_acceleration=0(\.0)? is out of range: allowed > 0"),
         ("shield.sensing_range=0.5", r"shield.sensing_range=0.5 .* > the largest distance kept"),

@@ -20,6 +20,7 @@ sensing_range: 4.0          # [m] every drone and cow within this gets a barrier
                             #     at 1 m/s^2 each: sensed later, they meet an infeasible QP and its fallback
 cow_speed: null             # [m/s] a cow is taken to run straight at the drone this fast; null:
                             #     env.cattle.max_speed (robust to the cow's heading, as the CBF herder)
-solver: numpy               # numpy: exact projection by enumeration, batched; daqp: DAQP, one drone at a time
+solver: exact               # exact: projection by enumeration, one compiled loop over the drones (numba);
+                            #     daqp: DAQP, one drone at a time, the discs as polygons (herdctl)
 polygon_sides: 32           # [-] daqp only: the speed and acceleration discs as inscribed polygons
 tolerance: 1.0e-9           # [m/s] a command that meets every barrier within this passes unchanged

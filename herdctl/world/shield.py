@@ -33,9 +33,12 @@ solves, per drone,
     minimise |u - u_ref|^2   subject to the barriers,  |u| <= v_max,  |u - v_i| <= tau a_max,
 
 the last two the speed and acceleration bounds, so that the backend realises ``u`` exactly. Two solvers
-(``shield.solver``): ``numpy`` projects every drone of every world at once by exact enumeration
-(:func:`herdctl.world.qp.project_planar`, the bounds as discs); ``daqp`` solves one drone at a time with
-DAQP (:func:`herdctl.world.qp.solve_batch`, the bounds as inscribed ``polygon_sides``-gons).
+(``shield.solver``): ``exact`` projects by exact enumeration, the bounds as discs, in one loop over every
+drone of every world compiled with numba (:mod:`herdctl.world.shield_kernel`, barriers included);
+``daqp`` solves one drone at a time with DAQP (:func:`herdctl.world.qp.solve_batch`, the bounds as
+inscribed ``polygon_sides``-gons), on barriers built in NumPy (:meth:`Shield.filter_batched`). The same
+batched path with the batched enumeration (:func:`herdctl.world.qp.project_planar`) is the reference the
+compiled loop is tested against, bit for bit.
 
 **Infeasible.** Barriers that no command within the bounds can meet (a drone squeezed between a cow and
 a drone, or between two drones, or already too close when the shield came on) get a stated fallback
@@ -46,6 +49,7 @@ barriers are; the relaxed QP is solved. The drone is flagged ``infeasible``.
 
 from __future__ import annotations
 
+from types import ModuleType
 from typing import NamedTuple
 
 import numpy as np
@@ -58,6 +62,14 @@ from herdctl.world.qp import project_planar, solve_batch
 _DRONE_SHARE = 0.5  # of a drone-drone barrier, each drone's part (both drones run the shield)
 _COW_SHARE = 1.0  # a cow does not take part: the drone meets the whole barrier
 _RELAX_SLACK = 1e-7  # m/s, added to the least relaxation DAQP finds (it meets its rows to about 1e-8)
+
+
+def _kernel() -> ModuleType:
+    """:mod:`herdctl.world.shield_kernel`, imported on first use: importing numba takes about 0.8 s, which
+    a command that never steps a shielded world (``herdctl --help``, a report) should not pay."""
+    from herdctl.world import shield_kernel
+
+    return shield_kernel
 
 
 class ShieldReport(NamedTuple):
@@ -171,6 +183,10 @@ class Shield:
     ) -> tuple[np.ndarray, ShieldReport]:
         """The shielded commands ``(W, D, 2)`` (a new array) and what the shield did.
 
+        With ``solver=exact`` the barriers and QPs run in the compiled per-drone loop
+        (:func:`herdctl.world.shield_kernel.shield_step`), which gives the same bits as
+        :meth:`filter_batched`; with ``daqp``, :meth:`filter_batched` solves them with DAQP.
+
         Args:
             command: ``(W, D, 2)`` the controller's velocity commands, m/s.
             position: ``(W, D, 2)`` drone positions, m.
@@ -178,6 +194,60 @@ class Shield:
             mask: ``(W, D)`` bool, the drones that fly (the others are neither shielded nor obstacles).
             cattle: ``(W, n, 2)`` cow positions, m.
         """
+        if self.config.solver != "exact":
+            return self.filter_batched(command, position, velocity, mask, cattle)
+        cfg = self.config
+        mask = np.ascontiguousarray(mask, dtype=bool)
+        position = np.ascontiguousarray(position, dtype=float)
+        velocity = np.ascontiguousarray(velocity, dtype=float)
+        cattle = np.ascontiguousarray(cattle, dtype=float)
+        masked = np.array(command, dtype=float) * mask[..., None]
+        kernel = _kernel()
+        out, u_ref, status, change = kernel.shield_step(
+            masked,
+            position,
+            velocity,
+            mask,
+            cattle,
+            cfg.drones,
+            cfg.cattle,
+            self.max_speed,
+            self.reach,
+            cfg.sensing_range,
+            cfg.drone_distance + cfg.margin,
+            2.0 * cfg.braking_acceleration,
+            self.tau * _DRONE_SHARE,
+            cfg.cow_distance + cfg.margin,
+            cfg.braking_acceleration,
+            self.tau * _COW_SHARE,
+            self.cow_speed,
+            cfg.decay_rate,
+            cfg.tolerance,
+        )
+        self.problems += int(np.count_nonzero(mask))
+        self.solved += int(np.count_nonzero(status))
+        report = ShieldReport(status != kernel.UNCHANGED, change, status == kernel.INFEASIBLE)
+        bw, bd = np.nonzero(report.infeasible)
+        if bw.size:
+            self.infeasible += bw.size
+            rows = self.barrier_rows(position, velocity, mask, cattle, bw, bd)
+            u = self.relax(u_ref[bw, bd], velocity[bw, bd], rows)
+            out[bw, bd] = u
+            miss = u - u_ref[bw, bd]
+            change[bw, bd] = np.sqrt(miss[:, 0] ** 2 + miss[:, 1] ** 2)
+        return out, report
+
+    def filter_batched(
+        self,
+        command: np.ndarray,
+        position: np.ndarray,
+        velocity: np.ndarray,
+        mask: np.ndarray,
+        cattle: np.ndarray,
+    ) -> tuple[np.ndarray, ShieldReport]:
+        """:meth:`filter` with every drone of every world at once in NumPy arrays (the rows padded to the
+        widest drone's), the QPs solved by ``solver``: the path of ``solver=daqp``, and with ``exact`` the
+        reference the compiled loop is tested against (same arguments and results as :meth:`filter`)."""
         out = np.array(command, dtype=float) * mask[..., None]
         report = ShieldReport.zeros(*mask.shape)
         fw, fd = np.nonzero(mask)
@@ -317,7 +387,7 @@ class Shield:
         configured solver."""
         rows = rows.compact()
         if self.config.solver == "daqp":
-            return self._solve_daqp(u_ref, vel, rows)
+            return self._solve_daqp(u_ref, vel, rows)  # exact (and the fallback of exact): project_planar
         P = u_ref.shape[0]
         centres = np.stack([np.zeros((P, 2)), vel], axis=1)
         radii = np.broadcast_to(np.array([self.max_speed, self.reach]), (P, 2))
