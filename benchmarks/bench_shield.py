@@ -7,13 +7,17 @@
    ring the herd (the herder's own time not counted). The three are timed in turns, ``repeats`` times (the
    machine is shared: a drifting load drifts for all), and the medians compared as ratios to ``off``.
    Target (issue 15): ``full`` at most 1.2x ``off``. Also the shield's work per step: drones whose command
-   broke a barrier (and went to the QP) and infeasible ones.
-2. The QP solvers on the very problems the shield sent to its solver (``shield=full``), for two workloads:
+   broke a barrier (and went to the QP) and infeasible ones. ``drones`` and ``full`` run the default path,
+   the compiled per-drone loop (``herdctl.world.shield_kernel``); ``drones (batched)`` and ``full (batched)``
+   the same presets on the batched NumPy path (``Shield.filter_batched``, the same results bit for bit: the
+   path before the loop), in the same turns.
+2. The batched QP solvers on the very problems the shield sent to its solver (``shield=full`` on the batched
+   path; the compiled loop solves the same problems inside its one call), for two workloads:
    the training env of table 1 (random actions, hundreds of drones a step, few barriers each) and the rush
    controller at 12 drones pressing into the herd (every drone's QP active, many barriers, a quarter
-   infeasible): ``numpy`` (exact enumeration, batched) against ``daqp`` (one C call per problem, the bounds
-   as 32-gons), in turns, microseconds per problem, and their largest disagreement (the polygons cut the
-   discs by up to 0.5 %, which moves the answer more where a barrier cuts a thin sliver off a disc).
+   infeasible): ``exact`` (exact enumeration, batched in NumPy) against ``daqp`` (one C call per problem,
+   the bounds as 32-gons), in turns, microseconds per problem, and their largest disagreement (the polygons
+   cut the discs by up to 0.5 %, which moves the answer more where a barrier cuts a thin sliver off a disc).
 
 Run: ``.venv/bin/python benchmarks/bench_shield.py [--repeats N] [--steps N]`` (or ``main()``).
 """
@@ -42,6 +46,7 @@ from herdctl.world import HerdingWorld  # noqa: E402
 from herdctl.world.shield import BarrierRows, Shield  # noqa: E402
 
 SHIELDS = ("off", "drones", "full")
+BATCHED = " (batched)"  # the suffix of a preset run on Shield.filter_batched, the NumPy reference path
 TARGET_RATIO = 1.2  # full / off step time (issue 15)
 
 
@@ -51,20 +56,30 @@ def _shield_of(env: HerdingVecEnv) -> list[Shield]:
     return [] if shield is None else [shield]
 
 
+def _env(name: str, n_worlds: int) -> HerdingVecEnv:
+    """The training env of shield preset ``name``; with the :data:`BATCHED` suffix its shield runs the
+    batched NumPy path (the same results, the path before the compiled loop)."""
+    preset = name.removesuffix(BATCHED)
+    env = HerdingVecEnv(
+        env_config(compose([f"shield={preset}"])), n_worlds, seed=0, global_state_in_obs=True, processes=1
+    )
+    for shield in _shield_of(env):
+        if name.endswith(BATCHED) and hasattr(shield, "filter_batched"):
+            shield.filter = shield.filter_batched  # type: ignore[method-assign]
+    return env
+
+
 def env_step_times(
-    n_worlds: int, steps: int, repeats: int, herder: bool = False
+    n_worlds: int, steps: int, repeats: int, herder: bool = False, batched: bool = True
 ) -> dict[str, dict[str, float]]:
     """Median seconds per step of the training env under each shield, and the shield's work per step.
 
     Actions are uniform random in [-1, 1], or with ``herder`` the CBF herder's commands after 10 s of
     herding (the drones round the herd, as a trained policy flies them); the herder's own time is not
-    counted."""
-    envs = {
-        name: HerdingVecEnv(
-            env_config(compose([f"shield={name}"])), n_worlds, seed=0, global_state_in_obs=True, processes=1
-        )
-        for name in SHIELDS
-    }
+    counted. With ``batched``, ``drones`` and ``full`` also run on the batched NumPy path, in the same
+    turns (a source tree without the compiled loop runs its only path twice)."""
+    names = SHIELDS + ((f"drones{BATCHED}", f"full{BATCHED}") if batched else ())
+    envs = {name: _env(name, n_worlds) for name in names}
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1.0, 1.0, size=(steps, envs["off"].num_envs, 2)).astype(np.float32)
     herders = {name: CBFController() for name in envs}
@@ -129,7 +144,7 @@ Problems = list[tuple[np.ndarray, np.ndarray, BarrierRows]]
 
 def training_problems(n_worlds: int, steps: int) -> Problems:
     """The QP batches ``shield=full`` poses in the training env under random actions (as table 1)."""
-    env = HerdingVecEnv(env_config(compose(["shield=full"])), n_worlds, seed=0, processes=1)
+    env = _env(f"full{BATCHED}", n_worlds)
     try:
         rng = np.random.default_rng(1)
         env.reset()
@@ -147,6 +162,8 @@ def rush_problems(steps: int) -> Problems:
     """The QP batches of ``shield=full`` against rush at 12 drones (16 worlds), once in the herd."""
     config = world_config(compose(["shield=full", "drones.min=12", "drones.max=12"]))
     world = HerdingWorld(config, 16, seed=0)
+    if hasattr(world.shield, "filter_batched"):  # the batched path hands its problems to Shield.solve
+        world.shield.filter = world.shield.filter_batched  # type: ignore[union-attr,method-assign]
     world.reset(drone_counts=12)
     rush = RushController()
     for _ in range(300):  # 5 s: the drones are in the herd and pressing on each other
@@ -164,7 +181,7 @@ def solver_times(problems: Problems, repeats: int) -> dict[str, dict[str, float]
     config = world_config(compose(["shield=full"]))
     shields = {
         name: Shield(dataclasses.replace(config.shield, solver=name), config.env.drone, 0.2)
-        for name in ("numpy", "daqp")
+        for name in ("exact", "daqp")
     }
     count = sum(len(p[0]) for p in problems)
     times: dict[str, list[float]] = {name: [] for name in shields}
@@ -176,11 +193,11 @@ def solver_times(problems: Problems, repeats: int) -> dict[str, dict[str, float]
             times[name].append(time.perf_counter() - start)
     gap, infeasible = 0.0, {name: 0 for name in shields}
     for u_ref, vel, rows in problems:
-        (u_n, ok_n), (u_d, ok_d) = (shields[n].solve(u_ref, vel, rows) for n in ("numpy", "daqp"))
+        (u_n, ok_n), (u_d, ok_d) = (shields[n].solve(u_ref, vel, rows) for n in ("exact", "daqp"))
         both = ok_n & ok_d
         if both.any():
             gap = max(gap, float(np.abs(u_n[both] - u_d[both]).max()))
-        infeasible["numpy"] += int((~ok_n).sum())
+        infeasible["exact"] += int((~ok_n).sum())
         infeasible["daqp"] += int((~ok_d).sum())
     return {
         name: {
@@ -193,11 +210,12 @@ def solver_times(problems: Problems, repeats: int) -> dict[str, dict[str, float]
     }
 
 
-def main(repeats: int = 15, steps: int = 20, n_worlds: int = 256) -> dict[str, float]:
-    """Both tables; returns ``{"<shield>/ratio": step time / off's, "<solver>/<calls>/us": per problem}``."""
+def main(repeats: int = 15, steps: int = 20, n_worlds: int = 256, batched: bool = True) -> dict[str, float]:
+    """Both tables; returns ``{"<shield>/<actions>/ratio": step time / off's, "<solver>/<calls>/us": per
+    problem}``."""
     result: dict[str, float] = {}
     for herder in (False, True):
-        env = env_step_times(n_worlds, steps, repeats, herder=herder)
+        env = env_step_times(n_worlds, steps, repeats, herder=herder, batched=batched)
         off = env["off"]["step_s"]
         rows = []
         for name, r in env.items():
@@ -211,7 +229,7 @@ def main(repeats: int = 15, steps: int = 20, n_worlds: int = 256) -> dict[str, f
                     f"{ratio:.2f}x",
                     f"{r['solved']:.0f} / {r['flying']:.0f}" if name != "off" else "-",
                     f"{r['infeasible']:.1f}" if name != "off" else "-",
-                    f"<= {TARGET_RATIO}x: {met}" if name == "full" else "-",
+                    f"<= {TARGET_RATIO}x: {met}" if name.startswith("full") else "-",
                 )
             )
             result[f"{name}/{'herding' if herder else 'random'}/ratio"] = ratio
@@ -238,8 +256,8 @@ def main(repeats: int = 15, steps: int = 20, n_worlds: int = 256) -> dict[str, f
     )
     for label, batch in workloads:
         solvers = solver_times(batch, repeats)
-        numpy_us = solvers["numpy"]["us"]
-        size = solvers["numpy"]["problems"] / len(batch)
+        numpy_us = solvers["exact"]["us"]
+        size = solvers["exact"]["problems"] / len(batch)
         for name, r in solvers.items():
             rows.append(
                 (
@@ -255,7 +273,7 @@ def main(repeats: int = 15, steps: int = 20, n_worlds: int = 256) -> dict[str, f
             result_solvers[f"{name}/{label.split(',')[0]}/us"] = r["us"]
     print_table(
         f"bench_shield: the QP solvers on the problems shield=full posed, median of {repeats}, interleaved",
-        ("workload", "problems", "solver", "us/problem", "vs numpy", "infeasible", "max |u_np - u_daqp| m/s"),
+        ("workload", "problems", "solver", "us/problem", "vs exact", "infeasible", "max |u_ex - u_daqp| m/s"),
         rows,
     )
     result.update(result_solvers)

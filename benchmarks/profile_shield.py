@@ -14,6 +14,10 @@ uniform random actions after 20 steps, the same env under the CBF herder's comma
 the herd (``--herding-warmup`` steps, 600 = 10 s by default), and the rush controller at 12 drones in the
 herd (16 worlds, after 5 s). The timers cost about a microsecond a call, a few dozen calls per step.
 
+With ``shield.solver=exact`` (the default) the barriers and QPs run in one compiled call
+(:func:`herdctl.world.shield_kernel.shield_step`), timed as a whole; the NumPy functions below it then time
+only the infeasible drones' fallback.
+
 Run: ``.venv/bin/python benchmarks/profile_shield.py [--steps N] [--repeats N] [--shield full|drones]``.
 It imports whichever herdctl is first on ``PYTHONPATH``, so the same script profiles an older source tree
 (functions that tree lacks are skipped).
@@ -22,6 +26,7 @@ It imports whichever herdctl is first on ``PYTHONPATH``, so the same script prof
 from __future__ import annotations
 
 import argparse
+import importlib
 import statistics
 import sys
 import time
@@ -141,8 +146,13 @@ def workload_counts(shield: str, calls: list[Call]) -> dict[str, float]:
 
 def _plan() -> list[tuple[object, str, str]]:
     """The functions timed: (owner, attribute, label); missing ones are skipped."""
+    try:  # the compiled loop (older trees have none)
+        kernel: object = importlib.import_module("herdctl.world.shield_kernel")
+    except ImportError:
+        kernel = None
     return [
         (Shield, "filter", "filter: reference, breach check, scatter of results"),
+        (kernel, "shield_step", "compiled loop: barriers, breach check, QPs"),
         (Shield, "barrier_rows", "barriers: sensing, distances, layout"),
         (Shield, "_rows", "barriers: rows (h, L_f h) of sensed pairs"),
         (Shield, "_block", "barriers: pruning, layout"),

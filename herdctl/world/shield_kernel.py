@@ -43,14 +43,23 @@ _CLIP_FLOOR = 1e-12  # m/s, floor of a speed used as a divisor (herdctl.world.dr
 _DIST_FLOOR = 1e-300  # floor of a distance to a disc centre used as a divisor (as qp.py)
 
 
+_uncached: list[str] = []  # the functions numba found no writable cache folder for
+
+
 def _jit(function):  # type: ignore[no-untyped-def]
     """``njit`` cached on disk where a cache folder is writable, else in memory (numba raises at decoration
-    when it finds no writable cache location)."""
+    when it finds no writable cache location); the first such function warns, once."""
     options = {"nogil": True, "error_model": "numpy"}  # numpy: x / 0 is inf or nan, as in NumPy
     try:
         return njit(cache=True, **options)(function)
-    except RuntimeError as error:  # "cannot cache function ...: no locator available"
-        warnings.warn(f"herdctl: the shield kernel is not cached on disk ({error})", stacklevel=2)
+    except RuntimeError as error:  # "cannot cache function ...: no locator available for file ..."
+        if not _uncached:
+            warnings.warn(
+                f"herdctl: no writable cache folder for numba ({error}); the shield's loop is compiled in "
+                "memory, once per process (set NUMBA_CACHE_DIR to a writable folder to keep it)",
+                stacklevel=2,
+            )
+        _uncached.append(function.__name__)
         return njit(cache=False, **options)(function)
 
 
