@@ -203,14 +203,8 @@ class Shield:
         cattle = np.ascontiguousarray(cattle, dtype=float)
         masked = np.array(command, dtype=float) * mask[..., None]
         kernel = _kernel()
-        out, u_ref, status, change = kernel.shield_step(
-            masked,
-            position,
-            velocity,
-            mask,
-            cattle,
-            cfg.drones,
-            cfg.cattle,
+        # Scalars as float (an int from a YAML file would make numba compile another version of the loop).
+        params = (
             self.max_speed,
             self.reach,
             cfg.sensing_range,
@@ -223,6 +217,9 @@ class Shield:
             self.cow_speed,
             cfg.decay_rate,
             cfg.tolerance,
+        )
+        out, u_ref, status, change = kernel.shield_step(
+            masked, position, velocity, mask, cattle, bool(cfg.drones), bool(cfg.cattle), *map(float, params)
         )
         self.problems += int(np.count_nonzero(mask))
         self.solved += int(np.count_nonzero(status))
