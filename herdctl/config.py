@@ -4,11 +4,14 @@ YAML under ``conf/`` holds the values; these dataclasses hold the schema: types 
 :func:`from_mapping` turns a (Hydra-composed) mapping into a frozen dataclass and rejects unknown keys and
 wrong types, naming the key; each ``validate`` rejects values out of range. The core of herdctl takes these
 dataclasses, so it can be used from plain Python without Hydra. A schema marked :func:`conf_defaults` takes
-its defaults from the YAML preset it names, so that each default is written once, where users read it.
+its defaults from the default config composed from the YAML (the presets ``conf/config.yaml``'s defaults list
+picks), so that each default is written once, where users read it, and ``Schema()`` in Python is the setup
+``herdctl train`` runs with no overrides.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import math
@@ -87,54 +90,161 @@ def use_conf_dir(path: Path) -> Path:
     return path
 
 
-@functools.cache
-def _preset(conf: Path, preset: str) -> dict[str, Any]:
+# Keys of a defaults list that pick a preset of Hydra's own groups (the launcher): no schema reads them.
+_HYDRA_GROUP = "hydra"
+
+
+def _read_yaml(path: Path) -> tuple[dict[str, Any], bool]:
+    """A config file's mapping and whether its ``# @package _global_`` header puts it at the root."""
     import yaml
 
-    path = conf / f"{preset}.yaml"
-    data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    if not path.is_file():
+        raise ConfigError(f"{path} does not exist: a defaults list names it")
+    text = path.read_text(encoding="utf-8")
+    data = yaml.safe_load(text) or {}
     if not isinstance(data, dict):
         raise ConfigError(f"{path} must be a mapping of keys to give a schema its defaults")
-    data.pop("defaults", None)  # the groups it picks are fields whose schemas name their own presets
-    return data
+    header = next((line for line in text.splitlines() if line.strip()), "")
+    return data, header.replace(" ", "") == "#@package_global_"
 
 
-def preset_values(preset: str, key: str | None = None) -> dict[str, Any]:
-    """The mapping ``conf/<preset>.yaml`` of herdctl's own tree holds (or its mapping at the dotted
-    ``key``), as written: e.g. ``preset_values("train/default", "eval")``."""
-    data = _preset(herdctl_conf_dir(), preset)
+def _merge(into: dict[str, Any], data: Mapping[str, Any]) -> None:
+    """Merge ``data`` into ``into`` as Hydra merges configs: mappings key by key, anything else replaced."""
+    for key, value in data.items():
+        if isinstance(value, Mapping) and isinstance(into.get(key), dict):
+            _merge(into[key], value)
+        else:
+            into[key] = copy.deepcopy(value) if isinstance(value, (dict, list)) else value
+
+
+def _merge_at(into: dict[str, Any], package: str, data: Mapping[str, Any]) -> None:
+    for part in package.split(".") if package else ():
+        into = into.setdefault(part, {})
+    _merge(into, data)
+
+
+def _entries(path: Path, defaults: Any) -> list[tuple[str | None, str]]:
+    """A defaults list as ``(subgroup or None, name)`` pairs; ``(None, "_self_")`` marks the file's own keys
+    (at the end where the list does not place them, as in Hydra 1.1 and later)."""
+    entries: list[tuple[str | None, str]] = []
+    for entry in defaults or []:
+        if isinstance(entry, str):
+            entries.append((None, entry))
+        elif isinstance(entry, Mapping) and len(entry) == 1:
+            ((group, name),) = entry.items()
+            entries.append((str(group), str(name)))
+        else:
+            raise ConfigError(f"{path}: defaults entry {entry!r} is not one herdctl's schemas can follow")
+    if (None, "_self_") not in entries:
+        entries.append((None, "_self_"))
+    return entries
+
+
+def _group_preset(conf: Path, group: str, name: str) -> tuple[dict[str, Any], bool]:
+    """``conf/<group>/<name>.yaml`` with its defaults list followed: a plain entry is a preset of the same
+    group merged in its place, ``sub: name`` a preset of the subgroup ``<group>/sub`` under the key ``sub``
+    (the two forms herdctl's presets use; any other is refused by name). Returns the mapping and whether
+    it belongs at the root (``# @package _global_``)."""
+    path = conf / group / f"{name}.yaml"
+    data, at_root = _read_yaml(path)
+    merged: dict[str, Any] = {}
+    for sub, entry in _entries(path, data.pop("defaults", None)):
+        if sub is None and entry == "_self_":
+            _merge(merged, data)
+        elif sub is None:
+            _merge(merged, _group_preset(conf, group, entry)[0])
+        elif sub.startswith(("override ", "/")) or "@" in sub:
+            raise ConfigError(
+                f"{path}: defaults entry {sub}: {entry} is not one herdctl's schemas can follow"
+            )
+        else:
+            _merge_at(merged, sub.replace("/", "."), _group_preset(conf, f"{group}/{sub}", entry)[0])
+    return merged, at_root
+
+
+@functools.cache
+def _composed_default(conf: Path, picks: tuple[tuple[str, str], ...]) -> dict[str, Any]:
+    root, _ = _read_yaml(conf / "config.yaml")
+    entries = _entries(conf / "config.yaml", root.pop("defaults", None))
+    root.pop(_HYDRA_GROUP, None)  # Hydra's own settings, not part of a composed job config
+    chosen = dict(picks)
+    composed: dict[str, Any] = {}
+    for group, name in entries:
+        if group is None and name == "_self_":
+            _merge(composed, root)
+        elif group is None or group.startswith(("override ", _HYDRA_GROUP)):
+            if group is None or not group.removeprefix("override ").startswith(_HYDRA_GROUP):
+                raise ConfigError(f"conf/config.yaml: defaults entry {group or name!r} is not a group choice")
+        else:
+            values, at_root = _group_preset(conf, group, chosen.pop(group, name))
+            _merge_at(composed, "" if at_root else group.replace("/", "."), values)
+    if chosen:
+        group = next(iter(chosen))
+        raise ConfigError(f"{group} is not a group conf/config.yaml's defaults list picks a preset of")
+    return composed
+
+
+def default_values(key: str | None = None, preset: str | None = None) -> dict[str, Any]:
+    """The mapping at the dotted ``key`` of herdctl's default config, as Hydra composes it from herdctl's own
+    ``conf/`` tree with no overrides (``conf/config.yaml``'s defaults list picks each group's preset), read
+    straight from the YAML: e.g. ``default_values("shield")`` is ``conf/shield/drones.yaml`` merged onto
+    ``full.yaml``. Interpolations stay unresolved.
+
+    :param key: e.g. ``"reward.drone_cattle"``; ``None``: the whole config.
+    :param preset: ``"group/name"`` composes with that group's preset instead of the default one
+        (``"controller/cbf"``: as ``controller=cbf``).
+    """
+    picks: tuple[tuple[str, str], ...] = ()
+    if preset is not None:
+        group, _, name = preset.rpartition("/")
+        picks = ((group, name),)
+    data: Any = _composed_default(herdctl_conf_dir(), picks)
     for part in key.split(".") if key else ():
+        if not isinstance(data, Mapping) or part not in data:
+            where = f" with {preset}" if preset else ""
+            raise ConfigError(f"the default config{where} has no key {key}")
         data = data[part]
     return data
 
 
-def conf_defaults(preset: str, key: str | None = None) -> Callable[[type[T]], type[T]]:
-    """Class decorator, placed below ``@dataclass``: every field written without a default takes the value of
-    ``conf/<preset>.yaml`` (or of its mapping at ``key``) in herdctl's own tree, checked and converted as
-    :func:`from_mapping` does, when an instance is made without it. So the YAML, with its units and sources,
-    is the one place a default is written, and ``Schema()`` in Python is the preset's setup. The preset's
-    Hydra defaults list is not followed: a group it picks (``env/cattle`` of ``env/default``) is a field the
-    class body gives a default, the group's own schema, which names its own preset.
+def preset_config(cls: type[T], key: str, preset: str) -> T:
+    """The schema ``cls`` of the mapping at ``key`` in the default config composed with ``preset`` picked:
+    e.g. ``preset_config(ShieldConfig, "shield", "shield/off")`` is ``shield=off``'s shield."""
+    return from_mapping(cls, default_values(key, preset), key)
 
-    :param preset: the YAML file under ``conf/``, without ``.yaml``, e.g. ``"algo/ppo"``.
-    :param key: the dotted path of the schema's mapping inside it, e.g. ``"pretrain"``; ``None``: the file.
+
+def conf_defaults(key: str | None = None, preset: str | None = None) -> Callable[[type[T]], type[T]]:
+    """Class decorator, placed below ``@dataclass``: every field written without a default takes the value
+    at ``key.<field>`` of the default config herdctl's own ``conf/`` tree composes (:func:`default_values`),
+    checked and converted as :func:`from_mapping` does, when an instance is made without it. So the YAML,
+    with its units and sources, is the one place a default is written, and ``Schema()`` in Python is the
+    setup ``herdctl train`` runs with no overrides: the preset a group's defaults list picks, not one named
+    here.
+
+    :param key: the dotted path of the schema's mapping in the composed config, e.g. ``"reward.terminal"``;
+        ``None``: the root.
+    :param preset: for a schema of a preset the default config does not pick (``"controller/cbf"``), compose
+        with that one instead.
     """
 
     def decorate(cls: type[T]) -> type[T]:
         for name in cls.__dict__.get("__annotations__", {}):
             if name not in cls.__dict__:
-                factory = functools.partial(_preset_default, cls, preset, key, name)
+                factory = functools.partial(_preset_default, cls, key, preset, name)
                 setattr(cls, name, dataclasses.field(default_factory=factory))
         return cls
 
     return decorate
 
 
-def _preset_default(cls: type, preset: str, key: str | None, name: str) -> Any:
-    data = preset_values(preset, key)
+def _preset_default(cls: type, key: str | None, preset: str | None, name: str) -> Any:
+    data = default_values(key, preset)
     where = f"{key}.{name}" if key else name
     if name not in data:
-        raise ConfigError(f"conf/{preset}.yaml has no key {where}: {cls.__name__} takes its defaults from it")
+        with_preset = f" with {preset}" if preset else ""
+        raise ConfigError(
+            f"the default config{with_preset} has no key {where}: {cls.__name__} takes its defaults from it"
+        )
     return _coerce(data[name], typing.get_type_hints(cls)[name], where)
 
 
@@ -143,7 +253,7 @@ GROUP_FRAMES: tuple[str, ...] = ("world", "herd")
 
 
 @dataclass(frozen=True)
-@conf_defaults("env/cattle/still", "group_objective")
+@conf_defaults("env.cattle.group_objective")
 class GroupObjectiveConfig:
     """Olfati-Saber's gamma agent (the authors' ``_global_clustering``): every cow is drawn towards a
     consensus point, ``-c1g sigma_1(q_i - q_r) - c2g p_i``. The point starts at ``target`` (in the world's
@@ -168,7 +278,7 @@ class GroupObjectiveConfig:
 
 
 @dataclass(frozen=True)
-@conf_defaults("env/cattle/still", "grazing")
+@conf_defaults("env.cattle.grazing")
 class GrazingConfig:
     """Grazing noise: a Langevin (Ornstein-Uhlenbeck velocity) term on every cow,
     ``dv = -v / tau dt + speed_sd sqrt(2 / tau) dW``, so that alone a cow's velocity has the standard
@@ -187,7 +297,7 @@ class GrazingConfig:
 
 
 @dataclass(frozen=True)
-@conf_defaults("env/cattle/still", "panic")
+@conf_defaults("env.cattle.panic")
 class PanicConfig:
     """A flight response that rises sharply when a drone comes near: the top speed ``v_f(d) = max_speed +
     (flight_speed - max_speed) s(d)``, ``s(d) = 1 / (1 + exp((d - radius) / sharpness))`` of the nearest
@@ -213,7 +323,7 @@ class PanicConfig:
 
 
 @dataclass(frozen=True)
-@conf_defaults("env/cattle/still", "laggards")
+@conf_defaults("env.cattle.laggards")
 class LaggardsConfig:
     """A share of the herd, drawn per scenario, that reacts late to drones: their push from the drones is
     the true push ``delay`` seconds ago (a dead time), passed through a first-order lag of time constant
@@ -230,7 +340,7 @@ class LaggardsConfig:
 
 
 @dataclass(frozen=True)
-@conf_defaults("env/cattle/still")
+@conf_defaults("env.cattle")
 class CattleConfig:
     """Olfati-Saber alpha-lattice flocking (paper eq. 1) plus repulsion from drones, and the optional terms
     of the presets in ``conf/env/cattle/``: group objective, grazing noise, panic, laggards."""
@@ -314,7 +424,7 @@ class CattleConfig:
 
 
 @dataclass(frozen=True)
-@conf_defaults("env/default", "drone")
+@conf_defaults("env.drone")
 class DroneConfig:
     """Drone flight limits and the kinematic backend's response."""
 
@@ -344,7 +454,7 @@ def _require_vector(
 
 
 @dataclass(frozen=True)
-@conf_defaults("env/default", "pybullet")
+@conf_defaults("env.pybullet")
 class PybulletConfig:
     """The pybullet quadrotor backend: Crazyflie 2.x motors and its cascaded PID (docs/facts.md section 3).
 
@@ -424,7 +534,7 @@ class PybulletConfig:
 
 
 @dataclass(frozen=True)
-@conf_defaults("env/default", "scenario")
+@conf_defaults("env.scenario")
 class ScenarioConfig:
     """Spawn distribution of an episode (docs/facts.md section 2)."""
 
@@ -473,28 +583,29 @@ SHIELD_SOLVERS: tuple[str, ...] = ("numpy", "daqp")
 
 
 @dataclass(frozen=True)
+@conf_defaults("shield")
 class ShieldConfig:
     """The safety shield on every controller's velocity commands (``conf/shield/``; herdctl, the paper names
     such a layer as future work). :mod:`herdctl.world.shield` has the barriers and the QP.
 
     Each flying drone's command is changed as little as possible (a QP over the planar command) so that
     braking-distance barriers hold to every drone (``drones``) and every cow (``cattle``) within its
-    ``sensing_range``, inside its speed and acceleration bounds. The defaults are the paper's world: no
-    barrier at all (``shield=off``).
+    ``sensing_range``, inside its speed and acceleration bounds. The defaults are the default config's
+    preset (``shield=drones``: drone-drone barriers only); ``shield=off`` is the paper's world.
     """
 
-    drones: bool = False  # barriers between drones
-    cattle: bool = False  # barriers between drones and cows
-    drone_distance: float = 0.5  # m, minimum drone-drone distance (> the 0.2 m collision)
-    cow_distance: float = 0.5  # m, minimum drone-cow distance (eval.min_cow_distance)
-    margin: float = 0.1  # m, added to both distances inside the barriers (the 60 Hz hold, pybullet's lag)
-    braking_acceleration: float = 1.0  # m/s^2, deceleration each drone budgets for (<= its max_acceleration)
-    decay_rate: float = 2.0  # 1/s, alpha of h_dot >= -alpha h
-    sensing_range: float = 4.0  # m, drones and cows within this get a barrier each; farther ones none
-    cow_speed: float | None = None  # m/s, a cow is taken to come straight at the drone this fast; None: top
-    solver: str = "numpy"  # numpy: exact enumeration, batched; daqp: one C call per problem
-    polygon_sides: int = 32  # daqp only: the speed and acceleration discs as inscribed polygons
-    tolerance: float = 1.0e-9  # m/s, a command that meets every barrier within this passes unchanged
+    drones: bool  # barriers between drones
+    cattle: bool  # barriers between drones and cows
+    drone_distance: float  # m, minimum drone-drone distance kept
+    cow_distance: float  # m, minimum drone-cow distance kept
+    margin: float  # m, added to both distances inside the barriers
+    braking_acceleration: float  # m/s^2, deceleration each drone budgets for (<= its max_acceleration)
+    decay_rate: float  # 1/s, alpha of h_dot >= -alpha h
+    sensing_range: float  # m, drones and cows within this get a barrier each; farther ones none
+    cow_speed: float | None  # m/s, a cow is taken to come straight at the drone this fast; None: its top
+    solver: str  # numpy: exact enumeration, batched; daqp: one C call per problem (SHIELD_SOLVERS)
+    polygon_sides: int  # daqp only: the speed and acceleration discs as inscribed polygons
+    tolerance: float  # m/s, a command that meets every barrier within this passes unchanged
 
     @property
     def enabled(self) -> bool:
@@ -553,7 +664,7 @@ GOAL_BEARINGS: tuple[str, ...] = ("away", "random")
 
 
 @dataclass(frozen=True)
-@conf_defaults("env/default", "goal")
+@conf_defaults("env.goal")
 class GoalConfig:
     """The drive task's goal paddock (issue 16; ``conf/task/drive.yaml``): a circle of ``radius`` whose
     centre lies ``distance`` from the herd's spawn centre. ``bearing: away`` puts it on the ray from the
@@ -583,14 +694,14 @@ class GoalConfig:
 
 
 @dataclass(frozen=True)
-@conf_defaults("env/default")
+@conf_defaults("env")
 class EnvConfig:
     """The simulated world: backend, timing, cattle, drones and spawn distribution."""
 
     backend: str
     control_hz: float
     physics_hz: float
-    cattle: CattleConfig = field(default_factory=CattleConfig)
+    cattle: CattleConfig
     drone: DroneConfig
     pybullet: PybulletConfig
     scenario: ScenarioConfig
@@ -644,7 +755,7 @@ MAX_DRONES = 64
 
 
 @dataclass(frozen=True)
-@conf_defaults("drones/paper")
+@conf_defaults("drones")
 class DronesConfig:
     """How many drones fly an episode: drawn uniformly from [min, max] at every reset (paper: 4 to 12)."""
 
@@ -683,7 +794,7 @@ class WorldConfig:
 
 
 @dataclass(frozen=True)
-@conf_defaults("config")
+@conf_defaults()
 class RootConfig:
     """The keys of the root config (``conf/config.yaml``) that are not a group's: checked for type and range
     once the config is composed, by every command (:func:`herdctl.configuration.compose`)."""

@@ -23,6 +23,7 @@ from herdctl.config import (
     WorldConfig,
     conf_dir,
     from_mapping,
+    preset_config,
 )
 from herdctl.config import use_conf_dir as use_conf_dir  # the CLI's --config-dir
 from herdctl.errors import ConfigError
@@ -119,7 +120,7 @@ def legacy_shield(avoidance: Mapping[str, Any] | None) -> ShieldConfig:
     (with its default keys) where ``env.avoidance.enabled`` was true, ``shield=off`` otherwise; the old
     filter's own keys have no successor and are dropped."""
     enabled = bool(avoidance.get("enabled", False)) if isinstance(avoidance, Mapping) else False
-    return dataclasses.replace(ShieldConfig(), drones=enabled)
+    return preset_config(ShieldConfig, "shield", "shield/drones" if enabled else "shield/off")
 
 
 # Folders of conf/ that hold no config presets: herdctl benchmark's definitions (herdctl.benchmark.config).

@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from herdctl import metrics
-from herdctl.config import CattleConfig, DroneConfig, EnvConfig, WorldConfig
+from herdctl.config import CattleConfig, DroneConfig, EnvConfig, ShieldConfig, WorldConfig, preset_config
 from herdctl.control import (
     CBFConfig,
     CBFController,
@@ -27,6 +27,8 @@ from herdctl.world import HerdingWorld
 from herdctl.world.qp import solve_batch
 
 CONF = Path(__file__).resolve().parent.parent / "conf" / "controller" / "cbf.yaml"
+# The CBF herder is tested on its own barriers: no safety shield on its commands (the default has one).
+OFF = preset_config(ShieldConfig, "shield", "shield/off")
 
 # The small protocol: paired scenarios, three drone counts, 30 s episodes at 60 Hz.
 SCENARIOS = np.arange(3)
@@ -49,7 +51,7 @@ def _distances(world: HerdingWorld) -> tuple[np.ndarray, np.ndarray, np.ndarray]
 
 def _run(controller: Controller, seconds: float, world_config: WorldConfig | None = None, **reset) -> dict:
     """Run one batch of paired episodes and record what the tests check."""
-    world = HerdingWorld(world_config or WorldConfig(), len(reset["scenario_ids"]), seed=0)
+    world = HerdingWorld(world_config or WorldConfig(shield=OFF), len(reset["scenario_ids"]), seed=0)
     world.reset(**reset)
     controller.reset(world)
     W = world.n_worlds
@@ -143,7 +145,7 @@ def test_config_errors_name_key_value_and_allowed():
 
 
 def test_limits_above_the_drones_are_refused_at_reset():
-    world = HerdingWorld(WorldConfig(), 1)
+    world = HerdingWorld(WorldConfig(shield=OFF), 1)
     world.reset(scenario_ids=[0], drone_counts=4)
     controller = CBFController(CBFConfig(safety=SafetyConfig(max_speed=3.0)))
     with pytest.raises(
@@ -155,7 +157,7 @@ def test_limits_above_the_drones_are_refused_at_reset():
 # -- one step ------------------------------------------------------------------------------------------
 def test_command_realises_the_filtered_acceleration_on_the_kinematic_backend():
     """v_cmd = v + tau u: the backend's next velocity is v + u dt, |u| and |v_cmd| within their bounds."""
-    world = HerdingWorld(WorldConfig(), 3)
+    world = HerdingWorld(WorldConfig(shield=OFF), 3)
     world.reset(scenario_ids=[0, 1, 2], drone_counts=[4, 8, 12])
     controller = CBFController()
     controller.reset(world)
@@ -174,7 +176,7 @@ def test_command_realises_the_filtered_acceleration_on_the_kinematic_backend():
 
 
 def test_filter_passes_a_safe_nominal_unchanged_and_repairs_an_unsafe_one():
-    world = HerdingWorld(WorldConfig(), 1)
+    world = HerdingWorld(WorldConfig(shield=OFF), 1)
     world.reset(scenario_ids=[0], drone_counts=4)
     controller = CBFController()
     controller.reset(world)
@@ -249,7 +251,7 @@ def test_random_controller_scores_clearly_worse_on_the_same_scenarios(cbf_run, r
 
 
 def test_driving_moves_the_herd_towards_the_target():
-    world_config = WorldConfig(env=EnvConfig(cattle=CattleConfig(count=8)))
+    world_config = WorldConfig(shield=OFF, env=EnvConfig(cattle=CattleConfig(count=8)))
     reset = {"scenario_ids": np.arange(2), "drone_counts": 6}
     end = {}
     for enabled in (False, True):
@@ -266,7 +268,7 @@ def test_deterministic_and_batch_independent():
     """Same scenario, same commands: run to run, and alone or inside a bigger batch."""
 
     def commands(ids, counts, steps=120):
-        world = HerdingWorld(WorldConfig(), len(ids), seed=0)
+        world = HerdingWorld(WorldConfig(shield=OFF), len(ids), seed=0)
         world.reset(scenario_ids=ids, drone_counts=counts)
         controller = CBFController()
         controller.reset(world)
@@ -284,7 +286,7 @@ def test_deterministic_and_batch_independent():
 def test_world_with_other_drone_limits():
     """The controller takes its bounds and the time constant from the world's drones."""
     drone = dataclasses.replace(DroneConfig(), max_speed=1.5, time_constant=0.2, max_acceleration=3.0)
-    world = HerdingWorld(WorldConfig(env=EnvConfig(drone=drone)), 1)
+    world = HerdingWorld(WorldConfig(shield=OFF, env=EnvConfig(drone=drone)), 1)
     world.reset(scenario_ids=[0], drone_counts=6)
     controller = CBFController()
     controller.reset(world)

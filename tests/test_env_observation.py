@@ -7,9 +7,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from herdctl.config import DronesConfig, WorldConfig
+from herdctl.config import DronesConfig, WorldConfig, preset_config
 from herdctl.env import HerdingEnvConfig, HerdingEnvCore, ObservationConfig, TaskConfig
 from herdctl.env.layout import observation_layout
+
+# Paper eq. (8) as the obs=default preset has it (the default config picks obs=velocity).
+EQ8 = preset_config(ObservationConfig, "obs", "obs/default")
 
 SLOTS = 6
 
@@ -17,7 +20,7 @@ SLOTS = 6
 def _core(obs: ObservationConfig | None = None) -> HerdingEnvCore:
     drones = DronesConfig(min=3, max=SLOTS)
     config = HerdingEnvConfig(
-        world=WorldConfig(drones=drones), obs=obs or ObservationConfig(), task=TaskConfig(drones=drones)
+        world=WorldConfig(drones=drones), obs=obs or EQ8, task=TaskConfig(drones=drones)
     )
     return HerdingEnvCore(config, 2, seed=0)
 
@@ -37,7 +40,7 @@ def _cows() -> np.ndarray:
 
 
 def test_default_layout_is_eq8_plus_flags():
-    lay = observation_layout(ObservationConfig(), WorldConfig())
+    lay = observation_layout(EQ8, WorldConfig())
     assert lay.names == (
         "own_state",
         "neighbour_xy",
@@ -48,7 +51,9 @@ def test_default_layout_is_eq8_plus_flags():
     )
     assert [(s.offset, s.length) for s in lay] == [(0, 10), (10, 8), (18, 4), (22, 32), (54, 18), (72, 1)]
     assert lay.size == 10 + 4 * 2 + 4 + 16 * 2 + 9 * 2 + 1
-    plain = observation_layout(ObservationConfig(neighbour_flags=False, active_flag=False), WorldConfig())
+    plain = observation_layout(
+        dataclasses.replace(EQ8, neighbour_flags=False, active_flag=False), WorldConfig()
+    )
     assert plain.size == 10 + 4 * 2 + 16 * 2 + 9 * 2  # exactly eq. (8)
     with pytest.raises(KeyError, match="neighbour_flag"):
         plain["neighbour_flag"]
@@ -99,7 +104,7 @@ def test_cow_vectors_nearest_first():
 
 
 def test_nearby_cattle_keeps_the_nearest():
-    core = _core(ObservationConfig(nearby_cattle=3))
+    core = _core(dataclasses.replace(EQ8, nearby_cattle=3))
     obs = core.reset_scene(*_scene([(0.0, 0.0), (1.0, 0.0), (2.0, 0.0)], _cows()), worlds=np.array([0]))[0]
     block = core.layout["cattle_xy"].of(obs[0]).reshape(3, 2) * 20.0
     np.testing.assert_allclose(block, [(5.0, 5.0), (6.5, 5.0), (5.0, 6.5)], atol=1e-5)
@@ -176,7 +181,7 @@ def test_global_state_is_apart_from_the_observation():
 
 
 def test_layout_follows_the_config():
-    obs = dataclasses.replace(ObservationConfig(), neighbour_drones=2, action_buffer_seconds=0.0)
+    obs = dataclasses.replace(EQ8, neighbour_drones=2, action_buffer_seconds=0.0)
     core = _core(obs)
     assert "action_buffer" not in core.layout
     assert core.layout["neighbour_xy"].length == 4
@@ -184,10 +189,10 @@ def test_layout_follows_the_config():
 
 
 def test_neighbour_velocity_is_relative_and_follows_the_neighbour_order():
-    core = _core(ObservationConfig(neighbour_velocity=True))
+    core = _core(dataclasses.replace(EQ8, neighbour_velocity=True))
     lay = core.layout
     assert lay.names.index("neighbour_velocity") == lay.names.index("neighbour_flag") + 1
-    assert lay.size == observation_layout(ObservationConfig(), WorldConfig()).size + 2 * 4
+    assert lay.size == observation_layout(EQ8, WorldConfig()).size + 2 * 4
     drones = [(0.0, 0.0), (1.0, 0.0), (0.0, 3.0)]
     core.reset_scene(*_scene(drones, _cows()), worlds=np.array([0]))
     core.reset_scene(*_scene(drones, _cows()), worlds=np.array([1]))

@@ -8,17 +8,17 @@ import math
 import numpy as np
 import pytest
 
-import herdctl.env.rewards as env_rewards
-import herdctl.rewards as rewards
-from herdctl.config import DronesConfig, WorldConfig
+import herdctl.env.rewards as rewards
+from herdctl.config import DronesConfig, ShieldConfig, WorldConfig, preset_config
 from herdctl.env import HerdingEnvConfig, HerdingEnvCore, RewardConfig, TaskConfig
-from herdctl.env.config import RewardWeightsConfig, TerminalBonusConfig
+from herdctl.env.config import RewardWeightsConfig, TerminalBonusConfig, paper_reward
 
-
-def test_public_module_is_the_env_module():
-    assert rewards.drone_cattle_spacing is env_rewards.drone_cattle_spacing
-    assert rewards.drone_drone_spacing is env_rewards.drone_drone_spacing
-
+# The reward tests fly the paper's world: no safety shield (the default config has one).
+OFF = preset_config(ShieldConfig, "shield", "shield/off")
+# The paper's reward with its section 4.1 weights alone: centroid 1.0, drone-drone 0.8, drone-cattle 0.6.
+PAPER_TERMS = dataclasses.replace(
+    paper_reward(), weights=RewardWeightsConfig.only(centroid=1.0, drone_drone=0.8, drone_cattle=0.6)
+)
 
 # -- eq. (2)-(3) ---------------------------------------------------------------------------------------------
 A, B, C_, K, D_, R0, LAM = 1.5, 2.1, 3.3, 0.3, -1.0, 1.3, 0.8  # paper section 4.1
@@ -63,7 +63,8 @@ def test_drone_cattle_uses_its_parameters():
 
 
 # -- eq. (4)-(7) ---------------------------------------------------------------------------------------------
-def _paper_r(r: float, d=0.8, s=0.25, rc=0.3, p=1.0, rl=1.5, rmax=8.0) -> float:
+# d*, sigma, r_coll, r_L: paper section 4.1; P_coll and r_max: the paper preset's (the authors' code).
+def _paper_r(r: float, d=0.8, s=0.25, rc=0.3, p=1.0, rl=1.5, rmax=5.0) -> float:
     g = math.exp(-0.5 * ((r - d) / s) ** 2)
     c = -p * (1 - r / rc) if r < rc else 0.0
     lr = -(r - rl) / (rmax - rl) if r > rl else 0.0
@@ -82,7 +83,7 @@ def test_drone_drone_components():
     assert rewards.drone_drone_collision(0.15) == pytest.approx(-0.5)
     assert rewards.drone_drone_collision(0.3) == 0.0 and rewards.drone_drone_collision(2.0) == 0.0
     assert rewards.drone_drone_long_range(1.5) == 0.0 and rewards.drone_drone_long_range(0.2) == 0.0
-    assert rewards.drone_drone_long_range(8.0) == pytest.approx(-1.0)
+    assert rewards.drone_drone_long_range(5.0) == pytest.approx(-1.0)
     assert rewards.drone_drone_collision(0.0, p_coll=3.0) == pytest.approx(-3.0)
 
 
@@ -91,23 +92,23 @@ def test_drone_drone_peaks_at_d_star():
     assert r[np.argmax(rewards.drone_drone_spacing(r))] == pytest.approx(0.8, abs=1e-4)
     assert rewards.drone_drone_spacing(0.8) == pytest.approx(1.0)
     assert r[np.argmax(rewards.drone_drone_spacing(r, d_star=1.2))] == pytest.approx(1.2, abs=1e-4)
-    # Within [-1, 1] up to r_max with herdctl's P_coll = 1 and r_max = 8 m.
-    inside = rewards.drone_drone_spacing(r[r <= 8.0])
+    # Within [-1, 1] up to r_max with the paper preset's P_coll = 1 and r_max = 5 m.
+    inside = rewards.drone_drone_spacing(r[r <= 5.0])
     assert inside.min() >= -1.0 - 1e-12 and inside.max() <= 1.0 + 1e-12
 
 
 # -- normalisation, centroid, terminal bonus -----------------------------------------------------------------
 def test_normalisers_map_the_peaks_to_one():
-    model = env_rewards.RewardModel(RewardConfig(), max_centroid_change=0.1)
+    model = rewards.RewardModel(RewardConfig(), max_centroid_change=0.1)
     assert model.drone_drone_peak == pytest.approx(1.0, abs=1e-9)
     grid = rewards.drone_cattle_spacing(np.linspace(0.0, 20.0, 200001))
     assert model.drone_cattle_peak == pytest.approx(grid.max(), rel=1e-9)
     p = RewardConfig().drone_cattle
     at_peak = np.array([[[np.linspace(0, 20, 200001)[np.argmax(grid)]]]])
-    assert env_rewards.drone_cattle_term(at_peak, p, model.drone_cattle_peak)[0, 0] == pytest.approx(1.0)
+    assert rewards.drone_cattle_term(at_peak, p, model.drone_cattle_peak)[0, 0] == pytest.approx(1.0)
     # Far beyond r_max the drone-drone term is clipped at -1.
     far = np.full((1, 1, 1), 30.0)
-    term = env_rewards.drone_drone_term(far, np.ones((1, 1, 1), bool), RewardConfig().drone_drone, 1.0)
+    term = rewards.drone_drone_term(far, np.ones((1, 1, 1), bool), RewardConfig().drone_drone, 1.0)
     assert term[0, 0] == -1.0
 
 
@@ -115,7 +116,7 @@ def test_drone_drone_term_averages_only_existing_neighbours():
     p = RewardConfig().drone_drone
     distance = np.array([[[0.8, 1.05, np.inf, np.inf]]])
     valid = np.isfinite(distance)
-    term = env_rewards.drone_drone_term(distance, valid, p, 1.0)
+    term = rewards.drone_drone_term(distance, valid, p, 1.0)
     assert term[0, 0] == pytest.approx((1.0 + math.exp(-0.5)) / 2)
 
 
@@ -135,7 +136,9 @@ def test_terminal_bonus_parts():
 
 
 def test_reward_model_is_pure():
-    model = env_rewards.RewardModel(RewardConfig(), max_centroid_change=0.05)
+    paper = paper_reward()
+    reward = dataclasses.replace(paper, centroid=dataclasses.replace(paper.centroid, gain=1.0))
+    model = rewards.RewardModel(reward, max_centroid_change=0.05, max_drone_step=0.05)
     rng = np.random.default_rng(0)
     kwargs = dict(
         mask=np.ones((2, 3), bool),
@@ -150,7 +153,7 @@ def test_reward_model_is_pure():
     )
     first = model.compute(**kwargs)
     second = model.compute(**kwargs)
-    for name in env_rewards.TERM_NAMES:
+    for name in rewards.TERM_NAMES:
         np.testing.assert_array_equal(first.terms[name], second.terms[name])
     assert first.terms["centroid"][0, 0] == pytest.approx(0.4)
     assert first.terms["centroid"][1, 0] == pytest.approx(-0.2)
@@ -159,7 +162,9 @@ def test_reward_model_is_pure():
 # -- weights in the environment ------------------------------------------------------------------------------
 def _scene_core() -> HerdingEnvCore:
     drones = DronesConfig(min=4, max=6)
-    config = HerdingEnvConfig(world=WorldConfig(drones=drones), task=TaskConfig(drones=drones))
+    config = HerdingEnvConfig(
+        world=WorldConfig(drones=drones, shield=OFF), task=TaskConfig(reward=PAPER_TERMS, drones=drones)
+    )
     core = HerdingEnvCore(config, 1, seed=0)
     xy = np.zeros((1, 6, 2))
     xy[0, :4] = [(0.0, 0.0), (0.9, 0.0), (0.0, 1.1), (1.0, 1.0)]
@@ -175,7 +180,7 @@ def test_total_is_the_weighted_sum_of_the_terms_and_follows_the_weights():
     action = np.zeros((1, 6, 2))
     action[0, :4] = [0.5, 0.5]
     result = core.step(action)
-    weights = RewardWeightsConfig()
+    weights = PAPER_TERMS.weights
     expected = (
         weights.centroid * result.terms["centroid"]
         + weights.drone_drone * result.terms["drone_drone"]
@@ -203,28 +208,28 @@ def test_total_is_the_weighted_sum_of_the_terms_and_follows_the_weights():
 def test_ring_radius_is_the_herd_edge_plus_the_standoff():
     cows = np.array([[[0.0, 0.0], [3.0, 0.0], [0.0, -1.0]]])  # farthest cow 3 m from the origin
     drones = np.array([[[5.0, 0.0], [0.0, 2.0]]])
-    radius, distance = env_rewards.ring_radius(drones, cows, np.zeros((1, 2)), standoff=1.5)
+    radius, distance = rewards.ring_radius(drones, cows, np.zeros((1, 2)), standoff=1.5)
     assert radius[0] == pytest.approx(4.5)
     np.testing.assert_allclose(distance[0], [5.0, 2.0])
 
 
 def test_ring_spacing_is_the_polygon_side_and_tends_to_the_arc():
-    assert env_rewards.ring_spacing(1.0, 4) == pytest.approx(math.sqrt(2.0))
-    assert env_rewards.ring_spacing(2.0, 6) == pytest.approx(2.0)  # a hexagon's side is its radius
-    assert env_rewards.ring_spacing(3.0, 1) == 0.0
+    assert rewards.ring_spacing(1.0, 4) == pytest.approx(math.sqrt(2.0))
+    assert rewards.ring_spacing(2.0, 6) == pytest.approx(2.0)  # a hexagon's side is its radius
+    assert rewards.ring_spacing(3.0, 1) == 0.0
     arc = 2 * math.pi * 5.0 / 100  # docs/facts.md section 7's 2 pi R / N
-    assert env_rewards.ring_spacing(5.0, 100) == pytest.approx(arc, rel=1e-3)
+    assert rewards.ring_spacing(5.0, 100) == pytest.approx(arc, rel=1e-3)
     np.testing.assert_allclose(
-        env_rewards.ring_spacing(np.array([1.0, 1.0]), np.array([3, 12])),
+        rewards.ring_spacing(np.array([1.0, 1.0]), np.array([3, 12])),
         [math.sqrt(3.0), 2 * math.sin(math.pi / 12)],
     )
 
 
 def test_ring_and_proximity_terms_peak_and_bound():
     radius = np.array([4.0])
-    term = env_rewards.ring_term(np.array([[4.0, 5.5, 2.5, 10.0]]), radius, scale=1.5)
+    term = rewards.ring_term(np.array([[4.0, 5.5, 2.5, 10.0]]), radius, scale=1.5)
     np.testing.assert_allclose(term[0], [1.0, math.exp(-1.0), math.exp(-1.0), math.exp(-4.0)])
-    prox = env_rewards.proximity_term(np.array([0.0, 0.5, 1.0, 3.0, np.inf]), safety_distance=1.0)
+    prox = rewards.proximity_term(np.array([0.0, 0.5, 1.0, 3.0, np.inf]), safety_distance=1.0)
     np.testing.assert_allclose(prox, [-1.0, -0.25, 0.0, 0.0, 0.0])
 
 
@@ -232,21 +237,22 @@ def test_ring_spacing_term_scores_only_the_nearest_existing_neighbours():
     d_star = np.array([2.0])
     distance = np.array([[[2.0, 2.0, 0.5, 9.0], [2.0, np.inf, np.inf, np.inf]]])
     valid = np.array([[[True, True, True, True], [True, False, False, False]]])
-    term = env_rewards.ring_spacing_term(distance, valid, d_star, sigma=0.25, neighbours=2)
+    term = rewards.ring_spacing_term(distance, valid, d_star, sigma=0.25, neighbours=2)
     np.testing.assert_allclose(term[0], [1.0, 1.0])  # the third-nearest, too close, is not scored
-    off = env_rewards.ring_spacing_term(distance * 1.25, valid, d_star, sigma=0.25, neighbours=2)
+    off = rewards.ring_spacing_term(distance * 1.25, valid, d_star, sigma=0.25, neighbours=2)
     np.testing.assert_allclose(off[0], [math.exp(-0.5), math.exp(-0.5)])  # one sigma off
 
 
 def _ring_config(**weights: float) -> RewardConfig:
-    base = dict(centroid=0.0, drone_drone=0.0, drone_cattle=0.0, terminal=0.0)
-    return RewardConfig(weights=RewardWeightsConfig(**{**base, **weights}))
+    """The ring preset's parameters with only ``weights`` on."""
+    return dataclasses.replace(RewardConfig(), weights=RewardWeightsConfig.only(**weights))
 
 
 def _polygon_core(config: RewardConfig, n: int, radius: float) -> HerdingEnvCore:
     """One world: ``n`` drones on a regular polygon of ``radius`` around a 4 x 4 herd centred at 0."""
     drones = DronesConfig(min=n, max=8)
-    env = HerdingEnvConfig(world=WorldConfig(drones=drones), task=TaskConfig(reward=config, drones=drones))
+    world = WorldConfig(drones=drones, shield=OFF)
+    env = HerdingEnvConfig(world=world, task=TaskConfig(reward=config, drones=drones))
     core = HerdingEnvCore(env, 1, seed=0)
     angle = 2 * np.pi * np.arange(8) / n
     xy = (radius * np.stack((np.cos(angle), np.sin(angle)), -1))[None]
@@ -291,16 +297,17 @@ def test_proximity_penalises_near_misses_before_they_collide():
     config = _ring_config(proximity=1.0)
     core = _polygon_core(config, 4, 3.0)
     xy = core.world.drone_pos.copy()
-    xy[0, 1] = xy[0, 0] + [0.0, 0.5]  # 0.5 m apart: within the 1 m safety distance, beyond a collision
+    xy[0, 1] = xy[0, 0] + [0.0, 0.5]  # 0.5 m apart: within the safety distance, beyond a collision
     core.reset_scene(xy, core.world.drone_mask.copy(), core.world.cattle_pos.copy())
     result = core.step(np.zeros((1, 8, 2)))
     assert not result.terminated[0]
-    assert result.terms["proximity"][0, 0] == pytest.approx(-0.25, abs=0.02)
+    expected = -((1.0 - 0.5 / config.ring.safety_distance) ** 2)
+    assert result.terms["proximity"][0, 0] == pytest.approx(expected, abs=0.02)
     assert result.terms["proximity"][0, 2] == 0.0
 
 
 def test_paper_preset_leaves_the_ring_terms_out():
-    model = env_rewards.RewardModel(RewardConfig(), max_centroid_change=0.05)
+    model = rewards.RewardModel(paper_reward(), max_centroid_change=0.05, max_drone_step=0.05)
     assert not model.uses_ring and not model.needs_enclosure
     d = model.desired_spacing(np.zeros((2, 4, 2)), np.ones((2, 16, 2)), np.ones((2, 4), bool))
     np.testing.assert_array_equal(d, [0.8, 0.8])
@@ -324,6 +331,9 @@ def test_alive_pays_every_flying_drone_so_a_failure_forfeits_the_rest():
     np.testing.assert_array_equal(result.terms["alive"][0], [1, 1, 1, 1, 1, 0, 0, 0])
     np.testing.assert_allclose(result.reward[0], result.terms["alive"][0])
     assert (
-        "alive" in env_rewards.TERM_NAMES
-        and env_rewards.RewardModel(RewardConfig(), max_centroid_change=0.05).weights["alive"] == 0.0
+        "alive" in rewards.TERM_NAMES
+        and rewards.RewardModel(paper_reward(), max_centroid_change=0.05, max_drone_step=0.05).weights[
+            "alive"
+        ]
+        == 0.0
     )  # the paper has none

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from herdctl.cli import main
-from herdctl.config import DronesConfig, EnvConfig, ScenarioConfig, WorldConfig
+from herdctl.config import DronesConfig, EnvConfig, ScenarioConfig, ShieldConfig, WorldConfig, preset_config
 from herdctl.configuration import compose
 from herdctl.env import HerdingEnvCore
 from herdctl.env import rewards as env_rewards
@@ -24,6 +24,7 @@ from herdctl.env.config import (
     TaskConfig,
     TerminationConfig,
     env_config,
+    paper_reward,
 )
 from herdctl.env.terminations import success_condition
 from herdctl.errors import ConfigError
@@ -47,11 +48,13 @@ def core_for(
     termination: TerminationConfig | None = None,
     seconds: float = 20.0,
 ) -> HerdingEnvCore:
-    """One world with ``n_drones`` drones (kinematic, no avoidance), far from a still herd."""
-    world = WorldConfig(drones=DronesConfig(min=n_drones, max=n_drones))
+    """One world with ``n_drones`` drones (kinematic, no shield), far from a still herd; the paper's reward
+    unless ``reward`` says otherwise."""
+    off = preset_config(ShieldConfig, "shield", "shield/off")
+    world = WorldConfig(drones=DronesConfig(min=n_drones, max=n_drones), shield=off)
     term = termination or TerminationConfig()
     task = TaskConfig(
-        reward=reward or RewardConfig(),
+        reward=reward or paper_reward(),
         termination=dataclasses.replace(term, episode_seconds=seconds),
         drones=world.drones,
     )

@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from herdctl.config import ShieldConfig, WorldConfig
+from herdctl.config import ShieldConfig, WorldConfig, preset_config
 from herdctl.configuration import compose, legacy_shield, world_config
 from herdctl.control import RushConfig, RushController
 from herdctl.errors import ConfigError
@@ -20,6 +20,7 @@ from herdctl.world.qp import project_planar, solve_batch
 from herdctl.world.shield import Shield
 
 FULL = world_config(compose(["shield=full"]))
+OFF = preset_config(ShieldConfig, "shield", "shield/off")  # the paper's world: no barrier
 DRONE = FULL.env.drone
 TOL = 1e-7  # m/s, what "satisfies" allows for rounding
 
@@ -244,7 +245,7 @@ def test_a_drone_squeezed_between_a_cow_and_a_drone_gets_the_fallback():
 
 
 def test_shield_off_leaves_commands_alone_and_reports_nothing():
-    config = dataclasses.replace(WorldConfig(), shield=ShieldConfig())
+    config = dataclasses.replace(WorldConfig(), shield=OFF)
     world = HerdingWorld(config, 2, seed=0)
     world.reset(drone_counts=4)
     assert world.shield is None
@@ -325,7 +326,7 @@ def test_head_on_rush_at_each_other_is_stopped():
 
 
 def test_rush_flies_at_top_speed_at_its_target():
-    config = dataclasses.replace(WorldConfig(), shield=ShieldConfig())
+    config = dataclasses.replace(WorldConfig(), shield=OFF)
     world = HerdingWorld(config, 2, seed=0)
     world.reset(drone_counts=5)
     command = RushController().act(world)
@@ -346,8 +347,9 @@ def test_presets_and_their_labels():
     full = world_config(compose(["shield=full"])).shield
     assert full.label == "full" and full.drones and full.cattle
     assert world_config(compose(["+experiment=paper"])).shield.label == "off"
-    # Every preset shares full.yaml's parameters; the schema's defaults are those too.
-    assert dataclasses.replace(full, drones=False, cattle=False) == ShieldConfig()
+    # Every preset shares full.yaml's parameters; the schema's defaults are the default config's (drones).
+    assert dataclasses.replace(full, drones=False, cattle=False) == OFF
+    assert dataclasses.replace(full, cattle=False) == ShieldConfig()
 
 
 @pytest.mark.parametrize(
@@ -383,14 +385,7 @@ def test_the_shield_terms_reward_and_report_what_it_did():
     from herdctl.env.config import RewardConfig, RewardWeightsConfig
 
     drones = DronesConfig(min=4, max=4)
-    weights = RewardWeightsConfig(
-        centroid=0.0,
-        drone_drone=0.0,
-        drone_cattle=0.0,
-        terminal=0.0,
-        shield_intervention=1.0,
-        shield_change=2.0,
-    )
+    weights = RewardWeightsConfig.only(shield_intervention=1.0, shield_change=2.0)
     world = dataclasses.replace(FULL, drones=drones)
     config = HerdingEnvConfig(
         world=world, task=TaskConfig(reward=RewardConfig(weights=weights), drones=drones)

@@ -17,7 +17,7 @@ from herdctl.errors import ConfigError
 
 
 @dataclass(frozen=True)
-@conf_defaults("controller/cbf", "nominal")
+@conf_defaults("controller.nominal", preset="controller/cbf")
 class NominalConfig:
     """Edge following: ``u_nom = k_v (v_des - v_i)`` with
     ``v_des = sum_j k_f f(||x_ij||) x_hat_ij + sum_k k_r f_r(||x_ik||) x_hat_ik`` (docs/facts.md section 4).
@@ -71,7 +71,7 @@ class NominalConfig:
 
 
 @dataclass(frozen=True)
-@conf_defaults("controller/cbf", "convergence")
+@conf_defaults("controller.convergence", preset="controller/cbf")
 class ConvergenceConfig:
     """Convergence around the herd: every drone's nearest-animal distance varies by less than
     ``tolerance`` (max - min) over the last ``window`` seconds."""
@@ -85,7 +85,7 @@ class ConvergenceConfig:
 
 
 @dataclass(frozen=True)
-@conf_defaults("controller/cbf", "drive")
+@conf_defaults("controller.drive", preset="controller/cbf")
 class DriveConfig:
     """Leader selection and herd driving, once the drones have converged around the herd.
 
@@ -112,7 +112,7 @@ class DriveConfig:
 
 
 @dataclass(frozen=True)
-@conf_defaults("controller/cbf", "safety")
+@conf_defaults("controller.safety", preset="controller/cbf")
 class SafetyConfig:
     """The QP safety filter's constraints (docs/facts.md section 4): minimum drone-drone and drone-animal
     distances and the maximum drone-drone distance as braking-distance CBFs, and input bounds."""
@@ -166,7 +166,7 @@ class SafetyConfig:
 
 
 @dataclass(frozen=True)
-@conf_defaults("controller/cbf", "qp")
+@conf_defaults("controller.qp", preset="controller/cbf")
 class QPConfig:
     """The per-drone QP over ``x = [u_x, u_y, omega, delta]``: minimise
     ``||u - u_nom||^2 + decay_weight (omega - decay_rate)^2 + slack_weight delta^2`` (optimal-decay CBF:
@@ -185,7 +185,7 @@ class QPConfig:
 
 
 @dataclass(frozen=True)
-@conf_defaults("controller/cbf")
+@conf_defaults("controller", preset="controller/cbf")
 class CBFConfig:
     """The rule-based CBF herder (Nguyen et al. 2024; docs/facts.md section 4),
     ``conf/controller/cbf.yaml``."""
@@ -224,7 +224,7 @@ RUSH_TARGETS: tuple[str, ...] = ("herd", "drone")
 
 
 @dataclass(frozen=True)
-@conf_defaults("controller/rush")
+@conf_defaults("controller", preset="controller/rush")
 class RushConfig:
     """The rush test controller (:mod:`herdctl.control.rush`), ``conf/controller/rush.yaml``."""
 
@@ -249,7 +249,7 @@ STROMBOM_MODES: tuple[str, ...] = ("auto", "encircle", "drive")
 
 
 @dataclass(frozen=True)
-@conf_defaults("controller/strombom")
+@conf_defaults("controller", preset="controller/strombom")
 class StrombomConfig:
     """Strombom et al. (2014) collect-and-drive shepherding, split over the herd's perimeter
     (:mod:`herdctl.control.strombom`), ``conf/controller/strombom.yaml``.

@@ -11,17 +11,26 @@ layout is fixed for the life of an environment, since a policy's input size depe
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
 from omegaconf import DictConfig
 
-from herdctl.config import MAX_DRONES, DronesConfig, WorldConfig, conf_defaults, from_mapping, require
+from herdctl.config import (
+    MAX_DRONES,
+    DronesConfig,
+    WorldConfig,
+    conf_defaults,
+    from_mapping,
+    preset_config,
+    require,
+)
 
 
 # -- observation ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-@conf_defaults("obs/default")
+@conf_defaults("obs")
 class ObservationConfig:
     """The actor's observation, paper eq. (8) and section 3.6 (layout in :mod:`herdctl.env.layout`). The
     keys, their units and defaults: ``conf/obs/default.yaml``."""
@@ -74,17 +83,19 @@ class ObservationConfig:
 
 # -- rewards -------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
+@conf_defaults("reward.drone_cattle")
 class DroneCattleSpacingConfig:
-    """Paper eq. (2)-(3) with the section 4.1 values; ``nearest_cows`` says which cows a drone scores."""
+    """The parameters of paper eq. (2)-(3) (its section 4.1 values in every preset but ``authors``);
+    ``nearest_cows`` says which cows a drone scores."""
 
-    a: float = 1.5  # A, positive amplification
-    b: float = 2.1  # B, negative amplification
-    c: float = 3.3  # m, width of the positive Gaussian
-    k: float = 0.3  # m, width of the negative Gaussian
-    d: float = -1.0  # m, positive peak offset
-    r0: float = 1.3  # m, piecewise threshold
-    lam: float = 0.8  # 1/m, exponential decay lambda
-    nearest_cows: int = 1  # a drone's term is the mean of f over its this many nearest cows
+    a: float  # A, positive amplification
+    b: float  # B, negative amplification
+    c: float  # m, width of the positive Gaussian
+    k: float  # m, width of the negative Gaussian
+    d: float  # m, positive peak offset
+    r0: float  # m, piecewise threshold
+    lam: float  # 1/m, exponential decay lambda
+    nearest_cows: int  # a drone's term is the mean of f over its this many nearest cows
 
     def validate(self, world: WorldConfig, prefix: str) -> None:
         for name in ("c", "k", "r0"):
@@ -101,19 +112,20 @@ class DroneCattleSpacingConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("reward.drone_drone")
 class DroneDroneSpacingConfig:
-    """Paper eq. (4)-(7) with the section 4.1 values; P_coll and r_max are herdctl's choice (see
-    :func:`herdctl.env.rewards.drone_drone_spacing`)."""
+    """The parameters of paper eq. (4)-(7); the paper gives d*, sigma, r_coll and r_L (section 4.1), not
+    P_coll or r_max (see :func:`herdctl.env.rewards.drone_drone_spacing`)."""
 
-    d_star: float = 0.8  # m, desired inter-drone distance
-    sigma: float = 0.25  # m, width of the Gaussian G
-    r_coll: float = 0.3  # m, collision-penalty threshold
-    p_coll: float = 1.0  # P_coll, collision penalty at r = 0 (herdctl)
-    r_l: float = 1.5  # m, start of the long-range penalty L
-    r_max: float = 8.0  # m, L reaches -1 here (herdctl: the isolation distance)
-    neighbours: int = 4  # a drone's term is the mean of R over its this many nearest drones
-    long_range_gain: float = 1.0  # L of eq. (7) times this (the authors' code: 0.3; paper: 1)
-    distance_bonus: float = 0.0  # + this x (1 - |r - d*|) (the authors' code: 0.1; not in eq. 4)
+    d_star: float  # m, desired inter-drone distance
+    sigma: float  # m, width of the Gaussian G
+    r_coll: float  # m, collision-penalty threshold
+    p_coll: float  # P_coll, collision penalty at r = 0 (herdctl)
+    r_l: float  # m, start of the long-range penalty L
+    r_max: float  # m, L reaches -1 here (herdctl: the isolation distance)
+    neighbours: int  # a drone's term is the mean of R over its this many nearest drones
+    long_range_gain: float  # L of eq. (7) times this (the authors' code: 0.3; paper: 1)
+    distance_bonus: float  # + this x (1 - |r - d*|) (the authors' code: 0.1; not in eq. 4)
 
     def validate(self, world: WorldConfig, prefix: str) -> None:
         require(self.d_star > 0, f"{prefix}.d_star", self.d_star, "> 0 m")
@@ -132,12 +144,13 @@ class DroneDroneSpacingConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("reward.drone_drone_simple")
 class SimpleSpacingConfig:
     """The authors' code's piecewise-linear drone spacing reward (``CattleAviary.SimpleSpacingReward``; not
     in the paper): +1 within ``d* (1 +- tolerance)``, falling linearly to -1 at 0 and at ``max_range``."""
 
-    tolerance: float = 0.3  # fraction of d* (the authors' level tolerance)
-    max_range: float = 7.0  # m, -1 here (the authors' code)
+    tolerance: float  # fraction of d* (the authors' level tolerance)
+    max_range: float  # m, -1 here (the authors' code)
 
     def validate(self, prefix: str, d_star: float) -> None:
         require(0 < self.tolerance < 1, f"{prefix}.tolerance", self.tolerance, "(0, 1)")
@@ -151,30 +164,33 @@ class SimpleSpacingConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("reward.centroid")
 class CentroidConfig:
     """Section 3.3's centroid term: the step's progress of the drones' centroid towards the herd's, divided
     by the largest progress a step allows, times ``gain``, clipped to [-1, 1]."""
 
-    gain: float = 1.0  # [-] the authors' code: 5 (so 20 % of top speed already scores 1)
-    include_cattle_speed: bool = True  # the largest progress is (drone + cow top speed) dt; else the
-    #                                    drone's top speed x dt alone (the authors' code)
+    gain: float  # [-] the authors' code: 5 (so 20 % of top speed already scores 1)
+    include_cattle_speed: bool  # the largest progress is (drone + cow top speed) dt; else the
+    #                             drone's top speed x dt alone (the authors' code)
 
     def validate(self, prefix: str) -> None:
         require(self.gain > 0, f"{prefix}.gain", self.gain, "> 0")
 
 
 @dataclass(frozen=True)
+@conf_defaults("reward.centring")
 class CentringConfig:
     """herdctl's optional centring term ``exp(-distance / scale)`` (docs/facts.md section 7); weight 0 in
     paper."""
 
-    scale: float = 2.0  # m
+    scale: float  # m
 
     def validate(self, prefix: str) -> None:
         require(self.scale > 0, f"{prefix}.scale", self.scale, "> 0 m")
 
 
 @dataclass(frozen=True)
+@conf_defaults("reward.ring")
 class RingConfig:
     """herdctl's ring preset (docs/facts.md section 7): the drones' ring follows the herd.
 
@@ -183,11 +199,11 @@ class RingConfig:
     active drones on that ring, ``d* = 2 R sin(pi / N)`` (about ``2 pi R / N`` for many drones).
     """
 
-    standoff: float = 1.0  # m, the ring's distance beyond the herd's edge
-    radius_scale: float = 1.5  # m, decay length of the ring term exp(-|r - R| / scale)
-    spacing_sigma: float = 0.25  # fraction of d*, width of the spacing Gaussian
-    spacing_neighbours: int = 2  # a drone's spacing term is the mean over its this many nearest drones
-    safety_distance: float = 1.0  # m, the proximity penalty -(1 - r / this)^2 starts here
+    standoff: float  # m, the ring's distance beyond the herd's edge
+    radius_scale: float  # m, decay length of the ring term exp(-|r - R| / scale)
+    spacing_sigma: float  # fraction of d*, width of the spacing Gaussian
+    spacing_neighbours: int  # a drone's spacing term is the mean over its this many nearest drones
+    safety_distance: float  # m, the proximity penalty -(1 - r / this)^2 starts here
 
     def validate(self, prefix: str) -> None:
         require(self.standoff >= 0, f"{prefix}.standoff", self.standoff, ">= 0 m")
@@ -203,23 +219,22 @@ class RingConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("reward.terminal")
 class TerminalBonusConfig:
     """The bonus of an episode that ends without failure (paper section 4.1): a centroid part and a herding
     part. Only the 1.5 x distance penalty is the paper's number; the rest are herdctl's choice."""
 
-    reach_distance: float = 1.0  # m, the drones "reached the cattle centroid" within this distance
-    reached_bonus: float = 5.0  # bonus when they did
-    distance_penalty: float = 1.5  # 1/m, else minus this times the centroid distance (paper: 1.5)
-    herded_all_bonus: float = 10.0  # every cow enclosed; a fraction f in (0, 1) earns f times this
-    herded_none_penalty: float = -5.0  # no cow enclosed
-    on_time_limit: bool = True  # also paid when the time limit ends an episode (herdctl); False: only on a
-    #                             success ending (paper 4.1: "when a training episode was successfully
-    #                             terminated")
-    success_bonus: float = 0.0  # the authors' code: a flat bonus on a success ending of a level without an
-    #                             effectiveness test (50) ...
-    effectiveness_bonus: float = (
-        0.0  # ... and this x effectiveness (%) on one with (2); both paid on success only
-    )
+    reach_distance: float  # m, the drones "reached the cattle centroid" within this distance
+    reached_bonus: float  # bonus when they did
+    distance_penalty: float  # 1/m, else minus this times the centroid distance (paper: 1.5)
+    herded_all_bonus: float  # every cow enclosed; a fraction f in (0, 1) earns f times this
+    herded_none_penalty: float  # no cow enclosed
+    on_time_limit: bool  # also paid when the time limit ends an episode (herdctl); False: only on a
+    #                      success ending (paper 4.1: "when a training episode was successfully
+    #                      terminated")
+    success_bonus: float  # the authors' code: a flat bonus on a success ending of a level without an
+    #                       effectiveness test (50) ...
+    effectiveness_bonus: float  # ... and this x effectiveness (%) on one with (2); both paid on success only
 
     def validate(self, prefix: str) -> None:
         require(self.reach_distance >= 0, f"{prefix}.reach_distance", self.reach_distance, ">= 0 m")
@@ -227,49 +242,58 @@ class TerminalBonusConfig:
 
 
 @dataclass(frozen=True)
+@conf_defaults("reward.weights")
 class RewardWeightsConfig:
     """Weights of the normalised terms (paper section 4.1: centroid 1.0, drone-drone 0.8, drone-cattle
     0.6)."""
 
-    centroid: float = 1.0
-    drone_drone: float = 0.8
-    drone_cattle: float = 0.6
-    centring: float = 0.0  # herdctl, off in the paper
-    terminal: float = 1.0  # herdctl, the paper gives the bonus no weight
-    failure: float = 0.0  # herdctl, the paper names no failure penalty
-    ring: float = 0.0  # herdctl ring preset: distance to the ring around the herd's edge
-    ring_spacing: float = 0.0  # herdctl ring preset: spacing to the ring's neighbours, d* from the herd
-    enclosure: float = 0.0  # herdctl ring preset: fraction of cows enclosed this step
-    proximity: float = 0.0  # herdctl ring preset: penalty for a drone nearer than the safety distance
-    alive: float = 0.0  # herdctl ring preset: 1 per flying drone and step
-    time_limit: float = 0.0  # -this when the time limit ends an episode (the authors' code: 50, as failure)
-    drone_drone_simple: float = 0.0  # the authors' code's piecewise-linear spacing reward (not in the paper)
-    shield_intervention: float = 0.0  # herdctl: -1 per drone and step whose command the shield changed
-    shield_change: float = 0.0  # herdctl: minus the shield's change of the command / top speed
-    goal_progress: float = 0.0  # herdctl, task=drive: the herd centroid's progress to the goal paddock
-    goal_fraction: float = 0.0  # herdctl, task=drive: share of the herd inside the paddock this step
+    centroid: float
+    drone_drone: float
+    drone_cattle: float
+    centring: float  # herdctl, off in the paper
+    terminal: float  # herdctl, the paper gives the bonus no weight
+    failure: float  # herdctl, the paper names no failure penalty
+    ring: float  # herdctl ring preset: distance to the ring around the herd's edge
+    ring_spacing: float  # herdctl ring preset: spacing to the ring's neighbours, d* from the herd
+    enclosure: float  # herdctl ring preset: fraction of cows enclosed this step
+    proximity: float  # herdctl ring preset: penalty for a drone nearer than the safety distance
+    alive: float  # herdctl ring preset: 1 per flying drone and step
+    time_limit: float  # -this when the time limit ends an episode (the authors' code: 50, as failure)
+    drone_drone_simple: float  # the authors' code's piecewise-linear spacing reward (not in the paper)
+    shield_intervention: float  # herdctl: -1 per drone and step whose command the shield changed
+    shield_change: float  # herdctl: minus the shield's change of the command / top speed
+    goal_progress: float  # herdctl, task=drive: the herd centroid's progress to the goal paddock
+    goal_fraction: float  # herdctl, task=drive: share of the herd inside the paddock this step
 
     def as_dict(self) -> dict[str, float]:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
+    @classmethod
+    def only(cls, **weights: float) -> RewardWeightsConfig:
+        """The ``weights`` given, every other weight 0: ``RewardWeightsConfig.only(ring=1.0)`` rewards the
+        ring term alone."""
+        return cls(**({f.name: 0.0 for f in dataclasses.fields(cls)} | weights))
+
 
 @dataclass(frozen=True)
+@conf_defaults("reward")
 class RewardConfig:
-    """Every reward parameter (``conf/reward/``); formulas in :mod:`herdctl.env.rewards`."""
+    """Every reward parameter (``conf/reward/``); formulas in :mod:`herdctl.env.rewards`. Its defaults are
+    the default config's preset (``reward=ring``); :func:`paper_reward` is the paper's."""
 
-    preset: str = "custom"  # the conf/reward/ preset these values come from (a curriculum may need one)
-    weights: RewardWeightsConfig = field(default_factory=RewardWeightsConfig)
-    normalise: bool = True  # the spacing terms divided by their peak and clipped to [-1, 1] (paper 3.3);
-    #                         False: their raw values (the authors' code)
-    team_average: bool = False  # every drone gets its world's mean of the spacing terms (the authors' code:
-    #                             one reward for the whole team); False: each drone its own
-    centroid: CentroidConfig = field(default_factory=CentroidConfig)
-    drone_cattle: DroneCattleSpacingConfig = field(default_factory=DroneCattleSpacingConfig)
-    drone_drone: DroneDroneSpacingConfig = field(default_factory=DroneDroneSpacingConfig)
-    drone_drone_simple: SimpleSpacingConfig = field(default_factory=SimpleSpacingConfig)
-    centring: CentringConfig = field(default_factory=CentringConfig)
-    ring: RingConfig = field(default_factory=RingConfig)
-    terminal: TerminalBonusConfig = field(default_factory=TerminalBonusConfig)
+    preset: str  # the conf/reward/ preset these values come from (a curriculum may need one)
+    weights: RewardWeightsConfig
+    normalise: bool  # the spacing terms divided by their peak and clipped to [-1, 1] (paper 3.3);
+    #                  False: their raw values (the authors' code)
+    team_average: bool  # every drone gets its world's mean of the spacing terms (the authors' code:
+    #                     one reward for the whole team); False: each drone its own
+    centroid: CentroidConfig
+    drone_cattle: DroneCattleSpacingConfig
+    drone_drone: DroneDroneSpacingConfig
+    drone_drone_simple: SimpleSpacingConfig
+    centring: CentringConfig
+    ring: RingConfig
+    terminal: TerminalBonusConfig
 
     def validate(self, world: WorldConfig, prefix: str = "reward") -> None:
         self.drone_cattle.validate(world, f"{prefix}.drone_cattle")
@@ -289,9 +313,17 @@ class RewardConfig:
             )
 
 
+@functools.cache
+def paper_reward() -> RewardConfig:
+    """The paper's reward parameters, ``conf/reward/paper.yaml`` (paper sections 3.3-3.4 and 4.1, the
+    authors' code where the paper is silent): what the reward functions of :mod:`herdctl.env.rewards` use
+    for a parameter a caller leaves out."""
+    return preset_config(RewardConfig, "reward", "reward/paper")
+
+
 # -- terminations --------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-@conf_defaults("termination/default")
+@conf_defaults("termination")
 class TerminationConfig:
     """When an episode ends (docs/facts.md section 2): failures and success terminate, the time limit
     truncates.

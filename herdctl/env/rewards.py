@@ -76,7 +76,8 @@ drone-drone 0.8, drone-cattle 0.6), the weight ``terminal`` applying to both ter
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import dataclasses
+from typing import NamedTuple, TypeVar
 
 import numpy as np
 
@@ -86,7 +87,11 @@ from herdctl.env.config import (
     RewardConfig,
     SimpleSpacingConfig,
     TerminalBonusConfig,
+    paper_reward,
 )
+
+# A parameter dataclass of one reward term.
+P = TypeVar("P", DroneCattleSpacingConfig, DroneDroneSpacingConfig, SimpleSpacingConfig)
 
 ArrayLike = np.ndarray | float
 
@@ -145,41 +150,58 @@ def _out(value: np.ndarray) -> np.ndarray:
     return value[()] if value.ndim == 0 else value
 
 
+def _given(defaults: P, **values: float | None) -> P:
+    """``defaults`` with the parameters a caller gave (those not None) in their place."""
+    values = {name: value for name, value in values.items() if value is not None}
+    return dataclasses.replace(defaults, **values) if values else defaults
+
+
 # -- paper eq. (2)-(3): drone-cattle spacing -----------------------------------------------------------------
+# The public functions take each parameter by keyword; one left out (None) is the paper preset's
+# (herdctl.env.config.paper_reward: conf/reward/paper.yaml, the paper's section 4.1 values).
 def drone_cattle_continuity(
     *,
-    a: float = 1.5,
-    b: float = 2.1,
-    c: float = 3.3,
-    k: float = 0.3,
-    d: float = -1.0,
-    r0: float = 1.3,
-    lam: float = 0.8,
+    a: float | None = None,
+    b: float | None = None,
+    c: float | None = None,
+    k: float | None = None,
+    d: float | None = None,
+    r0: float | None = None,
+    lam: float | None = None,
 ) -> float:
     """Paper eq. (3): the C that makes eq. (2) continuous at ``r0``.
 
-    ``C = (A exp(-(r0 - d)^2 / (2 c^2)) - B exp(-r0^2 / (2 k^2))) / exp(-lambda r0)``.
+    ``C = (A exp(-(r0 - d)^2 / (2 c^2)) - B exp(-r0^2 / (2 k^2))) / exp(-lambda r0)``; parameters left
+    out are the paper's (``conf/reward/paper.yaml``).
     """
-    near = a * np.exp(-((r0 - d) ** 2) / (2.0 * c * c)) - b * np.exp(-(r0 * r0) / (2.0 * k * k))
-    return float(near / np.exp(-lam * r0))
+    p = _given(paper_reward().drone_cattle, a=a, b=b, c=c, k=k, d=d, r0=r0, lam=lam)
+    return _continuity(p)
+
+
+def _continuity(p: DroneCattleSpacingConfig) -> float:
+    near = p.a * np.exp(-((p.r0 - p.d) ** 2) / (2.0 * p.c * p.c)) - p.b * np.exp(
+        -(p.r0 * p.r0) / (2.0 * p.k * p.k)
+    )
+    return float(near / np.exp(-p.lam * p.r0))
 
 
 def drone_cattle_spacing(
     r: ArrayLike,
     *,
-    a: float = 1.5,
-    b: float = 2.1,
-    c: float = 3.3,
-    k: float = 0.3,
-    d: float = -1.0,
-    r0: float = 1.3,
-    lam: float = 0.8,
+    a: float | None = None,
+    b: float | None = None,
+    c: float | None = None,
+    k: float | None = None,
+    d: float | None = None,
+    r0: float | None = None,
+    lam: float | None = None,
 ) -> np.ndarray:
     """Paper eq. (2), the repulsion-attraction reward of a drone at distance ``r`` (m) from a cow.
 
     ``f(r) = A exp(-(r - d)^2 / (2 c^2)) - B exp(-r^2 / (2 k^2))`` for ``r <= r0``, ``C exp(-lambda r)``
-    beyond, with ``C`` from eq. (3) (:func:`drone_cattle_continuity`). Defaults are the paper's section 4.1
-    values, which peak at about +1.25 near 0.9 m and give about -0.67 at 0.
+    beyond, with ``C`` from eq. (3) (:func:`drone_cattle_continuity`). Parameters left out are the paper's
+    (``conf/reward/paper.yaml``: section 4.1), which peak at about +1.25 near 0.9 m and give about -0.67
+    at 0.
 
     Args:
         r: distances, any shape, m.
@@ -187,61 +209,85 @@ def drone_cattle_spacing(
     Returns:
         ``f(r)``, the shape of ``r`` (unnormalised).
     """
+    return _drone_cattle(r, _given(paper_reward().drone_cattle, a=a, b=b, c=c, k=k, d=d, r0=r0, lam=lam))
+
+
+def _drone_cattle(r: ArrayLike, p: DroneCattleSpacingConfig) -> np.ndarray:
     r = np.asarray(r, dtype=float)
-    big_c = drone_cattle_continuity(a=a, b=b, c=c, k=k, d=d, r0=r0, lam=lam)
-    near = a * np.exp(-((r - d) ** 2) / (2.0 * c * c)) - b * np.exp(-(r * r) / (2.0 * k * k))
-    far = big_c * np.exp(-lam * r)
-    return _out(np.where(r <= r0, near, far))
+    near = p.a * np.exp(-((r - p.d) ** 2) / (2.0 * p.c * p.c)) - p.b * np.exp(-(r * r) / (2.0 * p.k * p.k))
+    far = _continuity(p) * np.exp(-p.lam * r)
+    return _out(np.where(r <= p.r0, near, far))
 
 
 # -- paper eq. (4)-(7): drone-drone spacing ------------------------------------------------------------------
-def drone_drone_attraction(r: ArrayLike, *, d_star: float = 0.8, sigma: float = 0.25) -> np.ndarray:
-    """Paper eq. (5): ``G(r) = exp(-((r - d*) / sigma)^2 / 2)``, 1 at the desired distance ``d*``."""
-    r = np.asarray(r, dtype=float)
-    z = (r - d_star) / sigma
+def drone_drone_attraction(
+    r: ArrayLike, *, d_star: float | None = None, sigma: float | None = None
+) -> np.ndarray:
+    """Paper eq. (5): ``G(r) = exp(-((r - d*) / sigma)^2 / 2)``, 1 at the desired distance ``d*``
+    (parameters left out: the paper's)."""
+    p = _given(paper_reward().drone_drone, d_star=d_star, sigma=sigma)
+    return _attraction(np.asarray(r, dtype=float), p)
+
+
+def _attraction(r: np.ndarray, p: DroneDroneSpacingConfig) -> np.ndarray:
+    z = (r - p.d_star) / p.sigma
     return _out(np.exp(-0.5 * z * z))
 
 
-def drone_drone_collision(r: ArrayLike, *, r_coll: float = 0.3, p_coll: float = 1.0) -> np.ndarray:
-    """Paper eq. (6): ``C(r) = -P_coll (1 - r / r_coll)`` below ``r_coll``, 0 beyond.
+def drone_drone_collision(
+    r: ArrayLike, *, r_coll: float | None = None, p_coll: float | None = None
+) -> np.ndarray:
+    """Paper eq. (6): ``C(r) = -P_coll (1 - r / r_coll)`` below ``r_coll``, 0 beyond (parameters left out:
+    the paper preset's).
 
     Written as ``-P_coll max(0, 1 - r / r_coll)``, the same function (both pieces are 0 at ``r_coll``).
     """
-    r = np.asarray(r, dtype=float)
-    return _out(-p_coll * np.maximum(1.0 - r / r_coll, 0.0))
+    p = _given(paper_reward().drone_drone, r_coll=r_coll, p_coll=p_coll)
+    return _collision(np.asarray(r, dtype=float), p)
 
 
-def drone_drone_long_range(r: ArrayLike, *, r_l: float = 1.5, r_max: float = 8.0) -> np.ndarray:
-    """Paper eq. (7): ``L(r) = -(r - r_L) / (r_max - r_L)`` beyond ``r_L``, 0 below; -1 at ``r_max``.
+def _collision(r: np.ndarray, p: DroneDroneSpacingConfig) -> np.ndarray:
+    return _out(-p.p_coll * np.maximum(1.0 - r / p.r_coll, 0.0))
+
+
+def drone_drone_long_range(
+    r: ArrayLike, *, r_l: float | None = None, r_max: float | None = None
+) -> np.ndarray:
+    """Paper eq. (7): ``L(r) = -(r - r_L) / (r_max - r_L)`` beyond ``r_L``, 0 below; -1 at ``r_max``
+    (parameters left out: the paper preset's).
 
     Written as ``-max(0, r - r_L) / (r_max - r_L)``, the same function.
     """
-    r = np.asarray(r, dtype=float)
-    return _out(np.maximum(r - r_l, 0.0) * (-1.0 / (r_max - r_l)))
+    p = _given(paper_reward().drone_drone, r_l=r_l, r_max=r_max)
+    return _long_range(np.asarray(r, dtype=float), p)
+
+
+def _long_range(r: np.ndarray, p: DroneDroneSpacingConfig) -> np.ndarray:
+    return _out(np.maximum(r - p.r_l, 0.0) * (-1.0 / (p.r_max - p.r_l)))
 
 
 def drone_drone_spacing(
     r: ArrayLike,
     *,
-    d_star: float = 0.8,
-    sigma: float = 0.25,
-    r_coll: float = 0.3,
-    p_coll: float = 1.0,
-    r_l: float = 1.5,
-    r_max: float = 8.0,
-    long_range_gain: float = 1.0,
-    distance_bonus: float = 0.0,
+    d_star: float | None = None,
+    sigma: float | None = None,
+    r_coll: float | None = None,
+    p_coll: float | None = None,
+    r_l: float | None = None,
+    r_max: float | None = None,
+    long_range_gain: float | None = None,
+    distance_bonus: float | None = None,
 ) -> np.ndarray:
     """Paper eq. (4): ``R(r) = G(r) + C(r) + L(r)`` (eq. 5-7) for two drones ``r`` metres apart.
 
     The paper gives ``d* = 0.8``, ``sigma = 0.25``, ``r_coll = 0.3``, ``r_L = 1.5`` (section 4.1) but not
-    ``P_coll`` or ``r_max``. With ``P_coll = 1`` (the authors' code,
-    ``CattleAviary.DroneSpacingRewardFunction``) two drones on top of each other score ``G(0) - 1 = -0.994``,
-    the bottom of the normalised range; ``r_max`` is where ``L`` reaches -1 (herdctl's ring preset: 8 m, the
-    isolation distance; the authors' code: 5 m).
+    ``P_coll`` or ``r_max``. The paper preset (``conf/reward/paper.yaml``), whose values a parameter left out
+    takes, fills them from the authors' code (``CattleAviary.DroneSpacingRewardFunction``): ``P_coll = 1``,
+    so two drones on top of each other score ``G(0) - 1 = -0.994``, the bottom of the normalised range,
+    and ``r_max = 5`` m, where ``L`` reaches -1 (herdctl's ring preset: 8 m, the isolation distance).
     ``R`` then peaks at ``1`` at ``r = d*``.
 
-    The authors' code departs from eq. (4) in two ways, both off by default: it scales ``L`` by
+    The authors' code departs from eq. (4) in two ways, both off in the paper preset: it scales ``L`` by
     ``long_range_gain`` (0.3) and adds ``distance_bonus * (1 - |r - d*|)`` (0.1).
 
     Args:
@@ -250,25 +296,49 @@ def drone_drone_spacing(
     Returns:
         ``R(r)``, the shape of ``r`` (unnormalised).
     """
-    r = np.asarray(r, dtype=float)
-    total = (
-        drone_drone_attraction(r, d_star=d_star, sigma=sigma)
-        + drone_drone_collision(r, r_coll=r_coll, p_coll=p_coll)
-        + long_range_gain * drone_drone_long_range(r, r_l=r_l, r_max=r_max)
+    p = _given(
+        paper_reward().drone_drone,
+        d_star=d_star,
+        sigma=sigma,
+        r_coll=r_coll,
+        p_coll=p_coll,
+        r_l=r_l,
+        r_max=r_max,
+        long_range_gain=long_range_gain,
+        distance_bonus=distance_bonus,
     )
-    if distance_bonus:
-        total = total + distance_bonus * (1.0 - np.abs(r - d_star))
+    return _drone_drone(r, p)
+
+
+def _drone_drone(r: ArrayLike, p: DroneDroneSpacingConfig) -> np.ndarray:
+    r = np.asarray(r, dtype=float)
+    total = _attraction(r, p) + _collision(r, p) + p.long_range_gain * _long_range(r, p)
+    if p.distance_bonus:
+        total = total + p.distance_bonus * (1.0 - np.abs(r - p.d_star))
     return _out(np.asarray(total))
 
 
-def simple_spacing(r: ArrayLike, *, d_star: float = 0.8, tolerance: float = 0.3, max_range: float = 7.0):
+def simple_spacing(
+    r: ArrayLike,
+    *,
+    d_star: float | None = None,
+    tolerance: float | None = None,
+    max_range: float | None = None,
+) -> np.ndarray:
     """The authors' code's piecewise-linear spacing reward (``CattleAviary.SimpleSpacingReward``; not in the
     paper): +1 within ``[d* (1 - tolerance), d* (1 + tolerance)]``, linear from -1 at ``r = 0`` to +1 at the
-    lower bound, and from +1 at the upper bound to -1 at ``max_range`` (and on down beyond it)."""
+    lower bound, and from +1 at the upper bound to -1 at ``max_range`` (and on down beyond it). Parameters
+    left out are the paper preset's (``reward.drone_drone.d_star``, ``reward.drone_drone_simple``)."""
+    paper = paper_reward()
+    p = _given(paper.drone_drone_simple, tolerance=tolerance, max_range=max_range)
+    return _simple(r, paper.drone_drone.d_star if d_star is None else d_star, p)
+
+
+def _simple(r: ArrayLike, d_star: float, p: SimpleSpacingConfig) -> np.ndarray:
     r = np.asarray(r, dtype=float)
-    lower, upper = d_star * (1.0 - tolerance), d_star * (1.0 + tolerance)
+    lower, upper = d_star * (1.0 - p.tolerance), d_star * (1.0 + p.tolerance)
     near = -1.0 + 2.0 * r / lower
-    far = 1.0 - 2.0 * (r - upper) / (max_range - upper)
+    far = 1.0 - 2.0 * (r - upper) / (p.max_range - upper)
     return _out(np.where(r < lower, near, np.where(r > upper, far, 1.0)))
 
 
@@ -281,27 +351,12 @@ def peak_value(fn, r_max: float = 20.0, resolution: float = 1e-4) -> float:
 
 def drone_cattle_peak(p: DroneCattleSpacingConfig) -> float:
     """Peak of eq. (2) over r >= 0 for the parameters ``p`` (the normaliser of the drone-cattle term)."""
-    return peak_value(
-        lambda r: drone_cattle_spacing(r, a=p.a, b=p.b, c=p.c, k=p.k, d=p.d, r0=p.r0, lam=p.lam)
-    )
-
-
-def _spacing_kwargs(p: DroneDroneSpacingConfig) -> dict[str, float]:
-    return {
-        "d_star": p.d_star,
-        "sigma": p.sigma,
-        "r_coll": p.r_coll,
-        "p_coll": p.p_coll,
-        "r_l": p.r_l,
-        "r_max": p.r_max,
-        "long_range_gain": p.long_range_gain,
-        "distance_bonus": p.distance_bonus,
-    }
+    return peak_value(lambda r: _drone_cattle(r, p))
 
 
 def drone_drone_peak(p: DroneDroneSpacingConfig) -> float:
     """Peak of eq. (4) over r >= 0 for the parameters ``p`` (the normaliser of the drone-drone term)."""
-    return peak_value(lambda r: drone_drone_spacing(r, **_spacing_kwargs(p)), r_max=max(20.0, 2.0 * p.d_star))
+    return peak_value(lambda r: _drone_drone(r, p), r_max=max(20.0, 2.0 * p.d_star))
 
 
 def normalise(value: np.ndarray, peak: float | None) -> np.ndarray:
@@ -323,7 +378,7 @@ def drone_drone_term(
         peak: :func:`drone_drone_peak` of ``p`` (None: raw values).
     """
     r = np.where(valid, distance, 0.0)
-    value = normalise(drone_drone_spacing(r, **_spacing_kwargs(p)), peak) * valid
+    value = normalise(_drone_drone(r, p), peak) * valid
     return value.sum(-1) / np.maximum(valid.sum(-1), 1)
 
 
@@ -339,7 +394,7 @@ def simple_spacing_term(
         p: tolerance and range.
     """
     r = np.where(valid, distance, 0.0)
-    value = simple_spacing(r, d_star=d_star, tolerance=p.tolerance, max_range=p.max_range) * valid
+    value = _simple(r, d_star, p) * valid
     return value.sum(-1) / np.maximum(valid.sum(-1), 1)
 
 
@@ -357,7 +412,7 @@ def drone_cattle_term(distance: np.ndarray, p: DroneCattleSpacingConfig, peak: f
         p: the eq. (2)-(3) parameters.
         peak: :func:`drone_cattle_peak` of ``p`` (None: raw values).
     """
-    value = drone_cattle_spacing(distance, a=p.a, b=p.b, c=p.c, k=p.k, d=p.d, r0=p.r0, lam=p.lam)
+    value = _drone_cattle(distance, p)
     return normalise(value, peak).mean(-1)
 
 

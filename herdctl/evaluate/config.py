@@ -13,7 +13,7 @@ CONTROLLERS = ("rl", "cbf", "random", "rush", "strombom")
 
 
 @dataclass(frozen=True)
-@conf_defaults("eval/paper")
+@conf_defaults("eval")
 class EvalConfig:
     """The paper's protocol: every drone count plays the same ``episodes`` scenarios of ``seed``, the first
     ``episodes`` ids of ``split`` (``dev``: ids 0 ..; ``test``: the held-out ids,

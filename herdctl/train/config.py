@@ -1,8 +1,8 @@
 """Typed configuration of training: PPO hyperparameters (``conf/algo/``) and the run's own settings.
 
-The schemas write no defaults: :func:`herdctl.config.conf_defaults` takes them from ``conf/algo/ppo.yaml`` and
-``conf/train/default.yaml``, where each key's unit and source are, so ``AlgoConfig()`` in Python is the
-README's setup.
+The schemas write no defaults: :func:`herdctl.config.conf_defaults` takes them from the presets the default
+config picks (``conf/algo/ppo.yaml``, ``conf/train/default.yaml``), where each key's unit and source are, so
+``AlgoConfig()`` in Python is the README's setup.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ MINIBATCHES = ("world_steps", "rows")  # herdctl.train.buffer.WorldStepRolloutBu
 
 
 @dataclass(frozen=True)
-@conf_defaults("algo/ppo")
+@conf_defaults("algo")
 class AlgoConfig:
     """PPO with parameter sharing (MAPPO practice, docs/facts.md section 5); names as in SB3's ``PPO``. The
     keys,
@@ -85,7 +85,7 @@ PRETRAIN_TEACHERS: tuple[str, ...] = ("cbf",)
 
 
 @dataclass(frozen=True)
-@conf_defaults("train/default", "pretrain")
+@conf_defaults("train.pretrain")
 class PretrainConfig:
     """Imitation warm start before the curriculum (:mod:`herdctl.train.imitation`); off unless a teacher."""
 
@@ -118,7 +118,7 @@ EVAL_DRONES = 8  # [drones] the paper's headline drone count (section 4.2), the 
 
 
 @dataclass(frozen=True)
-@conf_defaults("train/default", "eval")
+@conf_defaults("train.eval")
 class PeriodicEvalConfig:
     """Evaluation during training (:mod:`herdctl.train.periodic_eval`; rl-baselines3-zoo's ``EvalCallback``):
     every ``every`` agent-steps, at the next rollout boundary, the current actor plays the first ``episodes``
@@ -183,7 +183,7 @@ LOG_FORMATS: tuple[str, ...] = ("mcap", "tensorboard", "csv", "stdout")
 
 
 @dataclass(frozen=True)
-@conf_defaults("train/default", "log")
+@conf_defaults("train.log")
 class LogConfig:
     """Where training metrics go (``train.log``): every update's ``/train/metrics`` and every periodic
     evaluation's ``/train/eval``, at agent-steps."""
@@ -207,7 +207,7 @@ class LogConfig:
 
 
 @dataclass(frozen=True)
-@conf_defaults("train/default")
+@conf_defaults("train")
 class TrainConfig:
     """The training run's own settings (``conf/train/``): checkpoints, logs, display."""
 
