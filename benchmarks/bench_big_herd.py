@@ -22,7 +22,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import median_rate, print_table  # noqa: E402
 
-from herdctl.configuration import compose  # noqa: E402
+from herdctl.config.hydra import compose  # noqa: E402
 from herdctl.env import HerdingEnvCore  # noqa: E402
 from herdctl.env.config import env_config  # noqa: E402
 

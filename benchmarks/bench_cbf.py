@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from common import print_table  # noqa: E402
 
 import herdctl.control.cbf as cbf_module  # noqa: E402
-from herdctl.config import WorldConfig  # noqa: E402
+from herdctl.config.schema import WorldConfig  # noqa: E402
 from herdctl.control import CBFController, Controller, RandomController  # noqa: E402
 from herdctl.world import HerdingWorld  # noqa: E402
 

@@ -24,8 +24,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import median_rate, print_table  # noqa: E402
 
-from herdctl.config import DronesConfig, WorldConfig  # noqa: E402
-from herdctl.configuration import compose  # noqa: E402
+from herdctl.config.hydra import compose  # noqa: E402
+from herdctl.config.schema import DronesConfig, WorldConfig  # noqa: E402
 from herdctl.env import HerdingEnvConfig, HerdingVecEnv, TaskConfig  # noqa: E402
 from herdctl.env.config import env_config  # noqa: E402
 

@@ -23,10 +23,8 @@ import torch as th
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import print_table  # noqa: E402
 
-from herdctl.configuration import (
-    compose,  # noqa: E402
-    to_container,  # noqa: E402
-)
+from herdctl.config.hydra import compose
+from herdctl.config.schema import to_container
 from herdctl.control import CBFConfig, CBFController  # noqa: E402
 from herdctl.control.learned import LearnedController  # noqa: E402
 from herdctl.env import HerdingEnvCore  # noqa: E402

@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_train import train_once  # noqa: E402
 from common import print_table  # noqa: E402
 
-from herdctl.configuration import compose  # noqa: E402
+from herdctl.config.hydra import compose  # noqa: E402
 from herdctl.train.plan import plan_training  # noqa: E402
 
 # (name, overrides, n_steps of the full-size variant)

@@ -23,7 +23,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import print_table  # noqa: E402
 
-from herdctl.config import DronesConfig, EnvConfig, PybulletConfig, WorldConfig  # noqa: E402
+from herdctl.config.schema import DronesConfig, EnvConfig, PybulletConfig, WorldConfig  # noqa: E402
 from herdctl.world import HerdingWorld  # noqa: E402
 from herdctl.world.pybullet import PybulletDrones, turning_commands  # noqa: E402
 

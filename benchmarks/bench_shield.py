@@ -34,7 +34,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from common import print_table  # noqa: E402
 
-from herdctl.configuration import compose, world_config  # noqa: E402
+from herdctl.config.hydra import compose  # noqa: E402
+from herdctl.config.schema import world_config
 from herdctl.control import CBFController, RushController  # noqa: E402
 from herdctl.env import HerdingVecEnv  # noqa: E402
 from herdctl.env.config import env_config  # noqa: E402

@@ -45,7 +45,7 @@ def capture_rows() -> list[tuple[object, ...]]:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.logger import Logger
 
-    from herdctl.configuration import compose
+    from herdctl.config.hydra import compose
     from herdctl.tracking import RunFolder
     from herdctl.train.plan import plan_training
     from herdctl.train.trainer import Trainer

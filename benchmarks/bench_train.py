@@ -53,7 +53,7 @@ LEVELS = ("formation-1", "herding-1")
 def level_plan(level: str, overrides: list[str], steps: int, seed: int) -> Any:
     """The default config's :class:`TrainingPlan` cut to one level, ``level``, trained for ``steps``
     agent-steps whatever its success rate."""
-    from herdctl.configuration import compose
+    from herdctl.config.hydra import compose
     from herdctl.train.plan import plan_training
 
     cfg = compose(["train.trajectory_every=0", "train.display=plain", f"seed={seed}", *overrides])

@@ -20,7 +20,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import median_rate, print_table  # noqa: E402
 
-from herdctl.configuration import compose, world_config  # noqa: E402
+from herdctl.config.hydra import compose  # noqa: E402
+from herdctl.config.schema import world_config
 from herdctl.world import HerdingWorld  # noqa: E402
 
 

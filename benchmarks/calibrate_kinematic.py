@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from herdctl.config import EnvConfig
+from herdctl.config.schema import EnvConfig
 from herdctl.world.drones import KinematicDrones
 from herdctl.world.pybullet import PybulletDrones, fly, turning_commands
 

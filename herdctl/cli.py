@@ -52,7 +52,7 @@ def _root(
 ) -> None:
     """Train, evaluate and report drone herding policies; see the README for the two-command start."""
     if config_dir is not None:
-        from herdctl.configuration import use_conf_dir
+        from herdctl.config.schema import use_conf_dir
 
         use_conf_dir(config_dir)
 
@@ -63,7 +63,7 @@ class OverridesCommand(TyperCommand):
 
     def format_epilog(self, ctx: Any, formatter: Any) -> None:  # click's Context and HelpFormatter
         super().format_epilog(ctx, formatter)
-        from herdctl.configuration import config_groups
+        from herdctl.config.hydra import config_groups
 
         try:
             groups = config_groups()
@@ -78,7 +78,7 @@ class OverridesCommand(TyperCommand):
 
 
 def _complete_override(incomplete: str) -> list[str]:
-    from herdctl.configuration import override_completions
+    from herdctl.config.hydra import override_completions
 
     try:
         return override_completions(incomplete)
@@ -108,13 +108,14 @@ def config_command(
 ) -> None:
     """Compose and validate the config from conf/ with overrides, and print it as YAML."""
     if where:  # before the imports below, which bring in torch
-        from herdctl.config import conf_dir
+        from herdctl.config.schema import conf_dir
 
         typer.echo(conf_dir())
         return
     from omegaconf import OmegaConf
 
-    from herdctl.configuration import compose, world_config
+    from herdctl.config.hydra import compose
+    from herdctl.config.schema import world_config
     from herdctl.train.plan import plan_training
 
     cfg = compose(overrides or [])
@@ -171,7 +172,7 @@ def env_describe_command(overrides: OverridesArg = None) -> None:
     """Print the observation (paper eq. 8) and global-state layouts of the composed config as tables."""
     from rich.console import Console
 
-    from herdctl.configuration import compose
+    from herdctl.config.hydra import compose
     from herdctl.env import describe, env_config
 
     console = Console()
@@ -219,7 +220,7 @@ def benchmark_command(
     from herdctl.benchmark import results as bresults
     from herdctl.benchmark.plan import plan_benchmark
     from herdctl.benchmark.runner import run_benchmark
-    from herdctl.configuration import conf_dir
+    from herdctl.config.schema import conf_dir
     from herdctl.tracking.formats import EPISODES_CSV
 
     if name is None:

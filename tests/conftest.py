@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from herdctl.config import WorldConfig
+from herdctl.config.schema import WorldConfig
 
 # -- scheduling over xdist workers (pyproject addopts: -n 2 --dist loadgroup) ---------------------------
 # Every test gets an xdist group, and a group runs on one worker, so that its module and session fixtures are
@@ -196,7 +196,7 @@ def tiny_sweep(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A sweep folder written by ``herdctl train -m ... seed=0,1`` (joblib: jobs ``0/`` and ``1/``, one
     configuration, two seeds), its ``sweep.json`` rewritten by the same writer with a third job that failed
     in its set-up (seed 2, :data:`SWEEP_FAILURE`) and so left no run folder, as a sweep's failing job does."""
-    from herdctl.hydra_app import JobOutcome
+    from herdctl.config.hydra import JobOutcome
     from herdctl.train.launch import train_from_args, write_sweep_index
 
     with working_directory(tmp_path_factory.mktemp("tiny-sweep")):

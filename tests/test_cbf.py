@@ -11,7 +11,14 @@ import pytest
 import yaml
 
 from herdctl import metrics
-from herdctl.config import CattleConfig, DroneConfig, EnvConfig, ShieldConfig, WorldConfig, preset_config
+from herdctl.config.schema import (
+    CattleConfig,
+    DroneConfig,
+    EnvConfig,
+    ShieldConfig,
+    WorldConfig,
+    preset_config,
+)
 from herdctl.control import (
     CBFConfig,
     CBFController,

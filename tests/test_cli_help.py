@@ -12,7 +12,8 @@ import pytest
 from typer.testing import CliRunner
 
 from herdctl.cli import app, main
-from herdctl.configuration import CONF_ENV_VAR, ConfigGroup, config_groups, override_completions
+from herdctl.config.hydra import ConfigGroup, config_groups, override_completions
+from herdctl.config.schema import CONF_ENV_VAR
 
 runner = CliRunner()
 CONF = Path(__file__).resolve().parent.parent / "conf"

@@ -9,7 +9,8 @@ import pytest
 import yaml
 
 from herdctl.cli import main
-from herdctl.configuration import CONF_ENV_VAR, compose, conf_dir
+from herdctl.config.hydra import compose
+from herdctl.config.schema import CONF_ENV_VAR, conf_dir
 
 REPO_CONF = Path(__file__).resolve().parent.parent / "conf"
 

@@ -6,8 +6,8 @@ from typing import Any
 
 import pytest
 
-from herdctl.config import WorldConfig, from_mapping
-from herdctl.configuration import compose, world_config
+from herdctl.config.hydra import compose
+from herdctl.config.schema import WorldConfig, from_mapping, world_config
 from herdctl.errors import ConfigError
 
 

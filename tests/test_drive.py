@@ -13,7 +13,8 @@ import pytest
 from conftest import TINY_TRAIN
 
 from herdctl import metrics
-from herdctl.configuration import compose, world_config
+from herdctl.config.hydra import compose
+from herdctl.config.schema import world_config
 from herdctl.control import StrombomConfig, StrombomController
 from herdctl.env import HerdingEnvCore
 from herdctl.env.config import env_config

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from herdctl.config import DroneConfig
+from herdctl.config.schema import DroneConfig
 from herdctl.world.drones import OWN_STATE_FIELDS, KinematicDrones
 
 DT = 1.0 / 60.0

@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 import pytest
 
-from herdctl.config import DronesConfig, WorldConfig
+from herdctl.config.schema import DronesConfig, WorldConfig
 from herdctl.env import HerdingEnvConfig, HerdingParallelEnv, HerdingVecEnv, TaskConfig, TerminationConfig
 
 
@@ -222,7 +222,7 @@ def test_herdctl_policy_and_masked_buffer_train_on_the_vecenv():
 
 
 def test_task_config_of_a_curriculum_level():
-    from herdctl.configuration import compose
+    from herdctl.config.hydra import compose
     from herdctl.env import env_config, task_config
 
     env = HerdingVecEnv(env_config(compose([])), n_worlds=2, seed=0)

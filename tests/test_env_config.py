@@ -7,8 +7,8 @@ import dataclasses
 import pytest
 
 from herdctl.cli import main
-from herdctl.config import DronesConfig, WorldConfig
-from herdctl.configuration import compose, to_container
+from herdctl.config.hydra import compose
+from herdctl.config.schema import DronesConfig, WorldConfig, to_container
 from herdctl.env import HerdingEnvConfig, RewardConfig, env_config
 from herdctl.errors import ConfigError
 

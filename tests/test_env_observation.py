@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from herdctl.config import DronesConfig, WorldConfig, preset_config
+from herdctl.config.schema import DronesConfig, WorldConfig, preset_config
 from herdctl.env import HerdingEnvConfig, HerdingEnvCore, ObservationConfig, TaskConfig
 from herdctl.env.layout import observation_layout
 

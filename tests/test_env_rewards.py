@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import herdctl.env.rewards as rewards
-from herdctl.config import DronesConfig, ShieldConfig, WorldConfig, preset_config
+from herdctl.config.schema import DronesConfig, ShieldConfig, WorldConfig, preset_config
 from herdctl.env import HerdingEnvConfig, HerdingEnvCore, RewardConfig, TaskConfig
 from herdctl.env.config import RewardWeightsConfig, TerminalBonusConfig, paper_reward
 
@@ -314,7 +314,7 @@ def test_paper_preset_leaves_the_ring_terms_out():
 
 
 def test_ring_preset_keeps_the_papers_spacing_constants():
-    from herdctl.configuration import compose
+    from herdctl.config.hydra import compose
     from herdctl.env.config import env_config
 
     task = env_config(compose(["reward=ring"])).task

@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from herdctl.configuration import compose
+from herdctl.config.hydra import compose
 from herdctl.env.config import env_config
 from herdctl.env.shards import EnvWorkerError, split_worlds
 from herdctl.env.vec_env import HerdingVecEnv
@@ -243,7 +243,7 @@ def test_restored_counters_survive_a_pending_seed(make_env) -> None:
 
 def test_an_env_nobody_closed_does_not_hold_up_the_exit(tmp_path) -> None:
     script = (
-        "from herdctl.configuration import compose\n"
+        "from herdctl.config.hydra import compose\n"
         "from herdctl.env.config import env_config\n"
         "from herdctl.env.vec_env import HerdingVecEnv\n"
         "env = HerdingVecEnv(env_config(compose([])), 4, processes=2)\n"

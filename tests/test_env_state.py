@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from herdctl.configuration import compose
+from herdctl.config.hydra import compose
 from herdctl.env import HerdingEnvCore, HerdingVecEnv, env_config
 from herdctl.world.drones import StateNotRestorable
 

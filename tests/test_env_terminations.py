@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from herdctl.config import DronesConfig, WorldConfig
+from herdctl.config.schema import DronesConfig, WorldConfig
 from herdctl.env import ENDINGS, HerdingEnvConfig, HerdingEnvCore, TaskConfig, TerminationConfig
 from herdctl.env.terminations import failure_conditions
 

@@ -22,7 +22,8 @@ import torch as th
 from conftest import TINY_TRAIN
 from stable_baselines3.common.save_util import load_from_zip_file
 
-from herdctl.configuration import compose, to_container
+from herdctl.config.hydra import compose
+from herdctl.config.schema import to_container
 from herdctl.errors import ConfigError, HerdctlError
 from herdctl.evaluate.command import evaluate, plan_evaluation
 from herdctl.registry import scan_runs

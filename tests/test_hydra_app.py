@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 from omegaconf import DictConfig
 
-from herdctl.configuration import CONF_ENV_VAR
+from herdctl.config.hydra import run_hydra, split_args, sweep_variants
+from herdctl.config.schema import CONF_ENV_VAR
 from herdctl.errors import ConfigError
-from herdctl.hydra_app import run_hydra, split_args, sweep_variants
 
 
 @pytest.fixture

@@ -9,11 +9,10 @@ import signal
 
 import pytest
 
-from herdctl.configuration import compose
+from herdctl.config.hydra import compose, job_logging
 from herdctl.env import env_config
 from herdctl.env.memory import world_memory
 from herdctl.errors import ConfigError
-from herdctl.hydra_app import job_logging
 from herdctl.memory import GIB, MemoryEstimate, memory_limit, require_memory
 from herdctl.tracking.signals import deferred_stops, stop_signals
 from herdctl.train.plan import plan_training, training_memory

@@ -14,7 +14,7 @@ from conftest import TINY_TRAIN, interrupt_and_resume, working_directory
 from stable_baselines3 import PPO
 from stable_baselines3.common.save_util import load_from_zip_file
 
-from herdctl.configuration import compose
+from herdctl.config.hydra import compose
 from herdctl.control.learned import LearnedController
 from herdctl.errors import ConfigError
 from herdctl.protocol.episodes import episode_rows

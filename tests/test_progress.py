@@ -10,7 +10,7 @@ import pytest
 from conftest import TINY_TRAIN
 from rich.console import Console
 
-from herdctl.configuration import compose
+from herdctl.config.hydra import compose
 from herdctl.progress import Ticker, format_count, format_duration, format_percent, live_display
 from herdctl.train.display import CurriculumClock, Snapshot, TrainingDisplay
 from herdctl.train.plan import plan_training

@@ -10,8 +10,15 @@ import numpy as np
 import pybullet
 import pytest
 
-from herdctl.config import DroneConfig, EnvConfig, PybulletConfig, WorldConfig, from_mapping
-from herdctl.configuration import compose, world_config
+from herdctl.config.hydra import compose
+from herdctl.config.schema import (
+    DroneConfig,
+    EnvConfig,
+    PybulletConfig,
+    WorldConfig,
+    from_mapping,
+    world_config,
+)
 from herdctl.errors import ConfigError
 from herdctl.world import HerdingWorld
 from herdctl.world.backends import make_backend

@@ -12,8 +12,8 @@ from typing import Any
 import pytest
 import yaml
 
-from herdctl.config import to_dict
-from herdctl.configuration import compose, to_container
+from herdctl.config.hydra import compose
+from herdctl.config.schema import to_container, to_dict
 from herdctl.train.plan import plan_training
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "reproduction.md"

@@ -8,7 +8,7 @@ import hashlib
 import numpy as np
 import pytest
 
-from herdctl.config import CattleConfig, DronesConfig, EnvConfig, WorldConfig
+from herdctl.config.schema import CattleConfig, DronesConfig, EnvConfig, WorldConfig
 from herdctl.errors import ConfigError
 from herdctl.world.scenario import sample_scenarios
 

@@ -11,8 +11,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from herdctl.config import ShieldConfig, WorldConfig, preset_config
-from herdctl.configuration import compose, legacy_shield, world_config
+from herdctl.config.hydra import compose
+from herdctl.config.schema import ShieldConfig, WorldConfig, legacy_shield, preset_config, world_config
 from herdctl.control import RushConfig, RushController
 from herdctl.errors import ConfigError
 from herdctl.world import HerdingWorld
@@ -380,7 +380,7 @@ def test_a_config_saved_with_env_avoidance_reads_as_its_shield():
 
 # -- the environment passes it on ---------------------------------------------------------------------------
 def test_the_shield_terms_reward_and_report_what_it_did():
-    from herdctl.config import DronesConfig
+    from herdctl.config.schema import DronesConfig
     from herdctl.env import HerdingEnvConfig, HerdingEnvCore, HerdingParallelEnv, TaskConfig
     from herdctl.env.config import RewardConfig, RewardWeightsConfig
 

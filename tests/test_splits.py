@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from herdctl.configuration import compose
+from herdctl.config.hydra import compose
 from herdctl.env import HerdingEnvCore
 from herdctl.env.config import env_config
 from herdctl.env.shards import split_worlds

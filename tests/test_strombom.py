@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from herdctl import metrics
-from herdctl.configuration import compose, world_config
+from herdctl.config.hydra import compose
+from herdctl.config.schema import world_config
 from herdctl.control import RandomController, StrombomConfig, StrombomController
 from herdctl.control.strombom import angular_gaps
 from herdctl.errors import ConfigError

@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 from omegaconf import DictConfig
 
-from herdctl.configuration import CONF_ENV_VAR, conf_dir
+from herdctl.config.hydra import OUTCOMES_DIR, run_hydra
+from herdctl.config.schema import CONF_ENV_VAR, conf_dir
 from herdctl.errors import HerdctlError
-from herdctl.hydra_app import OUTCOMES_DIR, run_hydra
 from herdctl.registry import compare_runs, scan_runs
 from herdctl.tracking import RunFolder
 from herdctl.tracking.formats import SWEEP_JOB_KEYS, SWEEP_JOBS

@@ -9,7 +9,7 @@ import pytest
 import torch as th
 from conftest import TINY_TRAIN
 
-from herdctl.configuration import compose
+from herdctl.config.hydra import compose
 from herdctl.control import CBFController
 from herdctl.env.config import env_config
 from herdctl.errors import ConfigError

@@ -11,7 +11,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import configure
 
-from herdctl.configuration import compose
+from herdctl.config.hydra import compose
 from herdctl.tracking import RunFolder
 from herdctl.train.plan import plan_training
 from herdctl.train.trainer import Trainer

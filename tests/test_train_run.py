@@ -18,7 +18,7 @@ import torch as th
 from conftest import TINY_TRAIN, working_directory
 from stable_baselines3 import PPO
 
-from herdctl.configuration import compose
+from herdctl.config.hydra import compose
 from herdctl.errors import ConfigError, HerdctlError
 from herdctl.tracking import McapLogReader, RunFolder, RunFolderError, flatten_metrics
 from herdctl.tracking.checkpoint import CheckpointError, read_state

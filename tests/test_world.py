@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from herdctl.config import DronesConfig, EnvConfig, WorldConfig
+from herdctl.config.schema import DronesConfig, EnvConfig, WorldConfig
 from herdctl.errors import ConfigError
 from herdctl.world import HerdingWorld
 

@@ -1,6 +1,6 @@
-# The simulated world (herdctl.config.EnvConfig). Units in brackets; sources in parentheses.
+# The simulated world (herdctl.config.schema.EnvConfig). Units in brackets; sources in parentheses.
 defaults:
-  # The herd's behaviour, a preset of conf/env/cattle/ (herdctl.config.CattleConfig): still (the default),
+  # The herd's behaviour, a preset of conf/env/cattle/ (herdctl.config.schema.CattleConfig): still (the default),
   # authors, moving, grazing, panic, laggards. Pick one with env/cattle=<name>, change a key with
   # env.cattle.<key>=<value>.
   - cattle: still
@@ -56,7 +56,7 @@ scenario:  # spawn distribution; docs/facts.md section 2
   drone_min_separation: 0.5 # [m] box: minimum spawn distance between drones (herdctl; > 0.2 m collision)
   drone_grid_spacing: 1.75  # [m] grid: neighbours in a row and the two rows this far apart (authors' code)
 
-goal:  # the drive task's goal paddock (herdctl.config.GoalConfig); set by task=drive (conf/task/drive.yaml)
+goal:  # the drive task's goal paddock (herdctl.config.schema.GoalConfig); set by task=drive (conf/task/drive.yaml)
   task: encircle     # encircle (no paddock) | drive
   distance: 15.0     # [m] herd spawn centre to the paddock's centre (issue 16)
   radius: 4.0        # [m] paddock radius (herdctl)

@@ -1,5 +1,5 @@
 # Drone-drone barriers only: herdctl's default (the ring setup), the successor of env.avoidance.
-# Every other key as in full.yaml (herdctl.world.shield; schema herdctl.config.ShieldConfig).
+# Every other key as in full.yaml (herdctl.world.shield; schema herdctl.config.schema.ShieldConfig).
 defaults:
   - full
   - _self_

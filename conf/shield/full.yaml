@@ -1,5 +1,5 @@
 # The safety shield on every controller's velocity commands (herdctl.world.shield; schema
-# herdctl.config.ShieldConfig; herdctl's own, the paper names a safety layer as future work). Each drone's
+# herdctl.config.schema.ShieldConfig; herdctl's own, the paper names a safety layer as future work). Each drone's
 # command is changed as little as keeps braking-distance barriers (Wang, Ames, Egerstedt 2017) to the drones
 # and cows it senses. Presets: off, drones (drone-drone barriers only), full (this file: both).
 # Units in brackets; sources in parentheses.

@@ -1,5 +1,5 @@
 # @package _global_
-# Drive the herd into a goal paddock (issue 16; herdctl.config.GoalConfig): a circle at a distance from the
+# Drive the herd into a goal paddock (issue 16; herdctl.config.schema.GoalConfig): a circle at a distance from the
 # herd's spawn centre. Mustering moves a herd somewhere (the paper's introduction); the target set for it:
 # 8 drones, 16 cows, a paddock 15 m away, 180 s (cows top out at 0.2 m/s, so 75 s is the floor). Evaluation
 # adds the goal's per-episode metrics (herdctl.evaluate.episodes: GOAL_COLUMNS). Train with reward=drive

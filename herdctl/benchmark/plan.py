@@ -51,7 +51,7 @@ class BenchmarkPlan:
 
 def _curriculum_budget(overrides: Sequence[str]) -> float:
     """The sum of the level budgets (agent-steps, ``budget_scale`` applied) a training config composes to."""
-    from herdctl.configuration import compose
+    from herdctl.config.hydra import compose
     from herdctl.train.plan import plan_training
 
     plan = plan_training(compose(list(overrides)))

@@ -4,7 +4,7 @@
 - :class:`HerdingVecEnv`: an SB3 ``VecEnv``, every drone slot one sub-environment (shared policy).
 - :class:`HerdingParallelEnv`: a PettingZoo ``ParallelEnv``, one agent per flying drone.
 - :func:`env_config`: the :class:`HerdingEnvConfig` of a composed Hydra config.
-- :mod:`herdctl.env.rewards` (also ``herdctl.rewards``): the reward functions, paper eq. (2)-(7).
+- :mod:`herdctl.env.rewards`: the reward functions, paper eq. (2)-(7).
 
 The two adaptors are imported on first use, so that ``import herdctl.env`` needs neither SB3 (torch) nor
 PettingZoo.

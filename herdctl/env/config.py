@@ -1,8 +1,8 @@
 """Typed configuration of the herding environment: observation, rewards, terminations.
 
 Three Hydra groups hold the values (``conf/obs/``, ``conf/reward/``, ``conf/termination/``); these frozen
-dataclasses hold the schema, loaded with :func:`herdctl.config.from_mapping` (unknown keys and wrong types
-are rejected by name) and checked by ``validate`` (ranges). The parts a curriculum level changes, reward
+dataclasses hold the schema, loaded with :func:`herdctl.config.schema.from_mapping` (unknown keys and wrong
+types are rejected by name) and checked by ``validate`` (ranges). The parts a curriculum level changes, reward
 weights and parameters, termination thresholds, the episode length and the drone count range, form a
 :class:`TaskConfig` that :meth:`herdctl.env.HerdingEnvCore.set_task` swaps at runtime; the observation
 layout is fixed for the life of an environment, since a policy's input size depends on it.
@@ -17,7 +17,7 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from herdctl.config import (
+from herdctl.config.schema import (
     MAX_DRONES,
     DronesConfig,
     WorldConfig,
@@ -458,7 +458,7 @@ def task_config(cfg: DictConfig | dict[str, Any]) -> TaskConfig:
     :meth:`herdctl.env.HerdingEnvCore.set_task`, which validates it against the environment (its drone
     slots stay those the environment was built with).
     """
-    from herdctl.configuration import to_container
+    from herdctl.config.schema import to_container
 
     data = to_container(cfg)
     return TaskConfig(
@@ -471,7 +471,7 @@ def task_config(cfg: DictConfig | dict[str, Any]) -> TaskConfig:
 def env_config(cfg: DictConfig | dict[str, Any]) -> HerdingEnvConfig:
     """The validated :class:`HerdingEnvConfig` of a composed config (groups env, drones, obs, reward,
     termination). The task's drone count range starts as the ``drones`` group."""
-    from herdctl.configuration import to_container, world_config
+    from herdctl.config.schema import to_container, world_config
 
     world = world_config(cfg)
     data = to_container(cfg)

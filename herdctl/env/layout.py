@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from herdctl.config import WorldConfig
+from herdctl.config.schema import WorldConfig
 from herdctl.env.config import HerdingEnvConfig, ObservationConfig
 from herdctl.world.drones import OWN_STATE_FIELDS
 

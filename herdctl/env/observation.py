@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from herdctl.config import WorldConfig
+from herdctl.config.schema import WorldConfig
 from herdctl.env.config import ObservationConfig
 from herdctl.env.layout import Layout
 

@@ -36,8 +36,8 @@ from omegaconf import OmegaConf
 from rich.console import Console
 from rich.table import Table
 
-from herdctl.config import DronesConfig, from_mapping, to_dict
-from herdctl.configuration import compose, conf_dir, legacy_shield, to_container
+from herdctl.config.hydra import compose
+from herdctl.config.schema import DronesConfig, conf_dir, from_mapping, legacy_shield, to_container, to_dict
 from herdctl.control import (
     CBFConfig,
     CBFController,
@@ -182,7 +182,7 @@ def _with_run_groups(
     (``env.cattle.count=32``) is set as given. Overrides that would replace several groups at once
     (``+experiment=...``) or delete a trained key are refused in one line. ``shield=<preset>`` replaces the
     run's shield by that preset; ``shield.<key>=...`` changes the run's. A run saved before the shield group
-    gets the shield its ``env.avoidance`` meant (:func:`herdctl.configuration.legacy_shield`).
+    gets the shield its ``env.avoidance`` meant (:func:`herdctl.config.schema.legacy_shield`).
     """
     groups = _config_groups()
     merged = dict(fresh)

@@ -1,8 +1,8 @@
 """Typed configuration of training: PPO hyperparameters (``conf/algo/``) and the run's own settings.
 
-The schemas write no defaults: :func:`herdctl.config.conf_defaults` takes them from the presets the default
-config picks (``conf/algo/ppo.yaml``, ``conf/train/default.yaml``), where each key's unit and source are, so
-``AlgoConfig()`` in Python is the README's setup.
+The schemas write no defaults: :func:`herdctl.config.schema.conf_defaults` takes them from the presets the
+default config picks (``conf/algo/ppo.yaml``, ``conf/train/default.yaml``), where each key's unit and source
+are, so ``AlgoConfig()`` in Python is the README's setup.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from herdctl.config import MAX_DRONES, MIN_DRONES, conf_defaults, require
+from herdctl.config.schema import MAX_DRONES, MIN_DRONES, conf_defaults, require
 from herdctl.errors import ConfigError
 from herdctl.progress import DISPLAY_MODES
 from herdctl.world.scenario import SPLITS

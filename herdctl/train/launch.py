@@ -14,8 +14,8 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
+from herdctl.config.hydra import JobOutcome, run_hydra, split_args
 from herdctl.errors import HerdctlError
-from herdctl.hydra_app import JobOutcome, run_hydra, split_args
 from herdctl.tracking.atomic import write_atomic
 from herdctl.tracking.formats import SWEEP_JOBS, SWEEP_JSON
 from herdctl.train.trainer import TrainResult, resume, train, validate_training

@@ -171,7 +171,7 @@ def resume(run_dir: str | Path, force: bool = False) -> TrainResult:
     """Continue a run that was interrupted, failed or killed, from its newest readable checkpoint, exactly
     as it would have gone on (see :class:`Trainer`). Everything that can fail is checked before the run is
     touched; the resumed run logs to the console and appends to its ``herdctl.log`` as a new one does."""
-    from herdctl.hydra_app import job_logging
+    from herdctl.config.hydra import job_logging
 
     folder = RunFolder.open(run_dir)
     folder.check_resumable(force=force)

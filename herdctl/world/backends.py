@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from herdctl.config import BACKENDS, EnvConfig
+from herdctl.config.schema import BACKENDS, EnvConfig
 from herdctl.errors import ConfigError
 from herdctl.world.drones import DroneBackend, KinematicDrones
 

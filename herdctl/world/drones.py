@@ -10,7 +10,7 @@ import abc
 
 import numpy as np
 
-from herdctl.config import DroneConfig
+from herdctl.config.schema import DroneConfig
 from herdctl.errors import HerdctlError
 
 GRAVITY = 9.81  # m/s^2

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from herdctl.config import GoalConfig
+from herdctl.config.schema import GoalConfig
 from herdctl.world.scenario import unit_vector
 
 _GOAL_CHILD = 4  # child of SeedSequence(seed, spawn_key=(scenario_id,)) that draws a random goal bearing

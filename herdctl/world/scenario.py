@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from herdctl.config import WorldConfig
+from herdctl.config.schema import WorldConfig
 from herdctl.errors import ConfigError
 
 _CANDIDATES = 64  # points drawn at once per placement attempt

@@ -50,7 +50,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from herdctl.config import DroneConfig, ShieldConfig
+from herdctl.config.schema import DroneConfig, ShieldConfig
 from herdctl.world.barriers import TINY, min_distance_barrier
 from herdctl.world.drones import clip_speed
 from herdctl.world.qp import project_planar, solve_batch

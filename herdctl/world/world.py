@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from herdctl.config import WorldConfig
+from herdctl.config.schema import WorldConfig
 from herdctl.world.backends import make_backend
 from herdctl.world.cattle import FlockingModel, Herd
 from herdctl.world.drones import DroneBackend

@@ -35,7 +35,7 @@ from typing import NamedTuple
 import numpy as np
 import pybullet
 
-from herdctl.config import DroneConfig, EnvConfig, PybulletConfig
+from herdctl.config.schema import DroneConfig, EnvConfig, PybulletConfig
 from herdctl.errors import ConfigError
 from herdctl.metrics import COLLISION_DISTANCE
 from herdctl.world.drones import GRAVITY, OWN_STATE_SIZE, DroneBackend, clip_speed

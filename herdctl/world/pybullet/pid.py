@@ -8,7 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from herdctl.config import PybulletConfig
+from herdctl.config.schema import PybulletConfig
 from herdctl.world.drones import GRAVITY
 from herdctl.world.pybullet.model import QuadrotorModel
 

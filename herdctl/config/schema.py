@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
+from omegaconf import DictConfig, OmegaConf
+
 from herdctl.errors import ConfigError
 
 T = TypeVar("T")
@@ -71,7 +73,7 @@ def herdctl_conf_dir() -> Path:
     packaged = resources.files("herdctl") / PACKAGED_CONF
     candidates = [
         packaged if isinstance(packaged, Path) else None,
-        Path(__file__).resolve().parent.parent / "conf",
+        Path(__file__).resolve().parents[2] / "conf",
     ]
     for path in candidates:
         if path is not None and (path / "config.yaml").is_file():
@@ -797,7 +799,7 @@ class WorldConfig:
 @conf_defaults()
 class RootConfig:
     """The keys of the root config (``conf/config.yaml``) that are not a group's: checked for type and range
-    once the config is composed, by every command (:func:`herdctl.configuration.compose`)."""
+    once the config is composed, by every command (:func:`herdctl.config.hydra.compose`)."""
 
     seed: int
 
@@ -910,3 +912,39 @@ def to_dict(obj: Any) -> dict[str, Any]:
         return v
 
     return convert(dataclasses.asdict(obj))
+
+
+def to_container(cfg: DictConfig | dict[str, Any]) -> dict[str, Any]:
+    """A plain dict of a composed config, interpolations resolved."""
+    if isinstance(cfg, DictConfig):
+        return OmegaConf.to_container(cfg, resolve=True)  # type: ignore[return-value]
+    return dict(cfg)
+
+
+def world_config(cfg: DictConfig | dict[str, Any]) -> WorldConfig:
+    """The validated :class:`WorldConfig` of a composed config (its ``env``, ``drones`` and ``shield``
+    groups). A config saved before the ``shield`` group (herdctl 43b66e6 and older) reads as
+    :func:`legacy_shield` says."""
+    data = to_container(cfg)
+    env = dict(data.get("env", {}))
+    avoidance = env.pop("avoidance", None)
+    shield = data.get("shield")
+    if avoidance is not None and shield is not None:
+        raise ConfigError(
+            "env.avoidance was replaced by the shield group: allowed shield=off|drones|full (conf/shield/)"
+        )
+    world = WorldConfig(
+        env=from_mapping(EnvConfig, env, "env"),
+        drones=from_mapping(DronesConfig, data.get("drones", {}), "drones"),
+        shield=legacy_shield(avoidance) if shield is None else from_mapping(ShieldConfig, shield, "shield"),
+    )
+    world.validate()
+    return world
+
+
+def legacy_shield(avoidance: Mapping[str, Any] | None) -> ShieldConfig:
+    """The shield of a config saved before the ``shield`` group replaced ``env.avoidance``: ``shield=drones``
+    (with its default keys) where ``env.avoidance.enabled`` was true, ``shield=off`` otherwise; the old
+    filter's own keys have no successor and are dropped."""
+    enabled = bool(avoidance.get("enabled", False)) if isinstance(avoidance, Mapping) else False
+    return preset_config(ShieldConfig, "shield", "shield/drones" if enabled else "shield/off")
