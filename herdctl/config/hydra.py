@@ -109,10 +109,11 @@ HYDRA_GROUPS: tuple[str, ...] = ("hydra/launcher",)
 class ConfigGroup:
     """A config group of ``conf/`` and its presets, as Hydra finds them.
 
-    :param name: the group as overrides name it, e.g. ``reward`` or ``env/cattle``.
-    :param presets: its presets (the ``.yaml`` names in its folder, and those of installed plugins), sorted.
-    :param default: the preset the root config picks; ``None`` where the root config picks none (an optional
-        group, added with ``+name=preset``).
+    Attributes:
+        name: the group as overrides name it, e.g. ``reward`` or ``env/cattle``.
+        presets: its presets (the ``.yaml`` names in its folder, and those of installed plugins), sorted.
+        default: the preset the root config picks; ``None`` where the root config picks none (an optional
+            group, added with ``+name=preset``).
     """
 
     name: str
@@ -193,7 +194,9 @@ class JobOutcome:
 class SweepRecorder(Callback):
     """Hydra callback that notes, in the launching process, the folder a multirun puts its jobs in.
 
-    :param token: the :func:`run_hydra` call it reports to.
+    Args:
+        token: the :func:`run_hydra` call it reports to.
+        jobs: how many jobs the sweep makes (``None``: not known before it runs), for its log line.
     """
 
     def __init__(self, token: str, jobs: int | None = None) -> None:

@@ -103,7 +103,8 @@ def _read_yaml(path: Path) -> tuple[dict[str, Any], bool]:
     if not path.is_file():
         raise ConfigError(f"{path} does not exist: a defaults list names it")
     text = path.read_text(encoding="utf-8")
-    data = yaml.safe_load(text) or {}
+    # libyaml's safe loader where PyYAML was built with it: the same mapping, about ten times faster
+    data = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader)) or {}
     if not isinstance(data, dict):
         raise ConfigError(f"{path} must be a mapping of keys to give a schema its defaults")
     header = next((line for line in text.splitlines() if line.strip()), "")
@@ -192,9 +193,10 @@ def default_values(key: str | None = None, preset: str | None = None) -> dict[st
     straight from the YAML: e.g. ``default_values("shield")`` is ``conf/shield/drones.yaml`` merged onto
     ``full.yaml``. Interpolations stay unresolved.
 
-    :param key: e.g. ``"reward.drone_cattle"``; ``None``: the whole config.
-    :param preset: ``"group/name"`` composes with that group's preset instead of the default one
-        (``"controller/cbf"``: as ``controller=cbf``).
+    Args:
+        key: e.g. ``"reward.drone_cattle"``; ``None``: the whole config.
+        preset: ``"group/name"`` composes with that group's preset instead of the default one
+            (``"controller/cbf"``: as ``controller=cbf``).
     """
     picks: tuple[tuple[str, str], ...] = ()
     if preset is not None:
@@ -223,10 +225,11 @@ def conf_defaults(key: str | None = None, preset: str | None = None) -> Callable
     setup ``herdctl train`` runs with no overrides: the preset a group's defaults list picks, not one named
     here.
 
-    :param key: the dotted path of the schema's mapping in the composed config, e.g. ``"reward.terminal"``;
-        ``None``: the root.
-    :param preset: for a schema of a preset the default config does not pick (``"controller/cbf"``), compose
-        with that one instead.
+    Args:
+        key: the dotted path of the schema's mapping in the composed config, e.g. ``"reward.terminal"``;
+            ``None``: the root.
+        preset: for a schema of a preset the default config does not pick (``"controller/cbf"``), compose
+            with that one instead.
     """
 
     def decorate(cls: type[T]) -> type[T]:
