@@ -95,18 +95,20 @@ def _weights(cfg: dict, run_dir: Path) -> list[th.Tensor]:
 
 
 def test_the_yaml_defaults_and_the_python_defaults_train_the_same_weights(tmp_path: Path) -> None:
-    """The default config composed from conf/, and the same config with its algo and train groups left
-    to the schemas' defaults (only the keys the smoke experiment and the tiny budget set kept):
+    """The default config composed from conf/, and the same config with its algo, train, obs, reward and
+    shield groups left to the schemas' defaults (only the keys the smoke experiment and the tiny budget set
+    kept; the groups a curriculum level overrides stay whole, since a level's overrides need their keys):
     the same seed trains the same weights, so a Python caller gets the README's setup."""
     composed = to_container(compose(list(FEW_UPDATES)))
     smoke = to_container(compose(["+experiment=smoke"]))
     default = to_container(compose([]))
     python = dict(composed)
-    for group in ("algo", "train"):
+    for group in ("algo", "train", "obs", "reward", "shield"):
         set_here = {k for k in composed[group] if composed[group][k] != default[group].get(k)}
         set_here |= {k for k in smoke[group] if smoke[group][k] != default[group].get(k)}
         python[group] = {k: composed[group][k] for k in sorted(set_here)}
     assert len(python["algo"]) < len(composed["algo"])  # most algo keys are left to the schema
+    assert python["reward"] == {} and python["shield"] == {}  # every reward and shield key, too
     yaml_weights = _weights(composed, tmp_path / "yaml")
     python_weights = _weights(python, tmp_path / "python")
     assert len(yaml_weights) == len(python_weights)

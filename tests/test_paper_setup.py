@@ -273,7 +273,9 @@ def test_the_ring_preset_no_longer_inherits_from_the_paper_one():
     ring = env_config(compose()).task.reward
     assert ring.drone_drone.neighbours == 4 and ring.drone_drone.r_max == 8.0 and not ring.team_average
     assert (ring.terminal.reached_bonus, ring.terminal.herded_all_bonus) == (5.0, 10.0)
-    assert ring.terminal.on_time_limit and ring.centroid == CentroidConfig()
+    assert ring.terminal.on_time_limit and ring.centroid == CentroidConfig(
+        gain=1.0, include_cattle_speed=True
+    )
     paper = env_config(compose(["+experiment=paper"])).task.reward
     assert paper.drone_drone.neighbours == 2 and paper.drone_drone.r_max == 5.0 and paper.team_average
 
