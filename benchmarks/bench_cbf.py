@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from common import print_table  # noqa: E402
 
 import herdctl.control.cbf as cbf_module  # noqa: E402
-from herdctl.config.schema import WorldConfig  # noqa: E402
+from herdctl.config.schema import ShieldConfig, WorldConfig, preset_config  # noqa: E402
 from herdctl.control import CBFController, Controller, RandomController  # noqa: E402
 from herdctl.world import HerdingWorld  # noqa: E402
 
@@ -44,7 +44,9 @@ TARGET_S = 600.0  # issue 6: the full protocol for both controllers within 10 mi
 
 
 def _world(counts: np.ndarray) -> HerdingWorld:
-    world = HerdingWorld(WorldConfig(), len(counts), seed=0)
+    # The CBF herder on its own barriers: no safety shield (the default world has one).
+    config = WorldConfig(shield=preset_config(ShieldConfig, "shield", "shield/off"))
+    world = HerdingWorld(config, len(counts), seed=0)
     world.reset(scenario_ids=np.arange(len(counts)), drone_counts=counts)
     return world
 

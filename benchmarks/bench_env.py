@@ -25,16 +25,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import median_rate, print_table  # noqa: E402
 
 from herdctl.config.hydra import compose  # noqa: E402
-from herdctl.config.schema import DronesConfig, WorldConfig  # noqa: E402
-from herdctl.env import HerdingEnvConfig, HerdingVecEnv, TaskConfig  # noqa: E402
-from herdctl.env.config import env_config  # noqa: E402
+from herdctl.config.schema import DronesConfig, ShieldConfig, WorldConfig, preset_config  # noqa: E402
+from herdctl.env import HerdingEnvConfig, HerdingVecEnv, ObservationConfig, TaskConfig  # noqa: E402
+from herdctl.env.config import env_config, paper_reward  # noqa: E402
 
 TARGET = 300_000  # agent-steps/s
 
 
 def make_env(n_worlds: int, n_drones: int, global_state_in_obs: bool) -> HerdingVecEnv:
+    # The paper's env, as this row has always measured: eq. (8) observation, its reward terms, no shield
+    # (the schemas' defaults are herdctl's own setup, with the shield and the ring's per-step enclosure).
     drones = DronesConfig(min=4, max=n_drones)
-    config = HerdingEnvConfig(world=WorldConfig(drones=drones), task=TaskConfig(drones=drones))
+    world = WorldConfig(drones=drones, shield=preset_config(ShieldConfig, "shield", "shield/off"))
+    obs = preset_config(ObservationConfig, "obs", "obs/default")
+    config = HerdingEnvConfig(world=world, obs=obs, task=TaskConfig(reward=paper_reward(), drones=drones))
     return HerdingVecEnv(config, n_worlds, seed=0, global_state_in_obs=global_state_in_obs)
 
 

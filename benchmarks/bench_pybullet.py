@@ -23,7 +23,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import print_table  # noqa: E402
 
-from herdctl.config.schema import DronesConfig, EnvConfig, PybulletConfig, WorldConfig  # noqa: E402
+from herdctl.config.schema import (  # noqa: E402
+    DronesConfig,
+    EnvConfig,
+    PybulletConfig,
+    ShieldConfig,
+    WorldConfig,
+    preset_config,
+)
 from herdctl.world import HerdingWorld  # noqa: E402
 from herdctl.world.pybullet import PybulletDrones, turning_commands  # noqa: E402
 
@@ -39,7 +46,8 @@ def real_time_factor(env: EnvConfig, seconds: float, repeats: int, with_cattle: 
     All drones fly one command sequence, so they keep their spawn spacing: an episode ends at the first
     collision, and bodies pressed together would time pybullet's contact solver instead of flight.
     """
-    config = WorldConfig(env=env, drones=DronesConfig(min=N_DRONES, max=N_DRONES))
+    off = preset_config(ShieldConfig, "shield", "shield/off")  # the backend alone, no shield's QPs
+    config = WorldConfig(env=env, drones=DronesConfig(min=N_DRONES, max=N_DRONES), shield=off)
     one_drone = turning_commands(seconds, env.dt, 1, seed=0, max_speed=env.drone.max_speed)
     commands = np.broadcast_to(one_drone[:, None], (len(one_drone), 1, N_DRONES, 2))
     world = HerdingWorld(config, n_worlds=1, seed=0)
