@@ -32,7 +32,8 @@ class HerdingParallelEnv(ParallelEnv):
     """PettingZoo ``ParallelEnv`` over a one-world :class:`HerdingEnvCore`.
 
     Args:
-        config: the environment config (default: herdctl's defaults, the paper's setting).
+        config: the environment config (default: the default config's, as ``herdctl train`` runs with no
+            overrides: the ring reward, neighbour velocities, ``shield=drones``).
         seed: experiment seed; ``reset(seed=s)`` restarts the scenario sequence from ``s``.
         render_mode: only None (herdctl renders through its logs, not here).
     """
