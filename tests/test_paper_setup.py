@@ -11,8 +11,15 @@ import numpy as np
 import pytest
 
 from herdctl.cli import main
-from herdctl.config import DronesConfig, EnvConfig, ScenarioConfig, WorldConfig
-from herdctl.configuration import compose
+from herdctl.config.hydra import compose
+from herdctl.config.schema import (
+    DronesConfig,
+    EnvConfig,
+    ScenarioConfig,
+    ShieldConfig,
+    WorldConfig,
+    preset_config,
+)
 from herdctl.env import HerdingEnvCore
 from herdctl.env import rewards as env_rewards
 from herdctl.env.config import (
@@ -24,6 +31,7 @@ from herdctl.env.config import (
     TaskConfig,
     TerminationConfig,
     env_config,
+    paper_reward,
 )
 from herdctl.env.terminations import success_condition
 from herdctl.errors import ConfigError
@@ -47,11 +55,13 @@ def core_for(
     termination: TerminationConfig | None = None,
     seconds: float = 20.0,
 ) -> HerdingEnvCore:
-    """One world with ``n_drones`` drones (kinematic, no avoidance), far from a still herd."""
-    world = WorldConfig(drones=DronesConfig(min=n_drones, max=n_drones))
+    """One world with ``n_drones`` drones (kinematic, no shield), far from a still herd; the paper's reward
+    unless ``reward`` says otherwise."""
+    off = preset_config(ShieldConfig, "shield", "shield/off")
+    world = WorldConfig(drones=DronesConfig(min=n_drones, max=n_drones), shield=off)
     term = termination or TerminationConfig()
     task = TaskConfig(
-        reward=reward or RewardConfig(),
+        reward=reward or paper_reward(),
         termination=dataclasses.replace(term, episode_seconds=seconds),
         drones=world.drones,
     )
@@ -263,7 +273,9 @@ def test_the_ring_preset_no_longer_inherits_from_the_paper_one():
     ring = env_config(compose()).task.reward
     assert ring.drone_drone.neighbours == 4 and ring.drone_drone.r_max == 8.0 and not ring.team_average
     assert (ring.terminal.reached_bonus, ring.terminal.herded_all_bonus) == (5.0, 10.0)
-    assert ring.terminal.on_time_limit and ring.centroid == CentroidConfig()
+    assert ring.terminal.on_time_limit and ring.centroid == CentroidConfig(
+        gain=1.0, include_cattle_speed=True
+    )
     paper = env_config(compose(["+experiment=paper"])).task.reward
     assert paper.drone_drone.neighbours == 2 and paper.drone_drone.r_max == 5.0 and paper.team_average
 
@@ -352,7 +364,7 @@ def test_a_tiny_paper_run_trains_through_all_seven_levels(tmp_path: Path, monkey
 # -- the ablation of issue 13, point 5 ---------------------------------------------------------------------
 @functools.cache
 def _flat_config(overrides: tuple[str, ...]) -> dict[str, object]:
-    from herdctl.config import to_dict
+    from herdctl.config.schema import to_dict
 
     plan = plan_training(compose(["+experiment=paper", *overrides]))
     out: dict[str, object] = {}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from herdctl.config import MAX_DRONES, MIN_DRONES, conf_defaults, require
+from herdctl.config.schema import MAX_DRONES, MIN_DRONES, conf_defaults, require
 from herdctl.errors import ConfigError
 from herdctl.progress import DISPLAY_MODES
 from herdctl.world.scenario import EVAL_SPLITS, SPLITS
@@ -13,7 +13,7 @@ CONTROLLERS = ("rl", "cbf", "random", "rush", "strombom")
 
 
 @dataclass(frozen=True)
-@conf_defaults("eval/paper")
+@conf_defaults("eval")
 class EvalConfig:
     """The paper's protocol: every drone count plays the same ``episodes`` scenarios of ``seed``, the first
     ``episodes`` ids of ``split`` (``dev``: ids 0 ..; ``test``: the held-out ids,
