@@ -17,7 +17,8 @@ Definitions (documented here because the paper leaves them open):
 The columns of ``episodes.csv`` are :data:`herdctl.tracking.formats.EPISODE_COLUMNS`, then the safety
 shield's, :data:`~herdctl.tracking.formats.SHIELD_COLUMNS`:
 
-- ``shield``: which shield was on (``off``, ``drones``, ``full``; :attr:`herdctl.config.ShieldConfig.label`).
+- ``shield``: which shield was on (``off``, ``drones``, ``full``;
+  :attr:`herdctl.config.schema.ShieldConfig.label`).
 - ``interventions``: steps in which the shield changed at least one drone's command;
   ``intervened_drone_steps``: drone-steps it changed (a step with three drones changed counts 3).
 - ``mean_change``: the mean size of its change over the drone-steps it changed, m/s (0 if none).

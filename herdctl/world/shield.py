@@ -4,7 +4,7 @@ Card:
     applies to: the planar velocity commands ``(W, D, 2)`` of any controller (learned, CBF, random, rush),
         in :meth:`herdctl.world.HerdingWorld.step`, on both backends, in training and in evaluation.
     presets: ``shield=off`` (no barrier), ``shield=drones`` (drone-drone barriers), ``shield=full``
-        (drone-drone and drone-cow); schema :class:`herdctl.config.ShieldConfig`.
+        (drone-drone and drone-cow); schema :class:`herdctl.config.schema.ShieldConfig`.
     decentralised: drone ``i`` uses only what it senses within ``sensing_range``: the positions and
         velocities of the drones there and the positions of the cows there, one barrier each.
     out: the filtered commands and a :class:`ShieldReport` (per drone: changed, size of the change,
