@@ -2,18 +2,26 @@
 written once per test session by herdctl's own writers (``herdctl train``, ``herdctl eval``, a sweep), for
 the tests that read such folders (the report's, the faults', the evaluation's).
 
-Session fixtures are made once per xdist worker that needs them; tests must not change them (copy a
-folder to ``tmp_path`` first to damage it on purpose).
+Those folders are built once per test session, not once per xdist worker: the first worker to need one
+builds it under a file lock in the session's shared temporary folder and the other reads it (pytest-xdist's
+recipe, https://pytest-xdist.readthedocs.io/en/stable/how-to.html#making-session-scoped-fixtures-execute-only-once).
+So both workers read them at once: tests must not change them (copy a folder to ``tmp_path`` first, to
+damage it on purpose or to write into it, as an evaluation of a run does).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import os
-from collections.abc import Iterator
+import shutil
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import pytest
+from filelock import FileLock
 
 from herdctl.config import WorldConfig
 
@@ -112,15 +120,47 @@ def working_directory(path: Path) -> Iterator[None]:
         os.chdir(cwd)
 
 
+def built_once(tmp_path_factory: pytest.TempPathFactory, name: str, build: Callable[[Path], Any]) -> Any:
+    """``build(folder)`` once per test session, its value (JSON) for every caller in every xdist worker.
+
+    Under xdist, ``folder`` is ``name`` in the session's temporary root (the parent of each worker's own),
+    and a file lock beside it makes the first worker that asks build it while the other waits, then reads
+    the value that it left in ``<name>.json``. A build that failed (no ``.json``) is redone by the next
+    caller. Without xdist, ``folder`` is a fresh temporary folder.
+
+    :param tmp_path_factory: pytest's session temporary folders
+    :param name: the folder's name, unique among the session's shared folders
+    :param build: makes its outputs under the (empty) folder it is given and returns a JSON-able value
+    :return: what ``build`` returned, through JSON under xdist
+    """
+    if os.environ.get("PYTEST_XDIST_WORKER") is None:
+        return build(tmp_path_factory.mktemp(name))
+    root = tmp_path_factory.getbasetemp().parent
+    folder, done = root / name, root / f"{name}.json"
+    with FileLock(root / f"{name}.lock"):
+        if done.is_file():
+            return json.loads(done.read_text())
+        shutil.rmtree(folder, ignore_errors=True)  # what a failed build left
+        folder.mkdir()
+        value = build(folder)
+        done.write_text(json.dumps(value))
+    return value
+
+
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory: pytest.TempPathFactory):
     """One tiny training run (its job outcome), trained once per test session in a temporary runs/ root, its
     metrics also in SB3's TensorBoard and CSV formats (train.log.formats)."""
-    from herdctl.train.launch import train_from_args
+    from herdctl.hydra_app import JobOutcome
 
-    with working_directory(tmp_path_factory.mktemp("tiny-run")):
-        (outcome,) = train_from_args([*TINY_TRAIN, "train.log.formats=[mcap,tensorboard,csv]"])
-    return outcome
+    def build(folder: Path) -> dict[str, Any]:
+        from herdctl.train.launch import train_from_args
+
+        with working_directory(folder):
+            (outcome,) = train_from_args([*TINY_TRAIN, "train.log.formats=[mcap,tensorboard,csv]"])
+        return dataclasses.asdict(outcome)
+
+    return JobOutcome(**built_once(tmp_path_factory, "tiny-run", build))
 
 
 @pytest.fixture(scope="session")
@@ -128,16 +168,19 @@ def tiny_evals(tiny_run, tmp_path_factory: pytest.TempPathFactory) -> dict[str, 
     """Evaluation folders written by ``herdctl eval`` (:data:`TINY_EVAL`, all on the same scenarios):
     ``rl``, the tiny run's final policy; ``cbf``, the CBF baseline; ``rl-level2``, the same controller from
     another checkpoint (the run's level-2 one), as a second training seed's folder would be."""
-    from herdctl.evaluate.command import evaluate
-
-    root = tmp_path_factory.mktemp("tiny-evals")
     run_dir = Path(tiny_run.output_dir)
     level2 = run_dir / "checkpoints" / "level-2-formation-2.zip"
-    return {
-        "rl": evaluate([f"run={run_dir}", *TINY_EVAL, f"out={root / 'rl'}"]),
-        "cbf": evaluate(["controller=cbf", *TINY_EVAL, f"out={root / 'cbf'}"]),
-        "rl-level2": evaluate([f"run={level2}", *TINY_EVAL, f"out={root / 'rl-level2'}"]),
-    }
+
+    def build(root: Path) -> dict[str, str]:
+        from herdctl.evaluate.command import evaluate
+
+        return {
+            "rl": str(evaluate([f"run={run_dir}", *TINY_EVAL, f"out={root / 'rl'}"])),
+            "cbf": str(evaluate(["controller=cbf", *TINY_EVAL, f"out={root / 'cbf'}"])),
+            "rl-level2": str(evaluate([f"run={level2}", *TINY_EVAL, f"out={root / 'rl-level2'}"])),
+        }
+
+    return {name: Path(folder) for name, folder in built_once(tmp_path_factory, "tiny-evals", build).items()}
 
 
 # The resumed run's training: short (the smoke curriculum x 0.00005), seed 3, with periodic evaluation:
@@ -151,8 +194,11 @@ def resumed_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     late in its run, its ``interrupted.zip`` removed (a kill -9 writes none), then resumed from its last
     periodic checkpoint to the end. So it has two attempts (``train.mcap``, ``train-2.mcap``), the second
     repeating the updates and the /train/eval points the first made after that checkpoint."""
-    run_dir = interrupt_and_resume(list(RESUMED_TRAIN), tmp_path_factory.mktemp("resumed-run"))
-    return run_dir
+
+    def build(root: Path) -> str:
+        return str(interrupt_and_resume(list(RESUMED_TRAIN), root))
+
+    return Path(built_once(tmp_path_factory, "resumed-run", build))
 
 
 def interrupt_and_resume(args: list[str], root: Path, at_step: int = 330) -> Path:
@@ -196,15 +242,19 @@ def tiny_sweep(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A sweep folder written by ``herdctl train -m ... seed=0,1`` (joblib: jobs ``0/`` and ``1/``, one
     configuration, two seeds), its ``sweep.json`` rewritten by the same writer with a third job that failed
     in its set-up (seed 2, :data:`SWEEP_FAILURE`) and so left no run folder, as a sweep's failing job does."""
-    from herdctl.hydra_app import JobOutcome
-    from herdctl.train.launch import train_from_args, write_sweep_index
 
-    with working_directory(tmp_path_factory.mktemp("tiny-sweep")):
-        outcomes = train_from_args(["-m", *SWEEP_JOB, "seed=0,1"])
-    folder = Path(outcomes[0].output_dir).parent
-    failed = JobOutcome(overrides=["seed=2"], output_dir=str(folder / "2"), ok=False, error=SWEEP_FAILURE)
-    write_sweep_index([*outcomes, failed])
-    return folder
+    def build(root: Path) -> str:
+        from herdctl.hydra_app import JobOutcome
+        from herdctl.train.launch import train_from_args, write_sweep_index
+
+        with working_directory(root):
+            outcomes = train_from_args(["-m", *SWEEP_JOB, "seed=0,1"])
+        folder = Path(outcomes[0].output_dir).parent
+        failed = JobOutcome(overrides=["seed=2"], output_dir=str(folder / "2"), ok=False, error=SWEEP_FAILURE)
+        write_sweep_index([*outcomes, failed])
+        return str(folder)
+
+    return Path(built_once(tmp_path_factory, "tiny-sweep", build))
 
 
 def cut_file(path: Path, fraction: float, to: Path | None = None) -> Path:

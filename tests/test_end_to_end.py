@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import shutil
 from pathlib import Path
 
 import pytest
@@ -14,9 +15,10 @@ SMALL = ["eval.drone_counts=[4,8]", "eval.episodes=4", "eval.episode_seconds=6",
 
 
 def test_train_eval_report(tiny_run, tmp_path: Path) -> None:
-    learned = evaluate([f"run={tiny_run.output_dir}", *SMALL])
+    run_dir = shutil.copytree(tiny_run.output_dir, tmp_path / "run")  # the shared run is read-only
+    learned = evaluate([f"run={run_dir}", *SMALL])
     baseline = evaluate(["controller=cbf", *SMALL, f"out={tmp_path / 'cbf'}"])
-    report = make_report([tiny_run.output_dir, learned, baseline], out=tmp_path / "report")
+    report = make_report([run_dir, learned, baseline], out=tmp_path / "report")
     assert report.html.is_file() and report.markdown.is_file()
     assert {"fig3", "fig4", "fig5", "learning_curves"} <= set(report.figures)
     assert all(path.is_file() and path.stat().st_size > 0 for path in report.figures.values())

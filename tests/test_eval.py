@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -70,13 +71,14 @@ def test_cbf_is_safe_and_a_random_herder_is_worse(cbf_eval: Path, tmp_path: Path
     assert cbf_mean > random_mean
 
 
-def test_learned_policy_eval_goes_into_its_run(tiny_run) -> None:
-    folder = evaluate([f"run={tiny_run.output_dir}", *SMALL])
-    assert folder.parent.parent == Path(tiny_run.output_dir) / "evals"
+def test_learned_policy_eval_goes_into_its_run(tiny_run, tmp_path: Path) -> None:
+    run_dir = shutil.copytree(tiny_run.output_dir, tmp_path / "run")  # the shared run is read-only
+    folder = evaluate([f"run={run_dir}", *SMALL])
+    assert folder.parent.parent == run_dir / "evals"
     assert len(rows_of(folder)) == 6
-    assert RunFolder.open(folder).manifest.extra["evaluates"] == str(tiny_run.output_dir)
+    assert RunFolder.open(folder).manifest.extra["evaluates"] == str(run_dir)
     # A second evaluation gets its own folder.
-    again = evaluate([f"run={tiny_run.output_dir}", *SMALL])
+    again = evaluate([f"run={run_dir}", *SMALL])
     assert again != folder and (folder / "episodes.csv").is_file()
 
 
