@@ -80,7 +80,10 @@ def world_config() -> WorldConfig:
     return WorldConfig()
 
 
-# A training run small enough for the suite: the whole 7-level curriculum in a few seconds.
+# A training run small enough for the suite: the whole 7-level curriculum in a few seconds. One torch
+# thread: the suite runs two xdist workers on two cores, where a second thread for networks this small
+# only waits for a core (it doubled a short run's CPU seconds). The worlds stay in two processes (the
+# configured algo.env_processes), so that the faults and resumes below go through the env worker processes.
 TINY_TRAIN = (
     "+experiment=smoke",
     "algo.n_worlds=2",
@@ -88,6 +91,7 @@ TINY_TRAIN = (
     "algo.batch_size=256",
     "curriculum.budget_scale=0.0003",
     "train.checkpoint_every=1500",
+    "algo.torch_threads=1",
 )
 
 # An evaluation small enough for the suite: 2 drone counts x 4 episodes of 6 s, the first 2 of each count
