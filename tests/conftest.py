@@ -187,6 +187,26 @@ def tiny_evals(tiny_run, tmp_path_factory: pytest.TempPathFactory) -> dict[str, 
     return {name: Path(folder) for name, folder in built_once(tmp_path_factory, "tiny-evals", build).items()}
 
 
+# A short training: the smoke curriculum x 0.00005 (about 1/6 of TINY_TRAIN's agent-steps), seed 3, no
+# evaluation during training. The short_run fixture; the fault tests' interrupted runs must end as it does.
+SHORT_TRAIN = (*TINY_TRAIN, "seed=3", "curriculum.budget_scale=0.00005", "train.eval.every=0")
+
+
+@pytest.fixture(scope="session")
+def short_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """:data:`SHORT_TRAIN` trained once, uninterrupted (its run folder): the reference that a run stopped
+    and resumed must end at, and the run without evaluation that one with it must train like."""
+
+    def build(root: Path) -> str:
+        from herdctl.train.launch import train_from_args
+
+        with working_directory(root):
+            (outcome,) = train_from_args(list(SHORT_TRAIN))
+        return outcome.output_dir
+
+    return Path(built_once(tmp_path_factory, "short-run", build))
+
+
 # The resumed run's training: short (the smoke curriculum x 0.00005), seed 3, with periodic evaluation:
 # tests/test_periodic_eval.py's run, whose resume test also stops it at its 330th env step.
 RESUMED_TRAIN = (*TINY_TRAIN, "seed=3", "curriculum.budget_scale=0.00005", *TINY_PERIODIC_EVAL)

@@ -1,5 +1,6 @@
 """Fault injection: the faults of issue 17 (kill -9, Ctrl-C, SIGTERM, bad files, sizes), each once, on the
-smoke config (the suite's tiny smoke run), and what herdctl must do about each.
+smoke config (the suite's tiny smoke run; the interrupted-and-resumed runs on its short version, whose
+uninterrupted run is their reference), and what herdctl must do about each.
 
 Every test also checks the registry: no fault may leave a run that ``herdctl runs`` shows as running.
 ``make faults`` (tests/fault_campaign.py) is the long version: 20 random kill -9 points through a smoke run.
@@ -19,7 +20,7 @@ from pathlib import Path
 
 import pytest
 import torch as th
-from conftest import TINY_TRAIN
+from conftest import SHORT_TRAIN, TINY_TRAIN
 from stable_baselines3.common.save_util import load_from_zip_file
 
 from herdctl.configuration import compose, to_container
@@ -125,7 +126,7 @@ def _next_level(state: dict, path: Path) -> int:
 
 # -- resume is a continuation -------------------------------------------------------------------------------
 def test_ctrl_c_mid_rollout_then_resume_ends_with_the_uninterrupted_weights(
-    tiny_run, tmp_path: Path, monkeypatch
+    short_run, tmp_path: Path, monkeypatch
 ) -> None:
     """Fault: resume restored the weights only (Adam, the random streams and the normaliser were dropped)."""
     monkeypatch.chdir(tmp_path)
@@ -134,13 +135,13 @@ def test_ctrl_c_mid_rollout_then_resume_ends_with_the_uninterrupted_weights(
 
     def interrupt_later(self: CurriculumCallback) -> bool:
         calls["n"] += 1
-        if calls["n"] == 700:  # mid-rollout, some levels in
+        if calls["n"] == 200:  # mid-rollout (16 env steps each), 6 levels in (of about 340 steps)
             raise KeyboardInterrupt
         return original(self)
 
     monkeypatch.setattr(CurriculumCallback, "_on_step", interrupt_later)
     with pytest.raises(KeyboardInterrupt):
-        train_from_args(list(TINY_TRAIN))
+        train_from_args(list(SHORT_TRAIN))
     (run_dir,) = list((tmp_path / "runs").glob("*/*-smoke"))
     run = RunFolder.open(run_dir)
     assert run.manifest.status.value == "interrupted"
@@ -159,16 +160,16 @@ def test_ctrl_c_mid_rollout_then_resume_ends_with_the_uninterrupted_weights(
     assert manifest.status.value == "completed" and manifest.attempts == 2 and manifest.level == 6
     # The wall time is the run's: the first attempt's seconds to its checkpoint plus the second's.
     assert manifest.extra["wall_s"] >= first_wall + manifest.extra["attempt_wall_s"]
-    _assert_same_end(run_dir, Path(tiny_run.output_dir))
+    _assert_same_end(run_dir, short_run)
     _nothing_running(tmp_path / "runs")
 
 
 def test_kill_9_resumes_from_the_newest_checkpoint_and_keeps_finished_levels(
-    tiny_run, tmp_path: Path
+    short_run, tmp_path: Path
 ) -> None:
     """Faults: after a kill -9 at level 1, resume re-entered the finished level and overwrote its checkpoint;
     the resumed run printed nothing (30 s without a line); the kill -9 test checked completion only."""
-    proc = _herdctl(["train", *TINY_TRAIN], tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = _herdctl(["train", *SHORT_TRAIN], tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         _wait_for(lambda: list(tmp_path.glob("runs/*/*-smoke/checkpoints/level-2-*.zip")), "level 2", proc)
         proc.kill()
@@ -207,7 +208,7 @@ def test_kill_9_resumes_from_the_newest_checkpoint_and_keeps_finished_levels(
     assert f"resuming {run_dir}" in out and "level 7/7 herding-2" in out
     log_text = (run_dir / "herdctl.log").read_text().splitlines()
     assert len(log_text) > log_lines and any("resuming" in line for line in log_text[log_lines:])
-    _assert_same_end(run_dir, Path(tiny_run.output_dir))
+    _assert_same_end(run_dir, short_run)
     _nothing_running(tmp_path / "runs")
 
 

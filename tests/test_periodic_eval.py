@@ -10,7 +10,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import pytest
 import torch as th
-from conftest import TINY_TRAIN, interrupt_and_resume, working_directory
+from conftest import SHORT_TRAIN, TINY_TRAIN, interrupt_and_resume, working_directory
 from stable_baselines3 import PPO
 from stable_baselines3.common.save_util import load_from_zip_file
 
@@ -120,7 +120,7 @@ def _same(a: dict[str, th.Tensor], b: dict[str, th.Tensor]) -> bool:
     return a.keys() == b.keys() and all(th.equal(a[k], b[k]) for k in a)
 
 
-def test_eval_points_best_zip_and_untouched_training(tmp_path: Path, evaluated_run: EvaluatedRun) -> None:
+def test_eval_points_best_zip_and_untouched_training(evaluated_run: EvaluatedRun, short_run: Path) -> None:
     run_dir, scored, boundaries = evaluated_run
     (points,) = _messages(run_dir, TRAIN_EVAL)
     assert len(points) >= 4
@@ -160,9 +160,10 @@ def test_eval_points_best_zip_and_untouched_training(tmp_path: Path, evaluated_r
     assert record["agent_steps"] == points[best]["agent_steps"]
     assert record["effectiveness"] == scores[best] and record["drone_count"] == 8
     assert [p["best_effectiveness"] for p in points] == list(np.maximum.accumulate(scores))
-    # Evaluating changed nothing in training: the same final weights as the run without it, whose
-    # checkpoints and log carry no trace of it.
-    off_dir = _train(tmp_path / "off", "train.eval.every=0")
+    # Evaluating changed nothing in training: the same final weights as the run without it (the session's
+    # short run: this run with train.eval.every=0), whose checkpoints and log carry no trace of it.
+    assert SHORT_TRAIN == (*RUN, "train.eval.every=0")
+    off_dir = short_run
     final = "checkpoints/final.zip"
     assert _same(_weights(run_dir / final), _weights(off_dir / final))
     assert not (off_dir / "checkpoints" / "best.zip").exists()
