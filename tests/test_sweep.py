@@ -81,7 +81,8 @@ def test_a_submitit_local_sweep_makes_one_run_per_job(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.chdir(tmp_path)
-    outcomes = train_from_args(["-m", "hydra/launcher=submitit_local", *TINY, "seed=0,1"])
+    short = [*TINY, "curriculum.budget_scale=0.00005"]  # ~1/4 of TINY's steps: what counts is who ran them
+    outcomes = train_from_args(["-m", "hydra/launcher=submitit_local", *short, "seed=0,1"])
     assert [o.ok for o in outcomes] == [True, True]
 
     sweep, index = _sweep_index(tmp_path / "runs")

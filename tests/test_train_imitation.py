@@ -82,7 +82,8 @@ def _critic(trainer: Trainer) -> list[th.Tensor]:
 
 
 def test_warm_start_holds_the_actor_while_the_critic_learns(tmp_path: Path, monkeypatch):
-    plan, run = _plan(tmp_path)
+    # The curriculum cut to 1/6 of the tiny budget: about 20 updates, of which the test reads the first 4.
+    plan, run = _plan(tmp_path, "curriculum.budget_scale=0.00005")
     trainer = Trainer(plan, run)
     fresh = _actor(trainer)
     seen: list[tuple[list[th.Tensor], list[th.Tensor]]] = []

@@ -238,10 +238,11 @@ def test_a_run_starts_at_any_level_from_any_checkpoint_and_stops_at_another(
     tmp_path: Path, monkeypatch, tiny_run
 ) -> None:
     """One training for both: start at level 5 (curriculum.start_level=4) from the level-2 checkpoint, stop
-    after level 6 (curriculum.stop_level=5)."""
+    after level 6 (curriculum.stop_level=5); the levels cut to 1/6 of the tiny budget (a few updates each)."""
     monkeypatch.chdir(tmp_path)
     start = Path(tiny_run.output_dir) / "checkpoints" / "level-2-formation-2.zip"
-    args = [*TINY_TRAIN, f"init_from={start}", "curriculum.start_level=4", "curriculum.stop_level=5"]
+    levels = ["curriculum.start_level=4", "curriculum.stop_level=5", "curriculum.budget_scale=0.00005"]
+    args = [*TINY_TRAIN, f"init_from={start}", *levels]
     (outcome,) = train_from_args(args)
     run = RunFolder.open(outcome.output_dir)
     names = sorted(p.name for p in run.checkpoints_dir.glob("level-*.zip"))
