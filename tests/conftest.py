@@ -26,22 +26,23 @@ from filelock import FileLock
 from herdctl.config import WorldConfig
 
 # -- scheduling over xdist workers (pyproject addopts: -n 2 --dist loadgroup) ---------------------------
-# Every test gets an xdist group, and a group runs on one worker, so that its module and session fixtures are
-# made once: by default its file (as --dist loadfile would); the tests that read the session's real folders
-# (REAL_FOLDERS) one group across files, so that they are trained and evaluated once; and the tests of
-# SPREAD_FILES one group each (long trainings that share no module fixture), so that two workers share them.
-# Groups then start longest first (SLOW_FIRST, from --durations on this machine), so that no long group is
-# left to the end while the other worker idles.
+# Every test gets an xdist group, and a group runs on one worker, so that its module fixtures are made once:
+# by default its file (as --dist loadfile would); the tests that read the session's evaluation, resumed-run
+# and sweep folders (REAL_FOLDERS) one group across files, so that one worker builds those (see built_once)
+# while the other runs tests that do not wait for them; and the tests of SPREAD_FILES one group each (long
+# trainings that share no module fixture), so that two workers share them. Groups then start longest first
+# (SLOW_FIRST, from the suite's --durations on this machine), so that no long group is left to the end while
+# the other worker idles; the real folders' group first, since other files' tests wait for its tiny run.
 REAL_FOLDERS = frozenset({"tiny_evals", "resumed_run", "tiny_sweep"})
 REAL_FOLDERS_GROUP = "real-folders"
 SPREAD_FILES = frozenset({"test_faults.py"})
 SLOW_FIRST = (
-    "test_faults.py",
     REAL_FOLDERS_GROUP,
-    "test_train_run.py",
-    "test_periodic_eval.py",
+    "test_faults.py",
     "test_benchmark.py",
+    "test_train_run.py",
     "test_sweep.py",
+    "test_periodic_eval.py",
     "test_cattle_presets.py",
     "test_env_shards.py",
     "test_shield.py",
