@@ -53,7 +53,7 @@ def test_every_controller_has_its_own_colour_and_cows_share_none() -> None:
     assert controller_colour("someone-new") == controller_colour("someone-new")  # stable for unknown names
     assert controller_colour("someone-new") not in known
     assert rgba("#FF8000", 0.5) == pytest.approx((1.0, 128 / 255, 0.0, 0.5))
-    with pytest.raises(ValueError, match="#RRGGBB"):
+    with pytest.raises(ValueError, match="expected '#rrggbb'"):
         rgba("red")
 
 
