@@ -12,6 +12,10 @@ run's agent-steps (what the policy learnt), with a 95 % Wilson interval on the l
 share (episodes are the trials).
 
     python benchmarks/ablation_summary.py runs/sweeps/<date>/<time>-paper [more sweep folders] [--markdown]
+
+``--level N`` (1-based, default 1) reads level N's points instead, its windows taken over that level's own
+agent-steps (from the end of the level before it); ``--level all`` gives one row per level a run trained,
+which is how a whole curriculum's run is read (one run folder is also accepted in place of a sweep).
 """
 
 from __future__ import annotations
@@ -55,8 +59,17 @@ def wilson(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:
     return centre - half, centre + half
 
 
-def summarise_run(run: Path) -> dict | None:
-    """One run folder's row, or None where it is not a finished training run with metrics."""
+def trained_levels(run: Path) -> list[int]:
+    """The 1-based levels with ``/train/metrics`` points in ``run``'s training log, in order."""
+    log = run / "logs" / "train.mcap"
+    if not log.is_file():
+        return []
+    points = (flatten_metrics(m.data) for m in McapLogReader(log).iter_messages("/train/metrics"))
+    return sorted({int(p["level"]) for p in points if "level" in p})
+
+
+def summarise_run(run: Path, level: int = 1) -> dict | None:
+    """One run folder's row for ``level`` (1-based), or None where it has no metrics of that level."""
     manifest_path = run / "manifest.json"
     log = run / "logs" / "train.mcap"
     if not manifest_path.is_file() or not log.is_file():
@@ -65,25 +78,29 @@ def summarise_run(run: Path) -> dict | None:
     ablation = next(
         (o.split("=", 1)[1] for o in manifest.get("overrides", []) if o.startswith("+ablation=")), "-"
     )
-    points = [flatten_metrics(m.data) for m in McapLogReader(log).iter_messages("/train/metrics")]
-    points = [p for p in points if p.get("level") == 1]
+    every = [flatten_metrics(m.data) for m in McapLogReader(log).iter_messages("/train/metrics")]
+    points = [p for p in every if p.get("level") == level]
     if not points:
         return None
+    # The level's agent-steps run from the last point of the levels before it (0 for the first level).
+    start = max((int(p["agent_steps"]) for p in every if int(p.get("level", 0)) < level), default=0)
     total = max(int(p["agent_steps"]) for p in points)
     first, last = Window(), Window()
     first.add(points[0])
     for p in points:
-        if int(p["agent_steps"]) > 0.75 * total:
+        if int(p["agent_steps"]) - start > 0.75 * (total - start):
             last.add(p)
     low, high = wilson(last.endings["collision"], last.episodes)
-    level = manifest.get("extra", {}).get("level_1", {})
+    record = manifest.get("extra", {}).get(f"level_{level}", {})
     return {
+        "level": level,
+        "level_name": str(points[0].get("level_name", "")),
         "ablation": ablation,
         "seed": manifest.get("seed"),
         "status": manifest.get("status"),
-        "agent_steps": total,
-        "episodes": int(level.get("episodes", 0)),
-        "mastered": bool(level.get("mastered", False)),
+        "agent_steps": total - start,
+        "episodes": int(record.get("episodes", 0)),
+        "mastered": bool(record.get("mastered", False)),
         "first_collision": first.share("collision"),
         "first_episodes": first.episodes,
         "first_success": first.share("success"),
@@ -103,23 +120,36 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("sweeps", nargs="+", type=Path, help="sweep folders (or single run folders)")
     parser.add_argument("--markdown", action="store_true", help="print a Markdown table")
+    parser.add_argument(
+        "--level", default="1", help="the 1-based level to read (default 1), or 'all' for a row per level"
+    )
     args = parser.parse_args(argv)
+    if args.level != "all" and not (args.level.isdigit() and int(args.level) >= 1):
+        print(f"error: --level {args.level!r} is not allowed: a level number >= 1, or 'all'", file=sys.stderr)
+        return 2
     rows = []
     for sweep in args.sweeps:
         if not sweep.is_dir():
             print(f"error: {sweep} is not a folder", file=sys.stderr)
             return 2
         candidates = [sweep] if (sweep / "manifest.json").is_file() else sorted(sweep.iterdir())
-        rows += [r for r in (summarise_run(c) for c in candidates if c.is_dir()) if r is not None]
+        for run in (c for c in candidates if c.is_dir()):
+            levels = trained_levels(run) if args.level == "all" else [int(args.level)]
+            rows += [r for r in (summarise_run(run, n) for n in levels) if r is not None]
     if not rows:
-        print("error: no training run with level-1 metrics under the given folders", file=sys.stderr)
+        what = "any level's" if args.level == "all" else f"level-{args.level}"
+        print(f"error: no training run with {what} metrics under the given folders", file=sys.stderr)
         return 2
 
     def pct(x: float) -> str:
         return "-" if math.isnan(x) else f"{100 * x:.0f} %"
 
+    by_level = args.level == "all"
     header = (
-        "| ablation | seed | agent-steps | level-1 episodes | collisions, first rollout "
+        ("| level " if by_level else "")
+        + "| ablation | seed | agent-steps | "
+        + ("level episodes" if by_level else f"level-{args.level} episodes")
+        + " | collisions, first rollout "
         "| success, first rollout "
         "| collisions, last quarter [95 % CI] | success, last quarter | time limit, last quarter "
         "| herd lost, isolation or altitude, last quarter "
@@ -130,7 +160,8 @@ def main(argv: list[str] | None = None) -> int:
         print("|" + "---|" * (header.count("|") - 1))
     for r in rows:
         low, high = r["last_collision_ci"]
-        cells = [
+        cells = [f"{r['level']} {r['level_name']}"] if by_level else []
+        cells += [
             r["ablation"],
             str(r["seed"]),
             f"{r['agent_steps']:,}",

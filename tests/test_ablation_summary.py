@@ -1,0 +1,56 @@
+"""benchmarks/ablation_summary.py: training episodes' endings per level, read from a real run folder."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+import ablation_summary  # noqa: E402
+
+from herdctl.tracking import McapLogReader, flatten_metrics  # noqa: E402
+
+
+def _points(run: Path) -> list[dict]:
+    log = run / "logs" / "train.mcap"
+    return [flatten_metrics(m.data) for m in McapLogReader(log).iter_messages("/train/metrics")]
+
+
+def test_every_trained_level_gets_a_row_over_its_own_agent_steps(tiny_run) -> None:
+    run = Path(tiny_run.output_dir)
+    points = _points(run)
+    levels = ablation_summary.trained_levels(run)
+    assert levels == sorted({int(p["level"]) for p in points}) and len(levels) > 1
+    for level in levels:
+        row = ablation_summary.summarise_run(run, level)
+        own = [p for p in points if p["level"] == level]
+        before = [int(p["agent_steps"]) for p in points if p["level"] < level]
+        assert row["level"] == level and row["level_name"] == own[0]["level_name"]
+        # the level's agent-steps are counted from the end of the level before it, not from the run's start
+        assert row["agent_steps"] == max(int(p["agent_steps"]) for p in own) - max(before, default=0)
+        assert row["first_episodes"] == int(own[0]["episodes"])
+        start, end = max(before, default=0), max(int(p["agent_steps"]) for p in own)
+        last_quarter = [p for p in own if int(p["agent_steps"]) - start > 0.75 * (end - start)]
+        assert row["last_episodes"] == sum(int(p["episodes"]) for p in last_quarter)
+
+
+def test_level_all_prints_one_row_per_level_and_a_bad_level_is_refused(tiny_run, capsys) -> None:
+    run = Path(tiny_run.output_dir)
+    assert ablation_summary.main([str(run), "--markdown", "--level", "all"]) == 0
+    table = capsys.readouterr().out.strip().splitlines()
+    names = {int(p["level"]): p["level_name"] for p in _points(run)}
+    assert [line.split("|")[1].strip() for line in table[2:]] == [f"{n} {names[n]}" for n in sorted(names)]
+    assert ablation_summary.main([str(run), "--level", "0"]) == 2
+    assert "--level '0' is not allowed: a level number >= 1, or 'all'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("level", ["1", "2"])
+def test_one_level_reads_as_the_default_did(tiny_run, capsys, level: str) -> None:
+    run = Path(tiny_run.output_dir)
+    assert ablation_summary.main([str(run), "--markdown", "--level", level]) == 0
+    header, _, row = capsys.readouterr().out.strip().splitlines()
+    assert f"| level-{level} episodes |" in header and not header.startswith("| level |")
+    assert row.split("|")[3].strip() == f"{ablation_summary.summarise_run(run, int(level))['agent_steps']:,}"
