@@ -1,7 +1,8 @@
-"""benchmarks/ablation_summary.py: training episodes' endings per level, read from a real run folder."""
+"""benchmarks/ablation_summary.py and eval_table.py: stored-result tables from real run and eval folders."""
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -54,3 +55,23 @@ def test_one_level_reads_as_the_default_did(tiny_run, capsys, level: str) -> Non
     header, _, row = capsys.readouterr().out.strip().splitlines()
     assert f"| level-{level} episodes |" in header and not header.startswith("| level |")
     assert row.split("|")[3].strip() == f"{ablation_summary.summarise_run(run, int(level))['agent_steps']:,}"
+
+
+def test_the_eval_table_reads_each_folders_summary_and_refuses_a_folder_without_one(
+    tiny_evals, tmp_path, capsys
+) -> None:
+    import eval_table
+
+    folders = [Path(tiny_evals["rl"]), Path(tiny_evals["cbf"])]
+    assert eval_table.main([str(f) for f in folders]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    summaries = [json.loads((f / "summary.json").read_text()) for f in folders]
+    counts = [r["drone_count"] for r in summaries[0]["rows"]]
+    assert [line.split("|")[1].strip() for line in lines[2:]] == [str(c) for c in counts]
+    for line, rl, cbf in zip(lines[2:], summaries[0]["rows"], summaries[1]["rows"], strict=True):
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        assert cells[1] == f"{rl['effectiveness_mean']:.1f}"
+        assert cells[4] == f"{cbf['effectiveness_mean']:.1f}"
+        assert cells[5] == f"{cbf['collisions']} of {cbf['episodes']}"
+    assert eval_table.main([str(tmp_path)]) == 2
+    assert "has no summary.json" in capsys.readouterr().err

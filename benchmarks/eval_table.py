@@ -1,0 +1,58 @@
+"""A Markdown table of evaluation folders side by side, per drone count, from their ``summary.json`` files.
+
+For stored results (``results/<name>/``): the table is printed from the summaries that ``herdctl eval`` wrote,
+so that no figure in it is typed by hand.
+
+    python benchmarks/eval_table.py results/paper_full_seed0/eval-rl results/paper_full_seed0/eval-cbf
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def table(folders: list[Path]) -> str:
+    """The Markdown table: one row per drone count of the first folder, each folder's controller's mean
+    final effectiveness (%), collision-ended and unsafe episodes, with the split and shield in the header."""
+    summaries = [json.loads((f / "summary.json").read_text()) for f in folders]
+    head = ["drones"]
+    for s in summaries:
+        name = f"{s['controller']} ({s['split']}, shield {s['shield']})"
+        head += [f"{name}: mean effectiveness (%)", f"{name}: collision endings", f"{name}: unsafe episodes"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    by_count = [{r["drone_count"]: r for r in s["rows"]} for s in summaries]
+    for count in (r["drone_count"] for r in summaries[0]["rows"]):
+        cells = [str(count)]
+        for rows in by_count:
+            r = rows.get(count)
+            cells += (
+                ["-", "-", "-"]
+                if r is None
+                else [
+                    f"{r['effectiveness_mean']:.1f}",
+                    f"{r['collisions']} of {r['episodes']}",
+                    f"{r['unsafe_episodes']} of {r['episodes']}",
+                ]
+            )
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("folders", nargs="+", type=Path, help="evaluation folders (each with a summary.json)")
+    args = parser.parse_args(argv)
+    missing = [f for f in args.folders if not (f / "summary.json").is_file()]
+    if missing:
+        message = f"error: {missing[0]} has no summary.json: give folders written by herdctl eval"
+        print(message, file=sys.stderr)
+        return 2
+    print(table(args.folders))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
