@@ -13,32 +13,38 @@ import json
 import sys
 from pathlib import Path
 
+from herdctl.report.document import Table, fmt, markdown_table
+
+# The columns each folder adds, in order.
+MEASURES = ("mean effectiveness (%)", "collision endings", "unsafe episodes")
+
 
 def table(folders: list[Path]) -> str:
-    """The Markdown table: one row per drone count of the first folder, each folder's controller's mean
-    final effectiveness (%), collision-ended and unsafe episodes, with the split and shield in the header."""
+    """The Markdown table (:func:`herdctl.report.document.markdown_table`): one row per drone count of the
+    first folder, each folder's controller's mean final effectiveness (%), collision-ended and unsafe
+    episodes, with the split and shield in the column names."""
     summaries = [json.loads((f / "summary.json").read_text()) for f in folders]
-    head = ["drones"]
+    columns = ["drones"]
     for s in summaries:
         name = f"{s['controller']} ({s['split']}, shield {s['shield']})"
-        head += [f"{name}: mean effectiveness (%)", f"{name}: collision endings", f"{name}: unsafe episodes"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        columns += [f"{name}: {what}" for what in MEASURES]
     by_count = [{r["drone_count"]: r for r in s["rows"]} for s in summaries]
+    rows = []
     for count in (r["drone_count"] for r in summaries[0]["rows"]):
         cells = [str(count)]
-        for rows in by_count:
-            r = rows.get(count)
+        for found in (rows_of.get(count) for rows_of in by_count):
             cells += (
                 ["-", "-", "-"]
-                if r is None
+                if found is None
                 else [
-                    f"{r['effectiveness_mean']:.1f}",
-                    f"{r['collisions']} of {r['episodes']}",
-                    f"{r['unsafe_episodes']} of {r['episodes']}",
+                    fmt(found["effectiveness_mean"]),
+                    f"{found['collisions']} of {found['episodes']}",
+                    f"{found['unsafe_episodes']} of {found['episodes']}",
                 ]
             )
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+        rows.append(tuple(cells))
+    title = "Final effectiveness and safety per drone count, from " + ", ".join(str(f) for f in folders)
+    return markdown_table(Table(title=title, columns=tuple(columns), rows=tuple(rows)))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -67,8 +67,9 @@ def test_the_eval_table_reads_each_folders_summary_and_refuses_a_folder_without_
     lines = capsys.readouterr().out.strip().splitlines()
     summaries = [json.loads((f / "summary.json").read_text()) for f in folders]
     counts = [r["drone_count"] for r in summaries[0]["rows"]]
-    assert [line.split("|")[1].strip() for line in lines[2:]] == [str(c) for c in counts]
-    for line, rl, cbf in zip(lines[2:], summaries[0]["rows"], summaries[1]["rows"], strict=True):
+    rows = lines[4:]  # under the title, a blank line, the column names and the rule
+    assert [line.split("|")[1].strip() for line in rows] == [str(c) for c in counts]
+    for line, rl, cbf in zip(rows, summaries[0]["rows"], summaries[1]["rows"], strict=True):
         cells = [c.strip() for c in line.strip("|").split("|")]
         assert cells[1] == f"{rl['effectiveness_mean']:.1f}"
         assert cells[4] == f"{cbf['effectiveness_mean']:.1f}"
