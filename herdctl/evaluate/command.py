@@ -388,7 +388,7 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
                 f"herdctl eval: live view at {live.url} (Foxglove: Open connection, Foxglove WebSocket)",
                 soft_wrap=True,  # one line, the address whole, however narrow the terminal
             )
-            if ev.live_wait_s > 0 and not live.wait_for_subscriber(ev.live_wait_s):
+            if ev.live_wait_s > 0 and not live.wait_for_subscriber(ev.live_wait_s, formats.LIVE_SCENE):
                 console.print(
                     f"herdctl eval: no Foxglove client subscribed in {ev.live_wait_s:g} s; going on"
                 )

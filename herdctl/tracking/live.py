@@ -17,7 +17,6 @@ message. Nothing is kept for clients that connect later: the MCAP file has every
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Mapping
 from types import TracebackType
 
@@ -32,14 +31,17 @@ class LiveViewError(TrackingError):
 
 
 class _Subscriptions(ServerListener):
-    """foxglove-sdk's ``ServerListener``: sets an event once a client subscribes to any topic (its other
-    callbacks are the protocol's no-ops)."""
+    """foxglove-sdk's ``ServerListener``: records the topics clients have subscribed to (its other callbacks
+    are the protocol's no-ops)."""
 
     def __init__(self) -> None:
-        self.subscribed = threading.Event()
+        self.changed = threading.Condition()
+        self.topics: set[str] = set()
 
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
-        self.subscribed.set()
+        with self.changed:
+            self.topics.add(channel.topic)
+            self.changed.notify_all()
 
 
 class LiveView:
@@ -114,15 +116,16 @@ class LiveView:
         self.advertise(target, schema, message_encoding)
         self._channels[target][0].log(data, log_time=int(log_time_ns))
 
-    def wait_for_subscriber(self, timeout_s: float) -> bool:
-        """Wait up to ``timeout_s`` seconds until a client subscribes to a topic; whether one did."""
-        deadline = time.monotonic() + max(0.0, timeout_s)
-        while not self._listener.subscribed.is_set():
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return False
-            self._listener.subscribed.wait(min(left, 0.05))
-        return True
+    def wait_for_subscriber(self, timeout_s: float, topic: str | None = None) -> bool:
+        """Wait up to ``timeout_s`` seconds until a client subscribes to ``topic`` (None: to any topic);
+        whether one did. A client subscribes channel by channel as they are advertised, so a wait for any
+        topic can end before the one whose first messages matter (the scenes) is subscribed."""
+
+        def done() -> bool:
+            return bool(self._listener.topics) if topic is None else topic in self._listener.topics
+
+        with self._listener.changed:
+            return self._listener.changed.wait_for(done, timeout=max(0.0, timeout_s))
 
     def stop(self) -> None:
         """Close the channels and stop the server; calling it again does nothing."""
