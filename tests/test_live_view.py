@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import base64
 import json
+import re
 import socket
 import struct
 import threading
@@ -69,6 +70,13 @@ async def _first_message(port: int, topic_prefix: str, timeout_s: float) -> dict
                     channels.update({c["id"]: c for c in fresh})
                     subs = [{"id": c["id"], "channelId": c["id"]} for c in fresh]
                     await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                refused = re.search(r"unknown channel: (\d+)", msg.get("message", ""))
+                if msg["op"] == "status" and refused and int(refused[1]) in channels:
+                    # A channel advertised while we were connected can be refused if subscribed at once
+                    # (herdctl.tracking.live): as Foxglove's app would, ask again.
+                    await asyncio.sleep(0.05)
+                    sub = {"id": int(refused[1]), "channelId": int(refused[1])}
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [sub]}))
                 continue
             opcode, sub_id, log_time = struct.unpack_from("<BIQ", raw)
             channel = channels[sub_id]  # subscription ids are the channel ids (above)
@@ -93,9 +101,10 @@ def _client(port: int, prefix: str, result: dict[str, Any], timeout_s: float) ->
 
 def test_a_client_receives_the_scenes_the_writer_mirrors_on_one_merged_topic(tmp_path: Path) -> None:
     merge = {"/eval/scenes/": "/live/scene"}
-    with LiveView("127.0.0.1", 0, merge) as live, McapLogWriter(tmp_path / "l.mcap") as log:
+    channels = [("/live/scene", scene_schema(), "protobuf")]  # before the server: clients can subscribe
+    live_view = LiveView("127.0.0.1", 0, merge, channels=channels)
+    with live_view as live, McapLogWriter(tmp_path / "l.mcap") as log:
         assert live.port > 0 and live.url == f"ws://127.0.0.1:{live.port}"
-        live.advertise("/live/scene", scene_schema(), "protobuf")  # before any scene: clients can subscribe
         log.mirror_to(live)
         result: dict[str, Any] = {}
         client = threading.Thread(target=_client, args=(live.port, "/live/", result, 10.0), daemon=True)

@@ -376,13 +376,16 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
     argv = ["herdctl", "eval", *args, *(["--force"] if force else [])]
     with stop_signals(), contextlib.ExitStack() as stack:
         # The live view's port is bound before the folder is made: a port in use leaves no folder behind.
-        live = stack.enter_context(LiveView(ev.live_host, ev.live_port, LIVE_TOPICS)) if ev.live else None
+        live = (
+            stack.enter_context(LiveView(ev.live_host, ev.live_port, LIVE_TOPICS, channels=_live_channels()))
+            if ev.live
+            else None
+        )
         with deferred_stops():  # the folder is made and marked running only inside its `with` block
             folder = stack.enter_context(_output_folder(plan, force, argv, _split(args)[2]))
             mcap = stack.enter_context(McapLogWriter(folder.log_path(formats.EVAL_LOG)))
         mcap.register_json_channel(formats.EVAL_EPISODES, EPISODE_SCHEMA, "herdctl.eval.Episode")
         if live is not None:
-            _advertise(live)
             mcap.mirror_to(live)
             console.print(
                 f"herdctl eval: live view at {live.url} (Foxglove: Open connection, Foxglove WebSocket)",
@@ -477,11 +480,14 @@ def _write_table(path: Path, rows: list[dict[str, Any]]) -> None:
         writer.writerows(rows)
 
 
-def _advertise(live: LiveView) -> None:
-    """The live view's channels, advertised before the first episode so a client can subscribe to them."""
-    live.advertise(formats.LIVE_SCENE, scene_schema(), "protobuf")
-    live.advertise(formats.LIVE_STEPS, json_schema(STEP_SCHEMA), "json")
-    live.advertise(formats.EVAL_EPISODES, json_schema(EPISODE_SCHEMA), "json")
+def _live_channels() -> list[tuple[str, Any, str]]:
+    """The live view's channels, advertised before its server starts so a client can subscribe to them all
+    on connecting (herdctl.tracking.live)."""
+    return [
+        (formats.LIVE_SCENE, scene_schema(), "protobuf"),
+        (formats.LIVE_STEPS, json_schema(STEP_SCHEMA), "json"),
+        (formats.EVAL_EPISODES, json_schema(EPISODE_SCHEMA), "json"),
+    ]
 
 
 def _log_batch(

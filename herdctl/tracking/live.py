@@ -8,22 +8,32 @@ Foxglove: *Open connection*, *Foxglove WebSocket*, ``ws://<host>:<port>``.
 Topics. The server sends a message only to the clients subscribed to its channel at that moment, and a
 client can subscribe to a channel only after it is advertised; a channel made for a new topic mid-run would
 lose its first messages. So ``merge`` maps topic prefixes to one topic each, whose channel is advertised
-once, up front (:meth:`LiveView.advertise`): every evaluation episode's scene goes to one live scene topic
-(the episodes follow each other on the file's time base, and each step's entities replace the last), its
-step scalars to one live steps topic. Other topics are served under their own names from their first
-message. Nothing is kept for clients that connect later: the MCAP file has everything.
+once, up front (``channels``, before the server starts): every evaluation episode's scene goes to one live
+scene topic (the episodes follow each other on the file's time base, and each step's entities replace the
+last), its step scalars to one live steps topic. Other topics are served under their own names from their
+first message. Nothing is kept for clients that connect later: the MCAP file has everything.
+
+Channels made before the server starts reach a client in the advertisement it gets on connecting. A channel
+made while a client is connected is advertised to it at once, and a client that subscribes to it at once
+can be refused ("unknown channel"): the CI saw this once with foxglove-sdk 0.30.3. So the channels known up
+front are made up front.
 """
 
 from __future__ import annotations
 
 import threading
-from collections.abc import Mapping
+import time
+from collections.abc import Mapping, Sequence
 from types import TracebackType
 
 import foxglove
 from foxglove.websocket import ChannelView, Client, ServerListener
 
 from herdctl.tracking.errors import TrackingError
+
+SUBSCRIBE_SETTLE_S = (
+    0.1  # s a subscription is given to take effect before :meth:`wait_for_subscriber` returns
+)
 
 
 class LiveViewError(TrackingError):
@@ -53,6 +63,8 @@ class LiveView:
     :param merge: topic prefix -> the live topic that serves every topic starting with it (see the module
         docstring), e.g. ``{"/eval/scenes/": "/eval/live/scene"}``.
     :param name: the server's name, shown in Foxglove.
+    :param channels: ``(topic, schema, message encoding)`` of the channels to advertise before the server
+        starts (see the module docstring); :meth:`advertise` adds more later.
     :raises LiveViewError: the server cannot bind (the port is taken, the host is not an address here).
     """
 
@@ -62,9 +74,15 @@ class LiveView:
         port: int = 8765,
         merge: Mapping[str, str] | None = None,
         name: str = "herdctl",
+        channels: Sequence[tuple[str, foxglove.Schema, str]] = (),
     ) -> None:
         self._context = foxglove.Context()
         self._listener = _Subscriptions()
+        self._merge = dict(merge or {})
+        self._channels: dict[str, tuple[foxglove.Channel, str]] = {}
+        self._stopped = False
+        for topic, schema, encoding in channels:
+            self.advertise(topic, schema, encoding)
         try:
             self._server = foxglove.start_server(
                 name=name, host=host, port=port, context=self._context, server_listener=self._listener
@@ -76,9 +94,6 @@ class LiveView:
             ) from exc
         self.host = host
         self.port = int(self._server.port)
-        self._merge = dict(merge or {})
-        self._channels: dict[str, tuple[foxglove.Channel, str]] = {}
-        self._stopped = False
 
     @property
     def url(self) -> str:
@@ -125,7 +140,12 @@ class LiveView:
             return bool(self._listener.topics) if topic is None else topic in self._listener.topics
 
         with self._listener.changed:
-            return self._listener.changed.wait_for(done, timeout=max(0.0, timeout_s))
+            subscribed = self._listener.changed.wait_for(done, timeout=max(0.0, timeout_s))
+        if subscribed:
+            # foxglove-sdk calls on_subscribe before it registers the client as the channel's sink
+            # (foxglove/foxglove-sdk PR 533): a message logged at once could miss the client.
+            time.sleep(SUBSCRIBE_SETTLE_S)
+        return subscribed
 
     def stop(self) -> None:
         """Close the channels and stop the server; calling it again does nothing."""
