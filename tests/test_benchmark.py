@@ -6,6 +6,7 @@ import csv
 import json
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
@@ -16,6 +17,8 @@ from herdctl.benchmark import runner as brunner
 from herdctl.benchmark.stats import cell_stats, interval
 from herdctl.cli import main
 from herdctl.errors import ConfigError
+from herdctl.report.plots import shade
+from herdctl.tracking.palette import controller_colour, rgba
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -196,6 +199,19 @@ def test_smoke_benchmark_writes_every_result_with_its_provenance(smoke):
     # the fast herd's evaluations ran with the override, the still herd's without
     fast = summary["configs"]["evaluations"][str(root / "runs" / "smoke" / "eval" / "cbf" / "herd-fast")]
     assert fast["config"]["env"]["cattle"]["max_speed"] == 0.4
+    # each row's estimate is drawn in the report's palette (its interval bar in the same colour, paler)
+    pixels = plt.imread(out / "aggregate.png")[..., :3].reshape(-1, 3)
+    for name, colour in bresults.aggregate_colours(config).items():
+        assert (np.abs(pixels - np.array(rgba(colour)[:3])).max(axis=1) < 3 / 255).any(), (name, colour)
+
+
+def test_aggregate_colours_give_learned_setups_the_policys_hue_and_baselines_their_own() -> None:
+    config = bconfig.load_benchmark("paper_table")
+    colour = bresults.aggregate_colours(config)
+    assert colour["ring"] == controller_colour("rl") and colour["cbf"] == controller_colour("cbf")
+    assert colour["paper"] not in (colour["ring"], colour["cbf"])  # the second setup: a shade of the first
+    assert colour["paper"] == shade(controller_colour("rl"), 1)
+    assert len(set(colour.values())) == len(colour)
 
 
 def test_running_a_finished_benchmark_again_trains_and_evaluates_nothing(smoke, monkeypatch):

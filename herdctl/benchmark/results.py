@@ -28,7 +28,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from herdctl.benchmark.config import condition_key
+from herdctl.benchmark.config import BenchmarkConfig, condition_key
 from herdctl.benchmark.plan import BenchmarkPlan, EvalJob
 from herdctl.benchmark.stats import CONFIDENCE, cell_stats
 from herdctl.errors import HerdctlError
@@ -348,6 +348,7 @@ def plot_aggregate(cells: list[dict[str, Any]], plan: BenchmarkPlan, path: Path)
     from herdctl.benchmark.stats import interval
 
     conditions = plan.config.condition_names()
+    colour = aggregate_colours(plan.config)
     fig, axes = plt.subplots(
         len(conditions),
         2,
@@ -369,15 +370,30 @@ def plot_aggregate(cells: list[dict[str, Any]], plan: BenchmarkPlan, path: Path)
                 lows.append(est.low)
                 highs.append(est.high)
             y = np.arange(len(names))
-            ax.barh(y, np.array(highs) - np.array(lows), left=lows, height=0.6, alpha=0.6)
-            ax.vlines(values, y - 0.3, y + 0.3, color="black")
+            bars = [colour[n] for n in names]
+            ax.barh(y, np.array(highs) - np.array(lows), left=lows, height=0.6, color=bars, alpha=0.6)
+            # the estimate in the row's colour, seen even where the interval has no width
+            ax.vlines(values, y - 0.3, y + 0.3, colors=bars, linewidth=2.5)
             ax.set_yticks(y, names)
-            ax.set_xlim(0, 100)
+            ax.set_xlim(-2, 102)  # a score of 0 or 100 drawn clear of the frame
             ax.set_xlabel(f"{'Mean' if metric == 'mean' else 'IQM'} final effectiveness (%)")
             ax.set_title(_condition_label(condition), fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def aggregate_colours(config: BenchmarkConfig) -> dict[str, str]:
+    """Each row's colour in ``aggregate.png``, the report's palette (:func:`herdctl.report.plots.colours`): a
+    learned setup takes the learned policy's colour (the second and later setups a shade of it), a baseline
+    its controller's."""
+    from herdctl.report.eval_data import Label
+    from herdctl.report.plots import colours
+
+    setups = set(config.setups)
+    return colours(
+        [Label(name, "rl" if name in setups else name, i) for i, name in enumerate(config.controllers)]
+    )
 
 
 def _scores(plan: BenchmarkPlan, controller: str, key: str):
