@@ -170,12 +170,11 @@ app.add_typer(runs_app, name="runs")
 @env_app.command("describe", cls=OverridesCommand)
 def env_describe_command(overrides: OverridesArg = None) -> None:
     """Print the observation (paper eq. 8) and global-state layouts of the composed config as tables."""
-    from rich.console import Console
-
     from herdctl.config.hydra import compose
     from herdctl.env import describe, env_config
+    from herdctl.progress import table_console
 
-    console = Console()
+    console = table_console()
     for renderable in describe(env_config(compose(overrides or []))):
         console.print(renderable)
 

@@ -12,8 +12,13 @@ import math
 import sys
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rich.console import Console
 
 DISPLAY_MODES: tuple[str, ...] = ("auto", "live", "plain")
+TABLE_WIDTH = 200  # columns of a table printed to anything but a terminal
 
 
 def live_display(mode: str, stream: object | None = None) -> bool:
@@ -25,6 +30,16 @@ def live_display(mode: str, stream: object | None = None) -> bool:
         return mode == "live"
     isatty = getattr(stream if stream is not None else sys.stdout, "isatty", None)
     return bool(isatty and isatty())
+
+
+def table_console(stderr: bool = False) -> Console:
+    """A console for tables: the terminal's width, or 200 columns when the output is not a terminal (a log
+    file, a pipe, a CI job), where rich would otherwise squeeze a wide table into 80 columns and cut every
+    heading to its first letters."""
+    from rich.console import Console
+
+    out = Console(stderr=stderr)
+    return out if out.is_terminal else Console(stderr=stderr, width=TABLE_WIDTH)
 
 
 def format_duration(seconds: float | None) -> str:

@@ -158,3 +158,23 @@ def test_eval_progress_counts_episodes_per_drone_count_and_prints_lines_when_pip
     assert any("4 drones 2/3 episodes" in line for line in lines)  # a line at every batch's end
     assert any("(batch of 2 at step" in line and "8 drones 1/3" in line for line in lines)  # one ended early
     assert 6 <= len(lines) < 60 / 5 + 4 + 1  # every 5 s and at each batch's end, not every step
+
+
+def test_tables_printed_to_a_pipe_keep_every_heading_whole(tiny_evals, capsys) -> None:
+    import json
+
+    from herdctl.evaluate.command import print_summary
+    from herdctl.progress import TABLE_WIDTH, table_console
+
+    console = table_console()  # pytest captures stdout: not a terminal
+    assert not console.is_terminal and console.width == TABLE_WIDTH
+    summary = json.loads((tiny_evals["cbf"] / "summary.json").read_text())["rows"]
+    print_summary(summary, console)
+    out = capsys.readouterr().out
+    header = next(line for line in out.splitlines() if "controller" in line)
+    for heading in ("controller", "episodes", "collisions", "unsafe", "closest m", "shielded", "infeasible"):
+        assert heading in header, (heading, header)
+    assert "…" not in out
+    squeezed = Console(file=io.StringIO(), width=80)  # what rich does without the width: headings cut
+    print_summary(summary, squeezed)
+    assert "…" in squeezed.file.getvalue()

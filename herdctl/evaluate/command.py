@@ -54,6 +54,7 @@ from herdctl.errors import ConfigError, HerdctlError
 from herdctl.evaluate.config import CONTROLLERS, EvalConfig
 from herdctl.evaluate.display import EvalProgress
 from herdctl.memory import MemoryEstimate, array_bytes, require_memory
+from herdctl.progress import table_console
 from herdctl.protocol.episodes import episode_rows, summarise
 from herdctl.protocol.play import SERIES, BatchResult, ControllerFactory, run_protocol
 from herdctl.tracking import McapLogWriter, RunFolder, formats
@@ -458,7 +459,7 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
         )
     if plan.run_dir is not None and plan.controller == "rl" and at8:
         _note_best(plan.run_dir, at8[0]["effectiveness_mean"])
-    print_summary(summary, Console())
+    print_summary(summary, table_console())
     return folder.path
 
 

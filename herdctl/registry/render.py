@@ -13,6 +13,7 @@ from rich.syntax import Syntax
 from rich.table import Table
 from rich.text import Text
 
+from herdctl.progress import table_console
 from herdctl.registry.details import ABSENT, Comparison, RunDetails
 from herdctl.registry.records import EVAL_DRONES, RunRecord, Scan
 
@@ -27,10 +28,8 @@ STATUS_STYLES = {
 
 
 def console() -> Console:
-    """A console for the ``runs`` commands: the terminal's width, or 200 columns when the output is piped
-    (so that tables read whole in files, pagers and ``make`` logs)."""
-    out = Console()
-    return out if out.is_terminal else Console(width=200)
+    """A console for the ``runs`` commands (:func:`herdctl.progress.table_console`)."""
+    return table_console()
 
 
 # -- values ----------------------------------------------------------------------------------------------

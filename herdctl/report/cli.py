@@ -36,11 +36,10 @@ def report_command(
     seed: Annotated[int, typer.Option("--seed", help="Seed of the paired differences' bootstrap.")] = 0,
 ) -> None:
     """Write an HTML and Markdown report (paper Figures 3-5, learning curves, collisions, comparisons)."""
-    from rich.console import Console
-
+    from herdctl.progress import table_console
     from herdctl.report.build import ReportOptions, make_report
 
-    console = Console()
+    console = table_console()
     options = ReportOptions(
         episode_controller=controller, episode_drones=drones, episode=episode, bootstrap_seed=seed
     )
