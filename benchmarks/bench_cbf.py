@@ -31,7 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from common import print_table  # noqa: E402
 
 import herdctl.control.cbf as cbf_module  # noqa: E402
-from herdctl.config.schema import ShieldConfig, WorldConfig, preset_config  # noqa: E402
+from herdctl.config.defaults import preset_config  # noqa: E402
+from herdctl.config.schema import ShieldConfig, WorldConfig  # noqa: E402
 from herdctl.control import CBFController, Controller, RandomController  # noqa: E402
 from herdctl.world import HerdingWorld  # noqa: E402
 

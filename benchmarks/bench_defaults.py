@@ -1,5 +1,5 @@
 """What a schema's first default costs a process: reading the default config from herdctl's own ``conf/``
-tree (``herdctl.config.schema.default_values``, the YAML read with its defaults lists followed, cached
+tree (``herdctl.config.defaults.default_values``, the YAML read with its defaults lists followed, cached
 after the first call) against composing the same config with Hydra's compose API.
 
 Run: ``python benchmarks/bench_defaults.py [repeats]`` (medians of interleaved repeats, default 7; the
@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from common import print_table  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
-from herdctl.config import schema  # noqa: E402
+from herdctl.config import defaults  # noqa: E402
 from herdctl.config.hydra import compose  # noqa: E402
 
 
@@ -27,9 +27,9 @@ def main(repeats: int) -> None:
     yaml_s: list[float] = []
     hydra_s: list[float] = []
     for _ in range(repeats):  # interleaved, so a busy machine slows both alike
-        schema._composed_default.cache_clear()
+        defaults._composed_default.cache_clear()
         start = time.perf_counter()
-        read = schema.default_values()
+        read = defaults.default_values()
         yaml_s.append(time.perf_counter() - start)
         start = time.perf_counter()
         composed = OmegaConf.to_container(compose([]))

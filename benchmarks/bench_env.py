@@ -24,8 +24,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import median_rate, print_table  # noqa: E402
 
+from herdctl.config.defaults import preset_config  # noqa: E402
 from herdctl.config.hydra import compose  # noqa: E402
-from herdctl.config.schema import DronesConfig, ShieldConfig, WorldConfig, preset_config  # noqa: E402
+from herdctl.config.schema import DronesConfig, ShieldConfig, WorldConfig  # noqa: E402
 from herdctl.env import HerdingEnvConfig, HerdingVecEnv, ObservationConfig, TaskConfig  # noqa: E402
 from herdctl.env.config import env_config, paper_reward  # noqa: E402
 

@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import print_table  # noqa: E402
 
 from herdctl.config.hydra import compose
-from herdctl.config.schema import to_container
+from herdctl.config.mapping import to_container
 from herdctl.control import CBFConfig, CBFController  # noqa: E402
 from herdctl.control.learned import LearnedController  # noqa: E402
 from herdctl.env import HerdingEnvCore  # noqa: E402

@@ -23,14 +23,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import print_table  # noqa: E402
 
-from herdctl.config.schema import (  # noqa: E402
-    DronesConfig,
-    EnvConfig,
-    PybulletConfig,
-    ShieldConfig,
-    WorldConfig,
-    preset_config,
-)
+from herdctl.config.defaults import preset_config  # noqa: E402
+from herdctl.config.schema import DronesConfig, EnvConfig, PybulletConfig, ShieldConfig, WorldConfig  # noqa: E402
 from herdctl.world import HerdingWorld  # noqa: E402
 from herdctl.world.pybullet import PybulletDrones, turning_commands  # noqa: E402
 

@@ -52,7 +52,7 @@ def _root(
 ) -> None:
     """Train, evaluate and report drone herding policies; see the README for the two-command start."""
     if config_dir is not None:
-        from herdctl.config.schema import use_conf_dir
+        from herdctl.config.location import use_conf_dir
 
         use_conf_dir(config_dir)
 
@@ -108,7 +108,7 @@ def config_command(
 ) -> None:
     """Compose and validate the config from conf/ with overrides, and print it as YAML."""
     if where:  # before the imports below, which bring in torch
-        from herdctl.config.schema import conf_dir
+        from herdctl.config.location import conf_dir
 
         typer.echo(conf_dir())
         return
@@ -220,7 +220,7 @@ def benchmark_command(
     from herdctl.benchmark import results as bresults
     from herdctl.benchmark.plan import plan_benchmark
     from herdctl.benchmark.runner import run_benchmark
-    from herdctl.config.schema import conf_dir
+    from herdctl.config.location import conf_dir
     from herdctl.tracking.formats import EPISODES_CSV
 
     if name is None:

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from herdctl.config.schema import CattleConfig
+from herdctl.config.cattle import CattleConfig
 from herdctl.world.cattle import FlockingModel, bump, integrate, sigma_norm
 
 DT = 1.0 / 60.0

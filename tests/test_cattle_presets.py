@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 from herdctl import metrics
+from herdctl.config.cattle import CattleConfig
 from herdctl.config.hydra import compose
-from herdctl.config.schema import CattleConfig, to_container, world_config
+from herdctl.config.mapping import to_container
+from herdctl.config.schema import world_config
 from herdctl.errors import ConfigError
 from herdctl.evaluate.command import evaluate, plan_evaluation
 from herdctl.tracking import RunFolder
@@ -43,7 +45,7 @@ def test_every_preset_composes_validates_and_carries_its_name() -> None:
 def test_the_default_is_the_still_herd_with_every_term_off() -> None:
     composed = to_container(compose([]))["env"]["cattle"]
     assert composed == to_container(compose(["env/cattle=still"]))["env"]["cattle"]
-    # The schema's defaults are the default config's env.cattle (herdctl.config.schema.conf_defaults).
+    # The schema's defaults are the default config's env.cattle (herdctl.config.defaults.conf_defaults).
     still = CattleConfig()
     assert not still.stochastic and not still.group_objective.enabled and not still.panic.enabled
     assert still.drone_repulsion_radius == 1.1 and still.acceleration_scale == 1.0

@@ -11,14 +11,9 @@ import pytest
 import yaml
 
 from herdctl import metrics
-from herdctl.config.schema import (
-    CattleConfig,
-    DroneConfig,
-    EnvConfig,
-    ShieldConfig,
-    WorldConfig,
-    preset_config,
-)
+from herdctl.config.cattle import CattleConfig
+from herdctl.config.defaults import preset_config
+from herdctl.config.schema import DroneConfig, EnvConfig, ShieldConfig, WorldConfig
 from herdctl.control import (
     CBFConfig,
     CBFController,

@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from herdctl.cli import app, main
 from herdctl.config.hydra import ConfigGroup, config_groups, override_completions
-from herdctl.config.schema import CONF_ENV_VAR
+from herdctl.config.location import CONF_ENV_VAR
 
 runner = CliRunner()
 CONF = Path(__file__).resolve().parent.parent / "conf"

@@ -10,7 +10,7 @@ import yaml
 
 from herdctl.cli import main
 from herdctl.config.hydra import compose
-from herdctl.config.schema import CONF_ENV_VAR, conf_dir
+from herdctl.config.location import CONF_ENV_VAR, conf_dir
 
 REPO_CONF = Path(__file__).resolve().parent.parent / "conf"
 

@@ -7,7 +7,8 @@ from typing import Any
 import pytest
 
 from herdctl.config.hydra import compose
-from herdctl.config.schema import WorldConfig, from_mapping, world_config
+from herdctl.config.mapping import from_mapping
+from herdctl.config.schema import WorldConfig, world_config
 from herdctl.errors import ConfigError
 
 

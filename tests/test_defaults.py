@@ -14,23 +14,25 @@ import torch as th
 from conftest import TINY_TRAIN
 from stable_baselines3 import PPO
 
-from herdctl.config import schema
-from herdctl.config.hydra import compose
-from herdctl.config.schema import (
+from herdctl.config import defaults, location, mapping
+from herdctl.config.cattle import (
     CattleConfig,
-    DroneConfig,
-    DronesConfig,
-    EnvConfig,
-    GoalConfig,
     GrazingConfig,
     GroupObjectiveConfig,
     LaggardsConfig,
     PanicConfig,
+)
+from herdctl.config.hydra import compose
+from herdctl.config.mapping import to_container
+from herdctl.config.schema import (
+    DroneConfig,
+    DronesConfig,
+    EnvConfig,
+    GoalConfig,
     PybulletConfig,
     RootConfig,
     ScenarioConfig,
     ShieldConfig,
-    to_container,
 )
 from herdctl.control.config import (
     CBFConfig,
@@ -65,7 +67,7 @@ FEW_UPDATES = (*TINY_TRAIN, "seed=3", "curriculum.budget_scale=0.00005", "curric
 
 
 @dataclass(frozen=True)
-@schema.conf_defaults("group.inner")
+@defaults.conf_defaults("group.inner")
 class Inner:
     """A toy schema nested in :class:`Toy`; its defaults: the composed config's ``group.inner``."""
 
@@ -73,7 +75,7 @@ class Inner:
 
 
 @dataclass(frozen=True)
-@schema.conf_defaults("group")
+@defaults.conf_defaults("group")
 class Toy:
     """A toy schema whose defaults are the group ``group`` of a tree the test writes."""
 
@@ -128,12 +130,12 @@ def test_a_schema_takes_each_default_from_the_preset_the_defaults_list_picks(
         "defaults:\n  - base\n  - _self_\nsize: 3\nrate: 2  # [Hz]\nsizes: [1, 2]\ninner:\n  n: 5\n"
     )
     (tmp_path / "group" / "other.yaml").write_text("size: 9\n")
-    monkeypatch.setattr(schema, "herdctl_conf_dir", lambda: tmp_path)
+    monkeypatch.setattr(defaults, "herdctl_conf_dir", lambda: tmp_path)
 
-    toy = schema.from_mapping(Toy, {"size": 4, "missing": 1, "inner": {}})
+    toy = mapping.from_mapping(Toy, {"size": 4, "missing": 1, "inner": {}})
     assert (toy.size, toy.rate, toy.sizes, toy.inner, toy.own) == (4, 2.0, (1, 2), Inner(5), "kept")
     assert toy.base == "from base" and isinstance(toy.rate, float)
-    assert schema.default_values("group", preset="group/other") == {"size": 9}
+    assert defaults.default_values("group", preset="group/other") == {"size": 9}
     with pytest.raises(ConfigError, match=r"the default config has no key group.missing: Toy takes its"):
         Toy()
 
@@ -142,7 +144,7 @@ def test_the_default_preset_is_the_one_conf_config_yaml_picks(tmp_path: Path, mo
     """Which preset a schema's defaults come from is conf/config.yaml's choice, not one the code names: a
     tree whose defaults list picks shield=full and reward=authors gives ShieldConfig() and RewardConfig()
     those presets (authors.yaml's own defaults list merged onto paper.yaml)."""
-    shutil.copytree(schema.herdctl_conf_dir(), tmp_path / "conf")
+    shutil.copytree(location.herdctl_conf_dir(), tmp_path / "conf")
     root = tmp_path / "conf" / "config.yaml"
     text = root.read_text()
     assert "  - shield: drones" in text and "  - reward: ring" in text
@@ -151,7 +153,7 @@ def test_the_default_preset_is_the_one_conf_config_yaml_picks(tmp_path: Path, mo
             "  - reward: ring", "  - reward: authors"
         )
     )
-    monkeypatch.setattr(schema, "herdctl_conf_dir", lambda: tmp_path / "conf")
+    monkeypatch.setattr(defaults, "herdctl_conf_dir", lambda: tmp_path / "conf")
     assert (ShieldConfig().drones, ShieldConfig().cattle) == (True, True)
     reward = RewardConfig()
     assert (reward.preset, reward.drone_cattle.a, reward.drone_cattle.b) == ("authors", 1.2, 2.1)
@@ -168,12 +170,12 @@ def test_the_reward_functions_take_the_paper_presets_values(tmp_path: Path, monk
     assert np.array_equal(rewards.drone_cattle_spacing(r), rewards.drone_cattle_spacing(r, **dc))
     assert rewards.drone_drone_long_range(paper.drone_drone.r_max) == pytest.approx(-1.0)
 
-    shutil.copytree(schema.herdctl_conf_dir(), tmp_path / "conf")
+    shutil.copytree(location.herdctl_conf_dir(), tmp_path / "conf")
     preset = tmp_path / "conf" / "reward" / "paper.yaml"
     text = preset.read_text()
     assert "  r_max: 5.0 " in text
     preset.write_text(text.replace("  r_max: 5.0 ", "  r_max: 9.5 ", 1))
-    monkeypatch.setattr(schema, "herdctl_conf_dir", lambda: tmp_path / "conf")
+    monkeypatch.setattr(defaults, "herdctl_conf_dir", lambda: tmp_path / "conf")
     paper_reward.cache_clear()
     try:
         assert rewards.drone_drone_long_range(9.5) == pytest.approx(-1.0)
@@ -184,12 +186,12 @@ def test_the_reward_functions_take_the_paper_presets_values(tmp_path: Path, monk
 def test_a_users_tree_changes_the_composed_config_not_the_schemas_defaults(
     tmp_path: Path, monkeypatch
 ) -> None:
-    shutil.copytree(schema.herdctl_conf_dir(), tmp_path / "conf")
+    shutil.copytree(location.herdctl_conf_dir(), tmp_path / "conf")
     ppo = tmp_path / "conf" / "algo" / "ppo.yaml"
     ppo.write_text(ppo.read_text().replace("n_epochs: 3 ", "n_epochs: 7 ", 1))
-    monkeypatch.setenv(schema.CONF_ENV_VAR, str(tmp_path / "conf"))
+    monkeypatch.setenv(location.CONF_ENV_VAR, str(tmp_path / "conf"))
     assert compose([]).algo.n_epochs == 7
-    assert AlgoConfig().n_epochs == schema.default_values("algo")["n_epochs"] == 3
+    assert AlgoConfig().n_epochs == defaults.default_values("algo")["n_epochs"] == 3
 
 
 # Every schema of a config group: its key in the composed config and, for a preset the default config does
@@ -252,7 +254,7 @@ PRESETS = [None, "reward/paper", *sorted({p for _, _, p in SCHEMAS if p})]
 def test_the_schemas_read_the_config_hydra_composes(preset) -> None:
     """default_values follows the defaults lists as Hydra does: the whole default config (and each preset a
     schema names) read from the YAML equals Hydra's composition, key for key."""
-    assert schema.default_values(preset=preset) == _hydra_composed(preset)
+    assert defaults.default_values(preset=preset) == _hydra_composed(preset)
 
 
 @pytest.mark.parametrize(("cls", "key", "preset"), SCHEMAS, ids=[s.__name__ for s, _, _ in SCHEMAS])
@@ -271,9 +273,9 @@ def test_every_schemas_python_default_is_the_composed_default(cls, key, preset) 
     assert {f.name for f in fields} == set(written)
     literal = [f.name for f in fields if f.default is not dataclasses.MISSING or not _reads_yaml(f)]
     assert literal == []
-    assert cls() == schema.from_mapping(cls, written, key or "")
+    assert cls() == mapping.from_mapping(cls, written, key or "")
 
 
 def _reads_yaml(f: dataclasses.Field) -> bool:
     factory = f.default_factory
-    return isinstance(factory, functools.partial) and factory.func is schema._preset_default
+    return isinstance(factory, functools.partial) and factory.func is defaults._preset_default

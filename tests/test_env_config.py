@@ -8,7 +8,8 @@ import pytest
 
 from herdctl.cli import main
 from herdctl.config.hydra import compose
-from herdctl.config.schema import DronesConfig, WorldConfig, to_container
+from herdctl.config.mapping import to_container
+from herdctl.config.schema import DronesConfig, WorldConfig
 from herdctl.env import HerdingEnvConfig, RewardConfig, env_config
 from herdctl.errors import ConfigError
 

@@ -7,7 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from herdctl.config.schema import DronesConfig, WorldConfig, preset_config
+from herdctl.config.defaults import preset_config
+from herdctl.config.schema import DronesConfig, WorldConfig
 from herdctl.env import HerdingEnvConfig, HerdingEnvCore, ObservationConfig, TaskConfig
 from herdctl.env.layout import observation_layout
 

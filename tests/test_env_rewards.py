@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 import herdctl.env.rewards as rewards
-from herdctl.config.schema import DronesConfig, ShieldConfig, WorldConfig, preset_config
+from herdctl.config.defaults import preset_config
+from herdctl.config.schema import DronesConfig, ShieldConfig, WorldConfig
 from herdctl.env import HerdingEnvConfig, HerdingEnvCore, RewardConfig, TaskConfig
 from herdctl.env.config import RewardWeightsConfig, TerminalBonusConfig, paper_reward
 

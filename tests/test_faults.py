@@ -24,7 +24,7 @@ from conftest import SHORT_TRAIN, TINY_TRAIN
 from stable_baselines3.common.save_util import load_from_zip_file
 
 from herdctl.config.hydra import compose
-from herdctl.config.schema import to_container
+from herdctl.config.mapping import to_container
 from herdctl.errors import ConfigError, HerdctlError
 from herdctl.evaluate.command import evaluate, plan_evaluation
 from herdctl.registry import scan_runs

@@ -9,7 +9,7 @@ import pytest
 from omegaconf import DictConfig
 
 from herdctl.config.hydra import run_hydra, split_args, sweep_variants
-from herdctl.config.schema import CONF_ENV_VAR
+from herdctl.config.location import CONF_ENV_VAR
 from herdctl.errors import ConfigError
 
 

@@ -11,15 +11,9 @@ import numpy as np
 import pytest
 
 from herdctl.cli import main
+from herdctl.config.defaults import preset_config
 from herdctl.config.hydra import compose
-from herdctl.config.schema import (
-    DronesConfig,
-    EnvConfig,
-    ScenarioConfig,
-    ShieldConfig,
-    WorldConfig,
-    preset_config,
-)
+from herdctl.config.schema import DronesConfig, EnvConfig, ScenarioConfig, ShieldConfig, WorldConfig
 from herdctl.env import HerdingEnvCore
 from herdctl.env import rewards as env_rewards
 from herdctl.env.config import (
@@ -364,7 +358,7 @@ def test_a_tiny_paper_run_trains_through_all_seven_levels(tmp_path: Path, monkey
 # -- the ablation of issue 13, point 5 ---------------------------------------------------------------------
 @functools.cache
 def _flat_config(overrides: tuple[str, ...]) -> dict[str, object]:
-    from herdctl.config.schema import to_dict
+    from herdctl.config.mapping import to_dict
 
     plan = plan_training(compose(["+experiment=paper", *overrides]))
     out: dict[str, object] = {}

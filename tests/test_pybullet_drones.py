@@ -11,14 +11,8 @@ import pybullet
 import pytest
 
 from herdctl.config.hydra import compose
-from herdctl.config.schema import (
-    DroneConfig,
-    EnvConfig,
-    PybulletConfig,
-    WorldConfig,
-    from_mapping,
-    world_config,
-)
+from herdctl.config.mapping import from_mapping
+from herdctl.config.schema import DroneConfig, EnvConfig, PybulletConfig, WorldConfig, world_config
 from herdctl.errors import ConfigError
 from herdctl.world import HerdingWorld
 from herdctl.world.backends import make_backend

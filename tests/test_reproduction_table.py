@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from herdctl.config.hydra import compose
-from herdctl.config.schema import to_container, to_dict
+from herdctl.config.mapping import to_container, to_dict
 from herdctl.train.plan import plan_training
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "reproduction.md"

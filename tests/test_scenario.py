@@ -8,7 +8,8 @@ import hashlib
 import numpy as np
 import pytest
 
-from herdctl.config.schema import CattleConfig, DronesConfig, EnvConfig, WorldConfig
+from herdctl.config.cattle import CattleConfig
+from herdctl.config.schema import DronesConfig, EnvConfig, WorldConfig
 from herdctl.errors import ConfigError
 from herdctl.world.scenario import sample_scenarios
 

@@ -11,8 +11,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from herdctl.config.defaults import preset_config
 from herdctl.config.hydra import compose
-from herdctl.config.schema import ShieldConfig, WorldConfig, legacy_shield, preset_config, world_config
+from herdctl.config.schema import ShieldConfig, WorldConfig, legacy_shield, world_config
 from herdctl.control import RushConfig, RushController
 from herdctl.errors import ConfigError
 from herdctl.world import HerdingWorld

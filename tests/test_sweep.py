@@ -13,7 +13,7 @@ import pytest
 from omegaconf import DictConfig
 
 from herdctl.config.hydra import OUTCOMES_DIR, run_hydra
-from herdctl.config.schema import CONF_ENV_VAR, conf_dir
+from herdctl.config.location import CONF_ENV_VAR, conf_dir
 from herdctl.errors import HerdctlError
 from herdctl.registry import compare_runs, scan_runs
 from herdctl.tracking import RunFolder

@@ -1,6 +1,6 @@
 # The simulated world (herdctl.config.schema.EnvConfig). Units in brackets; sources in parentheses.
 defaults:
-  # The herd's behaviour, a preset of conf/env/cattle/ (herdctl.config.schema.CattleConfig): still (the default),
+  # The herd's behaviour, a preset of conf/env/cattle/ (herdctl.config.cattle.CattleConfig): still (the default),
   # authors, moving, grazing, panic, laggards. Pick one with env/cattle=<name>, change a key with
   # env.cattle.<key>=<value>.
   - cattle: still

@@ -18,7 +18,7 @@ from typing import Any
 
 import yaml
 
-from herdctl.config.schema import from_mapping, require
+from herdctl.config.mapping import from_mapping, require
 from herdctl.errors import ConfigError
 
 # Names of setups, baselines and condition levels become folder names and table labels.
@@ -201,7 +201,7 @@ def available(conf: Path) -> list[str]:
 
 def load_benchmark(name: str, conf: Path | None = None) -> BenchmarkConfig:
     """Read and validate ``conf/benchmark/<name>.yaml``; an unknown name lists the known ones."""
-    from herdctl.config.schema import conf_dir
+    from herdctl.config.location import conf_dir
 
     conf = conf_dir() if conf is None else conf
     path = benchmark_dir(conf) / f"{name}.yaml"

@@ -1,3 +1,5 @@
-"""herdctl's configuration: :mod:`herdctl.config.schema` holds the typed schemas (dataclasses, their
-validation and their defaults, read from the ``conf/`` tree it finds), :mod:`herdctl.config.hydra` composes
-that tree with Hydra and runs tasks and sweeps under ``@hydra.main``."""
+"""herdctl's configuration: :mod:`herdctl.config.location` finds the ``conf/`` tree,
+:mod:`herdctl.config.mapping` builds typed configs (frozen dataclasses) from composed mappings and checks
+them, :mod:`herdctl.config.defaults` gives each schema its defaults from that tree's YAML,
+:mod:`herdctl.config.schema` and :mod:`herdctl.config.cattle` hold the world's schemas, and
+:mod:`herdctl.config.hydra` composes the tree with Hydra and runs tasks and sweeps under ``@hydra.main``."""

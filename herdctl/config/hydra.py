@@ -37,7 +37,9 @@ from typing import Any
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
-from herdctl.config.schema import RootConfig, conf_dir, from_mapping
+from herdctl.config.location import conf_dir
+from herdctl.config.mapping import from_mapping
+from herdctl.config.schema import RootConfig
 from herdctl.errors import ConfigError, HerdctlError
 
 

@@ -2,7 +2,7 @@
 
 :class:`CBFConfig` holds every parameter of the rule-based CBF herder of Nguyen et al. (2024), docs/facts.md
 section 4; load it with :meth:`CBFConfig.from_mapping`, which rejects unknown keys and wrong types by name
-(:func:`herdctl.config.schema.from_mapping`) and then checks ranges.
+(:func:`herdctl.config.mapping.from_mapping`) and then checks ranges.
 """
 
 from __future__ import annotations
@@ -12,7 +12,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from herdctl.config.schema import conf_defaults, from_mapping, require
+from herdctl.config.defaults import conf_defaults
+from herdctl.config.mapping import from_mapping, require
 from herdctl.errors import ConfigError
 
 

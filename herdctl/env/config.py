@@ -1,7 +1,7 @@
 """Typed configuration of the herding environment: observation, rewards, terminations.
 
 Three Hydra groups hold the values (``conf/obs/``, ``conf/reward/``, ``conf/termination/``); these frozen
-dataclasses hold the schema, loaded with :func:`herdctl.config.schema.from_mapping` (unknown keys and wrong
+dataclasses hold the schema, loaded with :func:`herdctl.config.mapping.from_mapping` (unknown keys and wrong
 types are rejected by name) and checked by ``validate`` (ranges). The parts a curriculum level changes, reward
 weights and parameters, termination thresholds, the episode length and the drone count range, form a
 :class:`TaskConfig` that :meth:`herdctl.env.HerdingEnvCore.set_task` swaps at runtime; the observation
@@ -17,15 +17,9 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from herdctl.config.schema import (
-    MAX_DRONES,
-    DronesConfig,
-    WorldConfig,
-    conf_defaults,
-    from_mapping,
-    preset_config,
-    require,
-)
+from herdctl.config.defaults import conf_defaults, preset_config
+from herdctl.config.mapping import from_mapping, require
+from herdctl.config.schema import MAX_DRONES, DronesConfig, WorldConfig
 
 
 # -- observation ---------------------------------------------------------------------------------------------
@@ -458,7 +452,7 @@ def task_config(cfg: DictConfig | dict[str, Any]) -> TaskConfig:
     :meth:`herdctl.env.HerdingEnvCore.set_task`, which validates it against the environment (its drone
     slots stay those the environment was built with).
     """
-    from herdctl.config.schema import to_container
+    from herdctl.config.mapping import to_container
 
     data = to_container(cfg)
     return TaskConfig(
@@ -471,7 +465,8 @@ def task_config(cfg: DictConfig | dict[str, Any]) -> TaskConfig:
 def env_config(cfg: DictConfig | dict[str, Any]) -> HerdingEnvConfig:
     """The validated :class:`HerdingEnvConfig` of a composed config (groups env, drones, obs, reward,
     termination). The task's drone count range starts as the ``drones`` group."""
-    from herdctl.config.schema import to_container, world_config
+    from herdctl.config.mapping import to_container
+    from herdctl.config.schema import world_config
 
     world = world_config(cfg)
     data = to_container(cfg)

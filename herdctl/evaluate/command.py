@@ -37,7 +37,9 @@ from rich.console import Console
 from rich.table import Table
 
 from herdctl.config.hydra import compose
-from herdctl.config.schema import DronesConfig, conf_dir, from_mapping, legacy_shield, to_container, to_dict
+from herdctl.config.location import conf_dir
+from herdctl.config.mapping import from_mapping, to_container, to_dict
+from herdctl.config.schema import DronesConfig, legacy_shield
 from herdctl.control import (
     CBFConfig,
     CBFController,

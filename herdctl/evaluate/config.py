@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from herdctl.config.schema import MAX_DRONES, MIN_DRONES, conf_defaults, require
+from herdctl.config.defaults import conf_defaults
+from herdctl.config.mapping import require
+from herdctl.config.schema import MAX_DRONES, MIN_DRONES
 from herdctl.errors import ConfigError
 from herdctl.progress import DISPLAY_MODES
 from herdctl.world.scenario import EVAL_SPLITS, SPLITS

@@ -1,6 +1,6 @@
 """Typed configuration of training: PPO hyperparameters (``conf/algo/``) and the run's own settings.
 
-The schemas write no defaults: :func:`herdctl.config.schema.conf_defaults` takes them from the presets the
+The schemas write no defaults: :func:`herdctl.config.defaults.conf_defaults` takes them from the presets the
 default config picks (``conf/algo/ppo.yaml``, ``conf/train/default.yaml``), where each key's unit and source
 are, so ``AlgoConfig()`` in Python is the README's setup.
 """
@@ -10,7 +10,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from herdctl.config.schema import MAX_DRONES, MIN_DRONES, conf_defaults, require
+from herdctl.config.defaults import conf_defaults
+from herdctl.config.mapping import require
+from herdctl.config.schema import MAX_DRONES, MIN_DRONES
 from herdctl.errors import ConfigError
 from herdctl.progress import DISPLAY_MODES
 from herdctl.world.scenario import SPLITS

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from herdctl import metrics
-from herdctl.config.schema import from_mapping, require
+from herdctl.config.mapping import from_mapping, require
 from herdctl.errors import ConfigError
 
 PHASES: tuple[str, ...] = ("formation", "approach", "herding")

@@ -12,7 +12,8 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from herdctl.config.schema import DronesConfig, from_mapping, to_container
+from herdctl.config.mapping import from_mapping, to_container
+from herdctl.config.schema import DronesConfig
 from herdctl.env.config import HerdingEnvConfig, TaskConfig, env_config
 from herdctl.env.layout import observation_layout
 from herdctl.env.memory import slot_size, world_memory

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from herdctl.config.schema import CattleConfig
+from herdctl.config.cattle import CattleConfig
 
 FloatArray = np.ndarray
 

@@ -1,4 +1,4 @@
-# The still herd, herdctl's default (herdctl.config.schema.CattleConfig): Olfati-Saber alpha-lattice flocking, paper
+# The still herd, herdctl's default (herdctl.config.cattle.CattleConfig): Olfati-Saber alpha-lattice flocking, paper
 # eq. (1), and a push away from drones closer than 1.1 m. Nothing moves the herd but the drones. Units in
 # brackets; sources in parentheses. Olfati-Saber: R. Olfati-Saber, "Flocking for multi-agent dynamic
 # systems: algorithms and theory", IEEE Trans. Automatic Control 51(3), 2006. Authors' code:
