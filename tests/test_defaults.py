@@ -60,7 +60,7 @@ from herdctl.env.config import (
 from herdctl.errors import ConfigError
 from herdctl.evaluate.config import EvalConfig
 from herdctl.train.config import AlgoConfig, LogConfig, PeriodicEvalConfig, PretrainConfig, TrainConfig
-from herdctl.train.trainer import train
+from herdctl.train.launch import train
 
 # One level at the smallest budget the suite trains: a few PPO updates.
 FEW_UPDATES = (*TINY_TRAIN, "seed=3", "curriculum.budget_scale=0.00005", "curriculum.stop_level=0")

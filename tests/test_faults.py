@@ -302,7 +302,7 @@ def test_an_eval_whose_checkpoint_does_not_fit_leaves_no_folder(tiny_run, tmp_pa
 def test_a_world_too_big_for_memory_is_refused_in_one_line(tmp_path: Path, monkeypatch) -> None:
     """Fault: env.cattle.count=100000 was accepted (a 200,049-value observation, an O(n^2) spawn, no first
     update in 60 s and no warning)."""
-    from herdctl.train.trainer import validate_training
+    from herdctl.train.checks import validate_training
 
     monkeypatch.chdir(tmp_path)
     big = [*TINY_TRAIN, "env.cattle.count=100000", "algo.n_worlds=256"]

@@ -1,7 +1,7 @@
 """The parts of Stable-Baselines3 herdctl relies on beyond its public API: fail loudly when they change.
 
 herdctl's PPO (``herdctl/train/ppo.py``) overrides SB3's rollout and update loops and reads and writes
-private attributes of ``PPO`` (the checkpoint's ``_MODEL_ATTRS``, the learning-rate schedule), so
+private attributes of ``PPO`` (the checkpoint's ``MODEL_ATTRS``, the learning-rate schedule), so
 ``pyproject.toml`` pins SB3 to the minor version these were read from. A new minor version must pass this
 file before the pin moves.
 """
@@ -20,7 +20,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 
-from herdctl.train.trainer import _MODEL_ATTRS
+from herdctl.train.boundary import MODEL_ATTRS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -41,7 +41,7 @@ def test_the_pin_is_one_minor_version_and_the_installed_sb3_meets_it() -> None:
 def test_the_private_attributes_herdctl_reads_and_writes_exist_after_setup() -> None:
     model = PPO("MlpPolicy", gym.make("CartPole-v1"), n_steps=8, batch_size=8, device="cpu", seed=0)
     model._setup_learn(total_timesteps=8)
-    for name in _MODEL_ATTRS:
+    for name in MODEL_ATTRS:
         assert hasattr(model, name), f"SB3 {stable_baselines3.__version__}: PPO has no {name}"
     assert isinstance(model._last_obs, np.ndarray) and isinstance(model._last_episode_starts, np.ndarray)
     assert isinstance(model._n_updates, int) and isinstance(model._current_progress_remaining, float)

@@ -23,9 +23,9 @@ from herdctl.errors import ConfigError, HerdctlError
 from herdctl.tracking import McapLogReader, RunFolder, RunFolderError, flatten_metrics
 from herdctl.tracking.checkpoint import CheckpointError, read_state
 from herdctl.train.curriculum import PromotionTracker
-from herdctl.train.launch import train_from_args
+from herdctl.train.launch import resume, train_from_args
 from herdctl.train.plan import plan_training
-from herdctl.train.trainer import Trainer, resume
+from herdctl.train.trainer import Trainer
 
 LEVELS = ["formation-1", "formation-2", "formation-3", "approach-1", "approach-2", "herding-1", "herding-2"]
 

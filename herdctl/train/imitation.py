@@ -15,14 +15,22 @@ herd in view.
 from __future__ import annotations
 
 import dataclasses
+import logging
+import time
 from typing import NamedTuple
 
 import numpy as np
 import torch as th
 
 from herdctl.control.base import Controller
+from herdctl.control.learned import actor_of
 from herdctl.env import HerdingEnvCore
 from herdctl.env.config import HerdingEnvConfig, TaskConfig
+from herdctl.tracking import McapLogWriter, formats
+from herdctl.train.plan import TrainingPlan
+from herdctl.train.policy import SharedActorCentralCriticPolicy
+
+log = logging.getLogger("herdctl.train")
 
 
 class Demonstrations(NamedTuple):
@@ -116,4 +124,86 @@ def clone_actor(
             optimiser.step()
             total += float(loss.detach()) * len(rows)
         losses.append(total / len(x))
+    return losses
+
+
+class LocalActor(th.nn.Module):
+    """The policy's actor (:func:`herdctl.control.learned.actor_of`, the policy's own modules) as a module
+    from a training slot's observation ``(..., slot_size)``, of which it reads the local part ``[...,
+    :actor_obs_dim]``, to the action mean ``(..., 2)``: what imitation fits."""
+
+    def __init__(self, policy: SharedActorCentralCriticPolicy, actor_obs_dim: int) -> None:
+        super().__init__()
+        self.actor = actor_of(policy)
+        self.actor_obs_dim = actor_obs_dim
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        return self.actor(obs[..., : self.actor_obs_dim])
+
+
+def warm_start(
+    plan: TrainingPlan,
+    policy: SharedActorCentralCriticPolicy,
+    actor_obs_dim: int,
+    mcap: McapLogWriter | None = None,
+) -> list[float]:
+    """Behaviour-clone ``policy``'s actor on the teacher (``train.pretrain``: DAgger rounds of
+    :func:`collect_demonstrations` and :func:`clone_actor`), then set its log std. Logs the fit, also to
+    ``/train/pretrain`` of ``mcap``. Returns the per-epoch losses.
+
+    Args:
+        plan: the run's plan (its ``train.pretrain``, environment and seed).
+        policy: the policy whose actor learns.
+        actor_obs_dim: the size of the local part of a slot's observation.
+        mcap: the run's MCAP log.
+    """
+    from herdctl.control import CBFController
+
+    cfg = plan.train.pretrain
+    started = time.perf_counter()
+    task = plan.env.task  # the run's own drone range and terminations, not the first level's
+    steps = max(1, int(round(cfg.seconds * plan.env.world.env.control_hz)))
+    actor = LocalActor(policy, actor_obs_dim)
+    losses: list[float] = []
+    demos = None
+    for round_ in range(cfg.dagger_rounds + 1):
+        fresh = collect_demonstrations(
+            plan.env,
+            task,
+            CBFController(),
+            cfg.worlds,
+            steps,
+            cfg.every,
+            seed=plan.seed + 7919 * (round_ + 1),
+            student=actor if round_ else None,
+        )
+        demos = fresh if demos is None else merge(demos, fresh)
+        losses += clone_actor(actor, demos, cfg.epochs, cfg.batch_size, cfg.learning_rate, plan.seed + round_)
+    assert demos is not None
+    with th.no_grad():
+        policy.log_std.fill_(cfg.log_std)
+    wall = time.perf_counter() - started
+    log.info(
+        "imitation warm start: %s, %d drone-steps from %d episodes, mse %.4f -> %.4f in %.0f s",
+        cfg.teacher,
+        len(demos.obs),
+        demos.episodes,
+        losses[0],
+        losses[-1],
+        wall,
+    )
+    if mcap is not None:
+        mcap.write_metrics(
+            formats.TRAIN_PRETRAIN,
+            {
+                "teacher": cfg.teacher,
+                "samples": len(demos.obs),
+                "episodes": demos.episodes,
+                "loss_first": losses[0],
+                "loss_last": losses[-1],
+                "losses": losses,
+                "wall_s": wall,
+            },
+            mcap.elapsed_s(),
+        )
     return losses

@@ -1,5 +1,9 @@
 """From ``herdctl train`` arguments to training runs: new runs and sweeps through Hydra, resumes directly.
 
+:func:`train` starts a new run in its folder, :func:`resume` continues one from its newest checkpoint; both
+check everything that can fail first, then make (or reopen) the run folder and its MCAP log with stop
+signals held and hand them to :class:`herdctl.train.trainer.Trainer`.
+
 ``resume=<run folder>`` continues that run in its own folder (no new Hydra folder); anything else is
 composed by Hydra, one run folder per job. A sweep writes ``sweep.json`` beside its jobs: each job's
 overrides, folder, status and error, so a failed job never hides the others.
@@ -7,8 +11,10 @@ overrides, folder, status and error, so a failed job never hides the others.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -16,11 +22,106 @@ from omegaconf import DictConfig
 
 from herdctl.config.hydra import JobOutcome, run_hydra, split_args
 from herdctl.errors import HerdctlError
+from herdctl.memory import require_memory
+from herdctl.tracking import RunFolder
 from herdctl.tracking.atomic import write_atomic
+from herdctl.tracking.checkpoint import checkpoints_by_recency, next_level, read_state, remove_partial_writes
 from herdctl.tracking.formats import SWEEP_JOBS, SWEEP_JSON
-from herdctl.train.trainer import TrainResult, resume, train, validate_training
+from herdctl.tracking.signals import deferred_stops, stop_signals
+from herdctl.train.checks import check_checkpoint, validate_training
+from herdctl.train.plan import SIZE_KEYS, plan_training, training_memory, training_memory_line
+from herdctl.train.trainer import Trainer, TrainResult, open_train_log
 
 log = logging.getLogger("herdctl.train")
+
+
+def train(cfg: DictConfig, run_dir: Path, argv: Sequence[str] | None = None) -> TrainResult:
+    """Train in ``run_dir`` (Hydra's job folder): a new run from the composed config.
+
+    The run folder, its ``with`` block and the MCAP log (its header and a first message on disk at once)
+    are made together with stop signals held, so a Ctrl-C or SIGTERM at any moment leaves the run marked
+    interrupted and its log readable.
+    """
+    plan = validate_training(cfg)
+    overrides = _hydra_overrides()
+    init_from = plan.config.get("init_from")
+    with stop_signals(), contextlib.ExitStack() as stack:
+        with deferred_stops():
+            run = RunFolder.create_at(
+                run_dir,
+                plan.name,
+                plan.config,
+                seed=plan.seed,
+                argv=list(argv) if argv is not None else sys.argv,
+                overrides=overrides,
+            )
+            stack.enter_context(run)
+            mcap = stack.enter_context(open_train_log(run))
+        log.info("run %s: %s", run.path, training_memory_line(plan))
+        trainer = Trainer(plan, run, init_from=Path(init_from) if init_from else None, mcap=mcap)
+        return trainer.run()
+
+
+def resume(run_dir: str | Path, force: bool = False) -> TrainResult:
+    """Continue a run that was interrupted, failed or killed, from its newest readable checkpoint, exactly
+    as it would have gone on (see :class:`Trainer`). Everything that can fail is checked before the run is
+    touched; the resumed run logs to the console and appends to its ``herdctl.log`` as a new one does."""
+    from herdctl.config.hydra import job_logging
+
+    folder = RunFolder.open(run_dir)
+    folder.check_resumable(force=force)
+    plan = plan_training(folder.load_config())
+    require_memory(training_memory(plan), "this training run", plan.config, SIZE_KEYS)
+    skipped: list[str] = []
+    checkpoint = None
+    for path, state in checkpoints_by_recency(folder.checkpoints_dir):
+        if isinstance(state, dict):
+            checkpoint = path
+            break
+        skipped.append(str(state))
+    if checkpoint is not None:
+        check_checkpoint(checkpoint, plan)
+    with stop_signals(), job_logging(folder.path), contextlib.ExitStack() as stack:
+        for problem in skipped:
+            log.warning("skipping an unreadable checkpoint: %s", problem)
+        with deferred_stops():
+            run = RunFolder.resume(run_dir, force=force)
+            stack.enter_context(run)
+            remove_partial_writes(run.checkpoints_dir)
+            mcap = stack.enter_context(open_train_log(run, checkpoint))
+        if checkpoint is None:
+            log.info(
+                "resuming %s (attempt %d): no checkpoint, training from the start",
+                run.path,
+                run.manifest.attempts,
+            )
+        else:
+            state = read_state(checkpoint)
+            k = next_level(state, checkpoint)
+            where = (
+                f"level {k + 1}/{len(plan.curriculum.levels)} {plan.curriculum.levels[k].name}"
+                if k < len(plan.curriculum.levels)
+                else "every level done"
+            )
+            log.info(
+                "resuming %s (attempt %d) from %s: %s, %s agent-steps",
+                run.path,
+                run.manifest.attempts,
+                checkpoint.name,
+                where,
+                f"{int(state.get('agent_steps', 0)):,}",
+            )
+        log.info("run %s: %s", run.path, training_memory_line(plan))
+        return Trainer(plan, run, resume_from=checkpoint, mcap=mcap).run()
+
+
+def _hydra_overrides() -> list[str]:
+    from hydra.core.hydra_config import HydraConfig
+
+    try:
+        return list(HydraConfig.get().overrides.task)
+    except ValueError:  # not under Hydra (tests, plain Python)
+        return []
 
 
 def _task(cfg: DictConfig, run_dir: Path) -> dict:

@@ -4,124 +4,63 @@ Read top to bottom it is the algorithm: build the environment and the model, the
 level set the task, learn until the level is mastered or its budget spent, and checkpoint; log every update;
 evaluate on fixed dev-split scenarios every ``train.eval.every`` agent-steps
 (:mod:`herdctl.train.periodic_eval`).
-Checkpoints are taken at rollout boundaries and hold everything that decides the run's future, so that
-``resume`` continues a run exactly as it would have gone on (:class:`Trainer`); everything that can fail is
-checked before a run folder is made (:func:`validate_training`). The plan (the validated config, each level's
-task, the estimated memory) is :mod:`herdctl.train.plan`; what runs inside ``PPO.learn`` (agent-steps,
-promotion, logging) is :mod:`herdctl.train.callback`.
+Checkpoints are taken at rollout boundaries and hold everything that decides the run's future
+(:mod:`herdctl.train.boundary`), so that a resumed run continues exactly as it would have gone on
+(:class:`Trainer`). A new or resumed run is started by :mod:`herdctl.train.launch`, after everything that
+can fail is checked (:mod:`herdctl.train.checks`). The plan (the validated config, each level's task, the
+estimated memory) is :mod:`herdctl.train.plan`; the model :mod:`herdctl.train.model`; what runs inside
+``PPO.learn`` (agent-steps, promotion, logging) is :mod:`herdctl.train.callback`.
 """
 
 from __future__ import annotations
 
 import contextlib
-import copy
 import dataclasses
 import logging
-import random
-import sys
 import time
-import warnings
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch as th
-from gymnasium import spaces
-from omegaconf import DictConfig
 from stable_baselines3 import PPO
 from stable_baselines3.common.logger import Logger
 
 from herdctl.env import HerdingVecEnv
-from herdctl.env.layout import observation_layout
-from herdctl.env.memory import slot_size
 from herdctl.errors import ConfigError
-from herdctl.memory import require_memory
 from herdctl.tracking import McapLogWriter, RunFolder, formats
 from herdctl.tracking.checkpoint import (
-    CheckpointError,
-    check_layout,
-    checkpoints_by_recency,
-    layout_record,
     load_zip,
     next_level,
     read_arrays,
     read_state,
-    remove_partial_writes,
     save_checkpoint,
 )
 from herdctl.tracking.sb3 import McapKVWriter, SB3Outputs
 from herdctl.tracking.signals import deferred_stops, stop_signals
-from herdctl.train.buffer import WorldStepRolloutBuffer
+from herdctl.train.boundary import (
+    Boundary,
+    capture,
+    checkpoint_contents,
+    restore_episodes,
+    restore_model,
+    restore_normalizer,
+    restore_rng,
+    rewind,
+    set_return_rms,
+)
 from herdctl.train.callback import CurriculumCallback
-from herdctl.train.config import AlgoConfig
+from herdctl.train.checks import check_checkpoint
 from herdctl.train.curriculum import PromotionTracker
 from herdctl.train.display import Snapshot, TrainingDisplay
+from herdctl.train.model import build_model
 from herdctl.train.normalize import ReturnNormalizer
 from herdctl.train.periodic_eval import PeriodicEvaluator
 from herdctl.train.plan import (
-    SIZE_KEYS,
     TrainingPlan,
-    plan_training,
-    policy_kwargs,
-    training_memory,
-    training_memory_line,
 )
-from herdctl.train.policy import SharedActorCentralCriticPolicy
-from herdctl.train.ppo import HerdingPPO
-from herdctl.world.drones import StateNotRestorable
 
 log = logging.getLogger("herdctl.train")
-
-
-# -- checks before anything is made ------------------------------------------------------------------------
-def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
-    """The state of checkpoint ``path`` if it can start or continue a run of ``plan``: readable, of the same
-    observation layout, and with networks of the config's shapes. :class:`CheckpointError` names the
-    first difference. Nothing is built but the policy's networks."""
-    path = Path(path)
-    state = read_state(path)
-    actor = observation_layout(plan.env.obs, plan.env.world)
-    check_layout(path, state, actor, "use a config with its env and obs groups")
-    data, params = load_zip(path)
-    slot = slot_size(plan.env)
-    shape = getattr(data.get("observation_space") if data else None, "shape", None)
-    if shape != (slot,):
-        raise CheckpointError(
-            f"checkpoint {path} expects observations of shape {shape}, this config makes ({slot},): "
-            "the global state's layout differs (env or obs group)"
-        )
-    policy = SharedActorCentralCriticPolicy(
-        spaces.Box(-1.0, 1.0, (slot,), dtype=np.float32),
-        spaces.Box(-1.0, 1.0, (2,), dtype=np.float32),
-        lambda _: plan.algo.learning_rate,
-        **policy_kwargs(plan.algo, actor.size),
-    )
-    try:
-        policy.load_state_dict(params["policy"])
-    except (KeyError, RuntimeError) as exc:
-        detail = str(exc).strip().splitlines()
-        first = detail[1].strip() if len(detail) > 1 else detail[0] if detail else type(exc).__name__
-        raise CheckpointError(
-            f"checkpoint {path}'s networks do not fit this config's "
-            f"algo.actor_net={list(plan.algo.actor_net)}, algo.critic_net={list(plan.algo.critic_net)}, "
-            f"algo.activation={plan.algo.activation}: {first}"
-        ) from exc
-    return state
-
-
-def validate_training(cfg: DictConfig | dict[str, Any]) -> TrainingPlan:
-    """Everything a new run checks before its folder is made: the config (:func:`plan_training`), an
-    ``init_from`` checkpoint (:func:`check_checkpoint`) and the memory it needs."""
-    plan = plan_training(cfg)
-    if not plan.env.obs.active_flag:
-        raise ConfigError("obs.active_flag=false: training needs the active flag to mask padded slots")
-    require_memory(training_memory(plan), "this training run", plan.config, SIZE_KEYS)
-    init_from = plan.config.get("init_from")
-    if init_from:
-        check_checkpoint(init_from, plan)
-    return plan
 
 
 # -- the run ------------------------------------------------------------------------------------------------
@@ -138,86 +77,6 @@ class TrainResult:
     @property
     def agent_steps_per_s(self) -> float:
         return self.agent_steps / self.wall_s if self.wall_s > 0 else 0.0
-
-
-def train(cfg: DictConfig, run_dir: Path, argv: Sequence[str] | None = None) -> TrainResult:
-    """Train in ``run_dir`` (Hydra's job folder): a new run from the composed config.
-
-    The run folder, its ``with`` block and the MCAP log (its header and a first message on disk at once)
-    are made together with stop signals held, so a Ctrl-C or SIGTERM at any moment leaves the run marked
-    interrupted and its log readable.
-    """
-    plan = validate_training(cfg)
-    overrides = _hydra_overrides()
-    init_from = plan.config.get("init_from")
-    with stop_signals(), contextlib.ExitStack() as stack:
-        with deferred_stops():
-            run = RunFolder.create_at(
-                run_dir,
-                plan.name,
-                plan.config,
-                seed=plan.seed,
-                argv=list(argv) if argv is not None else sys.argv,
-                overrides=overrides,
-            )
-            stack.enter_context(run)
-            mcap = stack.enter_context(open_train_log(run))
-        log.info("run %s: %s", run.path, training_memory_line(plan))
-        trainer = Trainer(plan, run, init_from=Path(init_from) if init_from else None, mcap=mcap)
-        return trainer.run()
-
-
-def resume(run_dir: str | Path, force: bool = False) -> TrainResult:
-    """Continue a run that was interrupted, failed or killed, from its newest readable checkpoint, exactly
-    as it would have gone on (see :class:`Trainer`). Everything that can fail is checked before the run is
-    touched; the resumed run logs to the console and appends to its ``herdctl.log`` as a new one does."""
-    from herdctl.config.hydra import job_logging
-
-    folder = RunFolder.open(run_dir)
-    folder.check_resumable(force=force)
-    plan = plan_training(folder.load_config())
-    require_memory(training_memory(plan), "this training run", plan.config, SIZE_KEYS)
-    skipped: list[str] = []
-    checkpoint = None
-    for path, state in checkpoints_by_recency(folder.checkpoints_dir):
-        if isinstance(state, dict):
-            checkpoint = path
-            break
-        skipped.append(str(state))
-    if checkpoint is not None:
-        check_checkpoint(checkpoint, plan)
-    with stop_signals(), job_logging(folder.path), contextlib.ExitStack() as stack:
-        for problem in skipped:
-            log.warning("skipping an unreadable checkpoint: %s", problem)
-        with deferred_stops():
-            run = RunFolder.resume(run_dir, force=force)
-            stack.enter_context(run)
-            remove_partial_writes(run.checkpoints_dir)
-            mcap = stack.enter_context(open_train_log(run, checkpoint))
-        if checkpoint is None:
-            log.info(
-                "resuming %s (attempt %d): no checkpoint, training from the start",
-                run.path,
-                run.manifest.attempts,
-            )
-        else:
-            state = read_state(checkpoint)
-            k = next_level(state, checkpoint)
-            where = (
-                f"level {k + 1}/{len(plan.curriculum.levels)} {plan.curriculum.levels[k].name}"
-                if k < len(plan.curriculum.levels)
-                else "every level done"
-            )
-            log.info(
-                "resuming %s (attempt %d) from %s: %s, %s agent-steps",
-                run.path,
-                run.manifest.attempts,
-                checkpoint.name,
-                where,
-                f"{int(state.get('agent_steps', 0)):,}",
-            )
-        log.info("run %s: %s", run.path, training_memory_line(plan))
-        return Trainer(plan, run, resume_from=checkpoint, mcap=mcap).run()
 
 
 def open_train_log(run: RunFolder, checkpoint: Path | None = None) -> McapLogWriter:
@@ -239,42 +98,6 @@ def open_train_log(run: RunFolder, checkpoint: Path | None = None) -> McapLogWri
     mcap.write_metrics(formats.TRAIN_RUN, start, 0.0)
     mcap.flush()
     return mcap
-
-
-def _hydra_overrides() -> list[str]:
-    from hydra.core.hydra_config import HydraConfig
-
-    try:
-        return list(HydraConfig.get().overrides.task)
-    except ValueError:  # not under Hydra (tests, plain Python)
-        return []
-
-
-# State of a PPO model that decides its future, beyond the policy's and optimizer's state dicts.
-_MODEL_ATTRS = (
-    "num_timesteps",
-    "_n_updates",
-    "_last_obs",
-    "_last_episode_starts",
-    "_current_progress_remaining",
-    "_episode_num",
-)
-
-
-@dataclass
-class Boundary:
-    """The training state at a rollout boundary (between a PPO update and the next rollout, or where a level
-    ended), copied: what a checkpoint of that moment holds, and what ``interrupted.zip`` holds after a
-    Ctrl-C or SIGTERM mid-rollout."""
-
-    policy: dict[str, th.Tensor]
-    optimizer: dict[str, Any]
-    model: dict[str, Any]
-    rng: dict[str, Any]
-    env: dict[str, np.ndarray] | None
-    normalizer: dict[str, np.ndarray] | None
-    state: dict[str, Any]
-    counters: dict[str, Any]
 
 
 class Trainer:
@@ -398,44 +221,7 @@ class Trainer:
 
     # -- model -------------------------------------------------------------------------------------------
     def _new_model(self) -> PPO:
-        a = self.plan.algo
-        rows = a.n_steps * self.vec.num_envs
-        with warnings.catch_warnings():
-            # SB3 asks for batch_size to divide n_steps x n_envs; the masked buffer minibatches the active
-            # rows only, whose count varies, so that advice does not apply here.
-            warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
-            return self._ppo(a, rows)
-
-    def _ppo(self, a: AlgoConfig, rows: int) -> PPO:
-        model = HerdingPPO(
-            SharedActorCentralCriticPolicy,
-            self.vec,
-            learning_rate=a.learning_rate,
-            n_steps=a.n_steps,
-            batch_size=min(a.batch_size, rows),
-            n_epochs=a.n_epochs,
-            gamma=a.gamma,
-            gae_lambda=a.gae_lambda,
-            clip_range=a.clip_range,
-            ent_coef=a.ent_coef,
-            vf_coef=a.vf_coef,
-            max_grad_norm=a.max_grad_norm,
-            target_kl=a.target_kl,
-            seed=self.plan.seed,
-            device="cpu",
-            rollout_buffer_class=WorldStepRolloutBuffer,
-            rollout_buffer_kwargs={
-                "active_flag_index": self.herding.active_flag_index,
-                "local_dim": self.herding.actor_obs_dim,
-                "slots_per_world": self.herding.n_slots,
-            },
-            policy_kwargs=policy_kwargs(a, self.herding.actor_obs_dim),
-            verbose=0,
-        )
-        model.rollout_threads = a.rollout_threads
-        model.minibatch = a.minibatch
-        model.active_flag_index = self.herding.active_flag_index
-        return model
+        return build_model(self.plan, self.vec, self.herding)
 
     def _load_zip(self, path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
         check_checkpoint(path, self.plan)
@@ -448,43 +234,17 @@ class Trainer:
         self.model.policy.load_state_dict(params["policy"])
         saved = read_state(path)
         if isinstance(self.vec, ReturnNormalizer) and saved.get("return_rms"):
-            rms = saved["return_rms"]
-            self.vec.ret_rms.mean = np.asarray(rms["mean"], dtype=np.float64)
-            self.vec.ret_rms.var = np.asarray(rms["var"], dtype=np.float64)
-            self.vec.ret_rms.count = float(rms["count"])
+            set_return_rms(self.vec, saved["return_rms"])
 
     def _restore(self, path: Path) -> None:
         """Continue from checkpoint ``path`` of this run: everything :class:`Boundary` holds."""
         data, params = self._load_zip(path)
         saved = read_state(path)
         arrays = read_arrays(path)
-        model = self.model
-        model.set_parameters(params, exact_match=True, device="cpu")  # the policy and Adam's state
-        for name in _MODEL_ATTRS:
-            if name in data:
-                setattr(model, name, data[name])
-        env = {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith("env/")}
-        if env:
-            try:
-                self.herding.set_state(env)
-            except ValueError as exc:
-                raise CheckpointError(
-                    f"checkpoint {path}: its episodes in progress do not fit: {exc}"
-                ) from exc
-        else:  # format 1, pybullet, or taken before the first reset: new episodes from the saved counters
-            self.herding.set_episodes_started(saved.get("episodes_started", 0))
-            model._last_obs = None
+        restore_model(self.model, data, params)
+        restore_episodes(path, self.herding, self.model, saved, arrays)
         if isinstance(self.vec, ReturnNormalizer):
-            rms = self.vec.ret_rms
-            if "normalizer/mean" in arrays:
-                rms.mean = arrays["normalizer/mean"].copy()
-                rms.var = arrays["normalizer/var"].copy()
-                rms.count = float(arrays["normalizer/count"])
-                self.vec.returns = arrays["normalizer/returns"].copy()
-            elif saved.get("return_rms"):
-                rms.mean = np.asarray(saved["return_rms"]["mean"], dtype=np.float64)
-                rms.var = np.asarray(saved["return_rms"]["var"], dtype=np.float64)
-                rms.count = float(saved["return_rms"]["count"])
+            restore_normalizer(self.vec, saved, arrays)
         self.state.update(
             level=int(saved["level"]),
             next_level=next_level(saved, path),
@@ -506,59 +266,17 @@ class Trainer:
             every = self.plan.train.eval.every  # a checkpoint of a revision without train.eval
             self.counters["next_eval"] = (self.state["agent_steps"] // every + 1) * every
         self._hold_actor(self.state["actor_held"])
-        if "rng/torch" in arrays:  # last: nothing may draw from the streams after them
-            th.set_rng_state(th.from_numpy(arrays["rng/torch"].copy()))
-            kind, pos, has_gauss, gauss = saved["rng"]["numpy"]
-            np.random.set_state(  # noqa: NPY002 - SB3's minibatches draw from the global stream
-                (kind, arrays["rng/numpy"].copy(), pos, has_gauss, gauss)
-            )
-            version, internal, gauss_next = saved["rng"]["python"]
-            random.setstate((version, tuple(internal), gauss_next))
+        restore_rng(saved, arrays)  # last: nothing may draw from the streams after them
 
     # -- rollout boundaries and checkpoints ------------------------------------------------------------------
     def _capture(self) -> Boundary:
         """The state now (call it at a rollout boundary), copied."""
-        model = self.model
         self.counters["wall_s"] = self.wall_s
-        attrs = {}
-        for name in _MODEL_ATTRS:
-            value = getattr(model, name, None)
-            attrs[name] = value.copy() if isinstance(value, np.ndarray) else value
-        normalizer = None
-        if isinstance(self.vec, ReturnNormalizer):
-            rms = self.vec.ret_rms
-            normalizer = {
-                "mean": np.array(rms.mean, dtype=np.float64),
-                "var": np.array(rms.var, dtype=np.float64),
-                "count": np.array(rms.count, dtype=np.float64),
-                "returns": np.array(self.vec.returns, dtype=np.float64),
-            }
-        try:
-            env = self.herding.get_state()
-        except StateNotRestorable:
-            env = None
-        return Boundary(
-            policy={k: v.detach().clone() for k, v in model.policy.state_dict().items()},
-            optimizer=_clone_optimizer_state(model.policy.optimizer.state_dict()),
-            model=attrs,
-            rng={
-                "torch": th.get_rng_state(),
-                "numpy": np.random.get_state(),  # noqa: NPY002 - the global stream SB3's buffer draws from
-                "python": random.getstate(),
-            },
-            env=env,
-            normalizer=normalizer,
-            state=copy.deepcopy(self.state),
-            counters=dict(self.counters),
-        )
+        return capture(self.model, self.vec, self.herding, self.state, self.counters)
 
     def _rewind(self, boundary: Boundary) -> None:
         """Put the model back at ``boundary`` (to write it after an interrupt cut a rollout short)."""
-        model = self.model
-        model.policy.load_state_dict(boundary.policy)
-        model.policy.optimizer.load_state_dict(boundary.optimizer)
-        for name, value in boundary.model.items():
-            setattr(model, name, value)
+        rewind(self.model, boundary)
 
     def snapshot(self, level_steps: int) -> Snapshot:
         """Where the run stands now, for the display: the level, its agent-steps (``level_steps``, the
@@ -688,114 +406,22 @@ class Trainer:
         first; ``extra``: more JSON state). A level checkpoint (``level-<k>-...``) is never rewritten."""
         if rewind:
             self._rewind(boundary)
-        st = boundary.state
-        levels = self.plan.curriculum.levels
-        nxt = int(st["next_level"])
-        kind, _, pos, has_gauss, gauss = boundary.rng["numpy"]
-        version, internal, gauss_next = boundary.rng["python"]
-        state = {
-            "config": self.plan.config,
-            "level": st["level"],
-            "level_name": levels[st["level"]].name,
-            "next_level": nxt,
-            "next_level_name": levels[nxt].name if nxt < len(levels) else None,
-            "agent_steps": st["agent_steps"],
-            "tracker": st["tracker"],
-            "pretrained": st["pretrained"],
-            "actor_frozen_updates": st["actor_frozen_updates"],
-            "actor_held": st["actor_held"],
-            "counters": boundary.counters,
-            "episodes_started": (
-                boundary.env["episodes_started"].tolist()
-                if boundary.env is not None
-                else self.herding.episodes_started.tolist()
-            ),
-            "episodes_in_progress": boundary.env is not None,
-            "observation_layout": layout_record(self.herding.layout),
-            "actor_obs_dim": self.herding.actor_obs_dim,
-            "return_rms": (
-                {k: float(boundary.normalizer[k]) for k in ("mean", "var", "count")}
-                if boundary.normalizer is not None
-                else None
-            ),
-            **(extra or {}),
-            "rng": {
-                "numpy": [kind, int(pos), int(has_gauss), float(gauss)],
-                "python": [version, list(internal), gauss_next],
-            },
-        }
-        arrays: dict[str, np.ndarray] = {
-            "rng/torch": boundary.rng["torch"].numpy(),
-            "rng/numpy": np.asarray(boundary.rng["numpy"][1]),
-        }
-        if boundary.normalizer is not None:
-            arrays.update({f"normalizer/{k}": v for k, v in boundary.normalizer.items()})
-        if boundary.env is not None:
-            arrays.update({f"env/{k}": v for k, v in boundary.env.items()})
+        state, arrays = checkpoint_contents(boundary, self.plan, self.herding, extra)
         path = self.run_folder.checkpoints_dir / name
         return save_checkpoint(self.model, path, state, arrays, overwrite=not name.startswith("level-"))
 
     # -- imitation warm start ------------------------------------------------------------------------------
     def pretrain(self, mcap: McapLogWriter | None = None) -> list[float]:
-        """Behaviour-clone the actor on the teacher (``train.pretrain``), then hold it for the first
-        ``critic_updates`` PPO updates so the critic learns the imitated policy's values before the actor
-        moves. Returns the per-epoch losses (also logged to ``/train/pretrain``)."""
-        from herdctl.control import CBFController
-        from herdctl.train.imitation import clone_actor, collect_demonstrations, merge
+        """Behaviour-clone the actor on the teacher (``train.pretrain``,
+        :func:`herdctl.train.imitation.warm_start`), then hold it for the first ``critic_updates`` PPO
+        updates so the critic learns the imitated policy's values before the actor moves. Returns the
+        per-epoch losses (also logged to ``/train/pretrain``)."""
+        from herdctl.train.imitation import warm_start
 
-        cfg = self.plan.train.pretrain
-        started = time.perf_counter()
-        task = self.plan.env.task  # the run's own drone range and terminations, not the first level's
-        steps = max(1, int(round(cfg.seconds * self.plan.env.world.env.control_hz)))
-        policy = self.model.policy
-        actor = _LocalActor(policy, self.herding.actor_obs_dim)
-        losses: list[float] = []
-        demos = None
-        for round_ in range(cfg.dagger_rounds + 1):
-            fresh = collect_demonstrations(
-                self.plan.env,
-                task,
-                CBFController(),
-                cfg.worlds,
-                steps,
-                cfg.every,
-                seed=self.plan.seed + 7919 * (round_ + 1),
-                student=actor if round_ else None,
-            )
-            demos = fresh if demos is None else merge(demos, fresh)
-            losses += clone_actor(
-                actor, demos, cfg.epochs, cfg.batch_size, cfg.learning_rate, self.plan.seed + round_
-            )
-        assert demos is not None
-        with th.no_grad():
-            policy.log_std.fill_(cfg.log_std)
-        self.actor_frozen_updates = cfg.critic_updates
+        losses = warm_start(self.plan, self.model.policy, self.herding.actor_obs_dim, mcap)
+        self.actor_frozen_updates = self.plan.train.pretrain.critic_updates
         self._hold_actor(self.actor_frozen_updates > 0)
         self.state["pretrained"] = True
-        wall = time.perf_counter() - started
-        log.info(
-            "imitation warm start: %s, %d drone-steps from %d episodes, mse %.4f -> %.4f in %.0f s",
-            cfg.teacher,
-            len(demos.obs),
-            demos.episodes,
-            losses[0],
-            losses[-1],
-            wall,
-        )
-        if mcap is not None:
-            mcap.write_metrics(
-                formats.TRAIN_PRETRAIN,
-                {
-                    "teacher": cfg.teacher,
-                    "samples": len(demos.obs),
-                    "episodes": demos.episodes,
-                    "loss_first": losses[0],
-                    "loss_last": losses[-1],
-                    "losses": losses,
-                    "wall_s": wall,
-                },
-                mcap.elapsed_s(),
-            )
         return losses
 
     def _hold_actor(self, hold: bool) -> None:
@@ -924,28 +550,3 @@ class Trainer:
                         },
                     )
         return TrainResult(run.path, self.state["level"], self.state["agent_steps"], total, last)
-
-
-def _clone_optimizer_state(state: dict[str, Any]) -> dict[str, Any]:
-    """A copy of an optimizer's ``state_dict()`` whose tensors (Adam's moments) are cloned (``deepcopy``
-    takes 50 ms for the default networks' Adam state, this a fraction of a millisecond)."""
-    return {
-        "state": {
-            key: {name: v.clone() if isinstance(v, th.Tensor) else v for name, v in moments.items()}
-            for key, moments in state["state"].items()
-        },
-        "param_groups": [{**group, "params": list(group["params"])} for group in state["param_groups"]],
-    }
-
-
-class _LocalActor(th.nn.Module):
-    """The policy's actor as a module from the local observation to the action mean (what imitation fits)."""
-
-    def __init__(self, policy: SharedActorCentralCriticPolicy, actor_obs_dim: int) -> None:
-        super().__init__()
-        self.body = policy.mlp_extractor.policy_net
-        self.head = policy.action_net
-        self.actor_obs_dim = actor_obs_dim
-
-    def forward(self, obs: th.Tensor) -> th.Tensor:
-        return self.head(self.body(obs[..., : self.actor_obs_dim]))

@@ -1,0 +1,68 @@
+"""What a training run checks before anything is made: the config (:func:`herdctl.train.plan.plan_training`),
+the memory it needs, and a checkpoint it starts or continues from (readable, of the config's observation
+layout and network shapes)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from omegaconf import DictConfig
+
+from herdctl.env.layout import observation_layout
+from herdctl.env.memory import slot_size
+from herdctl.errors import ConfigError
+from herdctl.memory import require_memory
+from herdctl.tracking.checkpoint import CheckpointError, check_layout, load_zip, read_state
+from herdctl.train.plan import SIZE_KEYS, TrainingPlan, plan_training, policy_kwargs, training_memory
+from herdctl.train.policy import SharedActorCentralCriticPolicy
+
+
+def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
+    """The state of checkpoint ``path`` if it can start or continue a run of ``plan``: readable, of the same
+    observation layout, and with networks of the config's shapes. :class:`CheckpointError` names the
+    first difference. Nothing is built but the policy's networks."""
+    path = Path(path)
+    state = read_state(path)
+    actor = observation_layout(plan.env.obs, plan.env.world)
+    check_layout(path, state, actor, "use a config with its env and obs groups")
+    data, params = load_zip(path)
+    slot = slot_size(plan.env)
+    shape = getattr(data.get("observation_space") if data else None, "shape", None)
+    if shape != (slot,):
+        raise CheckpointError(
+            f"checkpoint {path} expects observations of shape {shape}, this config makes ({slot},): "
+            "the global state's layout differs (env or obs group)"
+        )
+    policy = SharedActorCentralCriticPolicy(
+        spaces.Box(-1.0, 1.0, (slot,), dtype=np.float32),
+        spaces.Box(-1.0, 1.0, (2,), dtype=np.float32),
+        lambda _: plan.algo.learning_rate,
+        **policy_kwargs(plan.algo, actor.size),
+    )
+    try:
+        policy.load_state_dict(params["policy"])
+    except (KeyError, RuntimeError) as exc:
+        detail = str(exc).strip().splitlines()
+        first = detail[1].strip() if len(detail) > 1 else detail[0] if detail else type(exc).__name__
+        raise CheckpointError(
+            f"checkpoint {path}'s networks do not fit this config's "
+            f"algo.actor_net={list(plan.algo.actor_net)}, algo.critic_net={list(plan.algo.critic_net)}, "
+            f"algo.activation={plan.algo.activation}: {first}"
+        ) from exc
+    return state
+
+
+def validate_training(cfg: DictConfig | dict[str, Any]) -> TrainingPlan:
+    """Everything a new run checks before its folder is made: the config (:func:`plan_training`), an
+    ``init_from`` checkpoint (:func:`check_checkpoint`) and the memory it needs."""
+    plan = plan_training(cfg)
+    if not plan.env.obs.active_flag:
+        raise ConfigError("obs.active_flag=false: training needs the active flag to mask padded slots")
+    require_memory(training_memory(plan), "this training run", plan.config, SIZE_KEYS)
+    init_from = plan.config.get("init_from")
+    if init_from:
+        check_checkpoint(init_from, plan)
+    return plan
