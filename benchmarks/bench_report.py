@@ -31,7 +31,8 @@ from common import print_table  # noqa: E402
 from rich.console import Console  # noqa: E402
 
 from herdctl.evaluate.command import evaluate  # noqa: E402
-from herdctl.report.build import ReportOptions, compute_report, draw_figures, make_report  # noqa: E402
+from herdctl.report.build import draw_figures, make_report  # noqa: E402
+from herdctl.report.compute import ReportOptions, compute_report  # noqa: E402
 from herdctl.report.inputs import load_inputs  # noqa: E402
 
 COUNTS = (4, 6, 8, 10, 12)

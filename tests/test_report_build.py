@@ -15,8 +15,9 @@ from conftest import SWEEP_FAILURE, TINY_EVAL
 from rich.console import Console
 
 from herdctl import cli
-from herdctl.report.build import FIGURE_FILES, ReportOptions, make_report
+from herdctl.report.build import FIGURE_FILES, make_report
 from herdctl.report.cli import render_command, report_command
+from herdctl.report.compute import ReportOptions
 from herdctl.report.document import fmt
 from herdctl.report.eval_data import timing_gaps
 from herdctl.report.inputs import load_training_run, read_scene

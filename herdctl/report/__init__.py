@@ -17,6 +17,8 @@ Layers, each using only those above it:
 - :mod:`~herdctl.report.stats`, :mod:`~herdctl.report.eval_data`, :mod:`~herdctl.report.train_data`: the
   numbers behind every figure and table (pure functions, tested against ``episodes.csv``);
 - :mod:`~herdctl.report.plots` (matplotlib, Agg), :mod:`~herdctl.report.document` (HTML, Markdown, rich);
+- :mod:`~herdctl.report.compute` (every number of a report), :mod:`~herdctl.report.sections` (its tables and
+  sections);
 - :mod:`~herdctl.report.build` (``herdctl report``), :mod:`~herdctl.report.render` (``herdctl render``);
 - :mod:`~herdctl.report.cli`: the two Typer commands.
 
@@ -30,7 +32,8 @@ from typing import TYPE_CHECKING, Any
 from herdctl.report.errors import EmptyInputError, RenderError, ReportError, ReportInputError
 
 if TYPE_CHECKING:
-    from herdctl.report.build import Report, ReportOptions, make_report
+    from herdctl.report.build import Report, make_report
+    from herdctl.report.compute import ReportOptions
     from herdctl.report.render import Rendered, render_episode
 
 __all__ = [
@@ -47,7 +50,7 @@ __all__ = [
 
 _LAZY = {
     "Report": "herdctl.report.build",
-    "ReportOptions": "herdctl.report.build",
+    "ReportOptions": "herdctl.report.compute",
     "make_report": "herdctl.report.build",
     "Rendered": "herdctl.report.render",
     "render_episode": "herdctl.report.render",

@@ -38,7 +38,8 @@ def report_command(
     """Write an HTML and Markdown report (paper Figures 3-5, learning curves, collisions, comparisons)."""
     from rich.console import Console
 
-    from herdctl.report.build import ReportOptions, make_report
+    from herdctl.report.build import make_report
+    from herdctl.report.compute import ReportOptions
 
     console = Console()
     options = ReportOptions(
