@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+import herdctl.env.reward_model as reward_model
 import herdctl.env.rewards as rewards
 from herdctl.config.defaults import preset_config
 from herdctl.config.schema import DronesConfig, ShieldConfig, WorldConfig
@@ -100,7 +101,7 @@ def test_drone_drone_peaks_at_d_star():
 
 # -- normalisation, centroid, terminal bonus -----------------------------------------------------------------
 def test_normalisers_map_the_peaks_to_one():
-    model = rewards.RewardModel(RewardConfig(), max_centroid_change=0.1)
+    model = reward_model.RewardModel(RewardConfig(), max_centroid_change=0.1)
     assert model.drone_drone_peak == pytest.approx(1.0, abs=1e-9)
     grid = rewards.drone_cattle_spacing(np.linspace(0.0, 20.0, 200001))
     assert model.drone_cattle_peak == pytest.approx(grid.max(), rel=1e-9)
@@ -139,7 +140,7 @@ def test_terminal_bonus_parts():
 def test_reward_model_is_pure():
     paper = paper_reward()
     reward = dataclasses.replace(paper, centroid=dataclasses.replace(paper.centroid, gain=1.0))
-    model = rewards.RewardModel(reward, max_centroid_change=0.05, max_drone_step=0.05)
+    model = reward_model.RewardModel(reward, max_centroid_change=0.05, max_drone_step=0.05)
     rng = np.random.default_rng(0)
     kwargs = dict(
         mask=np.ones((2, 3), bool),
@@ -154,7 +155,7 @@ def test_reward_model_is_pure():
     )
     first = model.compute(**kwargs)
     second = model.compute(**kwargs)
-    for name in rewards.TERM_NAMES:
+    for name in reward_model.TERM_NAMES:
         np.testing.assert_array_equal(first.terms[name], second.terms[name])
     assert first.terms["centroid"][0, 0] == pytest.approx(0.4)
     assert first.terms["centroid"][1, 0] == pytest.approx(-0.2)
@@ -308,7 +309,7 @@ def test_proximity_penalises_near_misses_before_they_collide():
 
 
 def test_paper_preset_leaves_the_ring_terms_out():
-    model = rewards.RewardModel(paper_reward(), max_centroid_change=0.05, max_drone_step=0.05)
+    model = reward_model.RewardModel(paper_reward(), max_centroid_change=0.05, max_drone_step=0.05)
     assert not model.uses_ring and not model.needs_enclosure
     d = model.desired_spacing(np.zeros((2, 4, 2)), np.ones((2, 16, 2)), np.ones((2, 4), bool))
     np.testing.assert_array_equal(d, [0.8, 0.8])
@@ -332,8 +333,8 @@ def test_alive_pays_every_flying_drone_so_a_failure_forfeits_the_rest():
     np.testing.assert_array_equal(result.terms["alive"][0], [1, 1, 1, 1, 1, 0, 0, 0])
     np.testing.assert_allclose(result.reward[0], result.terms["alive"][0])
     assert (
-        "alive" in rewards.TERM_NAMES
-        and rewards.RewardModel(paper_reward(), max_centroid_change=0.05, max_drone_step=0.05).weights[
+        "alive" in reward_model.TERM_NAMES
+        and reward_model.RewardModel(paper_reward(), max_centroid_change=0.05, max_drone_step=0.05).weights[
             "alive"
         ]
         == 0.0

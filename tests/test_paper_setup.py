@@ -14,7 +14,7 @@ from herdctl.cli import main
 from herdctl.config.defaults import preset_config
 from herdctl.config.hydra import compose
 from herdctl.config.schema import DronesConfig, EnvConfig, ScenarioConfig, ShieldConfig, WorldConfig
-from herdctl.env import HerdingEnvCore
+from herdctl.env import HerdingEnvCore, reward_model
 from herdctl.env import rewards as env_rewards
 from herdctl.env.config import (
     CentroidConfig,
@@ -238,13 +238,13 @@ def test_drone_drone_spacing_over_the_two_nearest_and_as_a_team_mean():
 
 def test_the_authors_centroid_term_saturates_at_a_fifth_of_top_speed():
     config = RewardConfig(centroid=CentroidConfig(gain=5.0, include_cattle_speed=False))
-    model = env_rewards.RewardModel(config, max_centroid_change=(2.5 + 0.2) / 60, max_drone_step=2.5 / 60)
+    model = reward_model.RewardModel(config, max_centroid_change=(2.5 + 0.2) / 60, max_drone_step=2.5 / 60)
     step = 2.5 / 60
     for progress, expected in ((0.2 * step, 1.0), (0.1 * step, 0.5), (-0.1 * step, -0.5), (step, 1.0)):
         value = env_rewards.centroid_progress(10.0 - progress, 10.0, model.max_centroid_change, 5.0)
         assert value == pytest.approx(expected)
     with pytest.raises(ValueError, match="needs max_drone_step"):
-        env_rewards.RewardModel(config, max_centroid_change=0.05)
+        reward_model.RewardModel(config, max_centroid_change=0.05)
 
 
 def test_the_authors_spacing_functions():
@@ -259,7 +259,7 @@ def test_the_authors_spacing_functions():
     # SimpleSpacingReward: 1 inside 0.8 +- 30 %, -1 at 0 and at 7 m.
     simple = env_rewards.simple_spacing(np.array([0.0, 0.28, 0.56, 0.8, 1.04, 7.0]), tolerance=0.3)
     np.testing.assert_allclose(simple, [-1.0, 0.0, 1.0, 1.0, 1.0, -1.0], atol=1e-12)
-    raw = env_rewards.RewardModel(RewardConfig(normalise=False), max_centroid_change=0.05)
+    raw = reward_model.RewardModel(RewardConfig(normalise=False), max_centroid_change=0.05)
     assert raw.drone_drone_peak is None and raw.drone_cattle_peak is None
 
 

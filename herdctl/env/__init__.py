@@ -25,7 +25,7 @@ from herdctl.env.config import (
 )
 from herdctl.env.core import HerdingEnvCore, StepResult
 from herdctl.env.layout import Layout, Slice, describe, observation_layout, state_layout
-from herdctl.env.rewards import TERM_NAMES
+from herdctl.env.reward_model import TERM_NAMES
 from herdctl.env.terminations import ENDINGS
 
 __all__ = [

@@ -29,7 +29,8 @@ from herdctl import metrics
 from herdctl.env.config import HerdingEnvConfig, TaskConfig
 from herdctl.env.layout import Layout, observation_layout, state_layout
 from herdctl.env.observation import Geometry, ObservationBuilder, geometry, write_global_state
-from herdctl.env.rewards import RewardModel, success_bonus, terminal_bonus
+from herdctl.env.reward_model import RewardModel
+from herdctl.env.rewards import success_bonus, terminal_bonus
 from herdctl.env.terminations import (
     ENDINGS,
     FAILURES,
@@ -53,7 +54,8 @@ class StepResult(NamedTuple):
         obs: ``(W, D, obs_size)`` float32, the observation after the step (an episode's last one where it
             ended); the core's own buffer, which :meth:`HerdingEnvCore.reset` overwrites: copy what you keep.
         reward: ``(W, D)`` float32, the weighted total; 0 in padded slots.
-        terms: name -> ``(W, D)`` float64, every unweighted reward term (``herdctl.env.rewards.TERM_NAMES``).
+        terms: name -> ``(W, D)`` float64, every unweighted reward term
+            (``herdctl.env.reward_model.TERM_NAMES``).
         terminated: ``(W,)`` bool, the episode ended by a termination (failure or success).
         truncated: ``(W,)`` bool, the episode hit the time limit (and did not terminate).
         endings: name -> ``(W,)`` bool for every name of :data:`herdctl.env.terminations.ENDINGS`.

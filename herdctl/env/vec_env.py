@@ -37,7 +37,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 from herdctl.env.config import HerdingEnvConfig, TaskConfig
 from herdctl.env.core import HerdingEnvCore
 from herdctl.env.layout import Layout, concatenate, observation_layout, state_layout
-from herdctl.env.rewards import RewardModel
+from herdctl.env.reward_model import RewardModel
 from herdctl.env.shards import (
     EnvShard,
     RemoteShard,

@@ -25,7 +25,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from herdctl.env.rewards import TERM_NAMES
+from herdctl.env.reward_model import TERM_NAMES
 
 # The reward terms training logs, in the environment's order.
 REWARD_TERMS: tuple[str, ...] = TERM_NAMES
