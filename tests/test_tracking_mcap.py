@@ -22,7 +22,8 @@ from herdctl.tracking import (
     read_topic,
     scene_positions,
 )
-from herdctl.tracking.mcap_log import json_schema_of, sanitize_metric_name
+from herdctl.tracking.mcap_log import json_schema_of
+from herdctl.tracking.metric_names import sanitize_metric_name
 from herdctl.tracking.palette import controller_colour, rgba
 
 

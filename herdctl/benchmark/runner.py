@@ -28,7 +28,8 @@ from herdctl.benchmark.results import DEFAULT_RESULTS, write_results
 from herdctl.errors import HerdctlError
 from herdctl.tracking.errors import RunFolderError
 from herdctl.tracking.formats import EPISODES_CSV, MANIFEST
-from herdctl.tracking.run_folder import RunFolder, RunStatus
+from herdctl.tracking.manifest import RunStatus
+from herdctl.tracking.run_folder import RunFolder
 
 log = logging.getLogger("herdctl.benchmark")
 

@@ -53,7 +53,7 @@ from herdctl.tracking.formats import (
     parse_train_log_name,
     parse_train_scene_topic,
 )
-from herdctl.tracking.mcap_log import MCAP_MAGIC
+from herdctl.tracking.mcap_reader import MCAP_MAGIC
 
 _SUMMARY_ERRORS = (McapError, ValueError, KeyError, IndexError, EOFError, RuntimeError, OSError)
 

@@ -18,24 +18,12 @@ no other layer of herdctl, so that training, evaluation, the report and the regi
 from herdctl.tracking.errors import McapLogError, RunFolderError, TrackingError
 from herdctl.tracking.foxglove import ScenePositions, SceneStyle, scene_positions, scene_update
 from herdctl.tracking.git import GitRevision, git_revision
-from herdctl.tracking.mcap_log import (
-    LoggedMessage,
-    McapLogReader,
-    McapLogWriter,
-    flatten_metrics,
-    nest_metrics,
-    read_topic,
-)
+from herdctl.tracking.manifest import RunManifest, RunStatus
+from herdctl.tracking.mcap_log import McapLogWriter
+from herdctl.tracking.mcap_reader import LoggedMessage, McapLogReader, read_topic
+from herdctl.tracking.metric_names import flatten_metrics, nest_metrics
 from herdctl.tracking.process import ProcessIdentity, current_process, process_alive
-from herdctl.tracking.run_folder import (
-    DEAD,
-    RunFolder,
-    RunManifest,
-    RunStatus,
-    discard_unstarted,
-    iter_run_dirs,
-    write_hydra_config,
-)
+from herdctl.tracking.run_folder import DEAD, RunFolder, discard_unstarted, iter_run_dirs, write_hydra_config
 
 __all__ = [
     "DEAD",

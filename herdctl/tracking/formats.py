@@ -3,7 +3,7 @@ colour of each controller, which every figure, animation and scene of it shares.
 
 Writers (training, ``herdctl eval``, sweeps) and readers (the report, the registry, the benchmark) take every
 name below from here, so a format is spelled once. The manifest's own schema is
-:class:`herdctl.tracking.run_folder.RunManifest`; a checkpoint's is :mod:`herdctl.tracking.checkpoint`.
+:class:`herdctl.tracking.manifest.RunManifest`; a checkpoint's is :mod:`herdctl.tracking.checkpoint`.
 
 A run folder (``runs/<date>/<time>-<name>/``)::
 

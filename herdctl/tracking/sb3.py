@@ -18,7 +18,8 @@ import numpy as np
 from stable_baselines3.common.logger import CSVOutputFormat, KVWriter, Logger, make_output_format
 
 from herdctl.tracking.formats import TRAIN_SB3
-from herdctl.tracking.mcap_log import McapLogWriter, sanitize_metric_name
+from herdctl.tracking.mcap_log import McapLogWriter
+from herdctl.tracking.metric_names import sanitize_metric_name
 
 FORMAT_NAME = "mcap"
 # SB3's logger keys that count VecEnv slots, padded ones included (herdctl counts agent-steps instead).
