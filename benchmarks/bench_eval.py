@@ -29,8 +29,8 @@ from herdctl.control import CBFConfig, CBFController  # noqa: E402
 from herdctl.control.learned import LearnedController  # noqa: E402
 from herdctl.env import HerdingEnvCore  # noqa: E402
 from herdctl.env.config import env_config  # noqa: E402
-from herdctl.evaluate.command import protocol_config  # noqa: E402
 from herdctl.evaluate.config import EvalConfig  # noqa: E402
+from herdctl.evaluate.plan import protocol_config  # noqa: E402
 from herdctl.protocol.play import run_batch  # noqa: E402
 
 

@@ -15,7 +15,8 @@ from herdctl.config.hydra import compose
 from herdctl.config.mapping import to_container
 from herdctl.config.schema import world_config
 from herdctl.errors import ConfigError
-from herdctl.evaluate.command import evaluate, plan_evaluation
+from herdctl.evaluate.command import evaluate
+from herdctl.evaluate.plan import plan_evaluation
 from herdctl.tracking import RunFolder
 from herdctl.world import HerdingWorld
 from herdctl.world.cattle import Herd, counter_normals

@@ -16,7 +16,8 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 from herdctl.errors import ConfigError, HerdctlError
-from herdctl.evaluate.command import evaluate, plan_evaluation
+from herdctl.evaluate.command import evaluate
+from herdctl.evaluate.plan import plan_evaluation
 from herdctl.protocol.episodes import convergence_step
 from herdctl.tracking import McapLogReader, RunFolder, RunFolderError
 from herdctl.tracking.checkpoint import CheckpointError

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from herdctl.evaluate.command import evaluate, plan_evaluation
+from herdctl.evaluate.command import evaluate
+from herdctl.evaluate.plan import plan_evaluation
 from herdctl.tracking import McapLogReader, RunFolder
 from herdctl.tracking.checkpoint import STATE_ENTRY
 from herdctl.tracking.formats import EPISODE_COLUMNS, HERD_COLUMNS, SHIELD_COLUMNS

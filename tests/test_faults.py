@@ -26,7 +26,8 @@ from stable_baselines3.common.save_util import load_from_zip_file
 from herdctl.config.hydra import compose
 from herdctl.config.mapping import to_container
 from herdctl.errors import ConfigError, HerdctlError
-from herdctl.evaluate.command import evaluate, plan_evaluation
+from herdctl.evaluate.command import evaluate
+from herdctl.evaluate.plan import plan_evaluation
 from herdctl.registry import scan_runs
 from herdctl.tracking import McapLogReader, RunFolder, flatten_metrics
 from herdctl.tracking.checkpoint import CheckpointError, read_state

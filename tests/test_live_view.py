@@ -25,7 +25,8 @@ from mcap.records import Schema
 from mcap_protobuf.decoder import DecoderFactory
 
 from herdctl.errors import ConfigError
-from herdctl.evaluate.command import evaluate, plan_evaluation
+from herdctl.evaluate.command import evaluate
+from herdctl.evaluate.plan import plan_evaluation
 from herdctl.tracking import McapLogWriter
 from herdctl.tracking.formats import LIVE_SCENE
 from herdctl.tracking.foxglove import scene_schema

@@ -16,7 +16,8 @@ from herdctl.env import HerdingEnvCore
 from herdctl.env.config import env_config
 from herdctl.env.shards import split_worlds
 from herdctl.errors import ConfigError
-from herdctl.evaluate.command import evaluate, plan_evaluation
+from herdctl.evaluate.command import evaluate
+from herdctl.evaluate.plan import plan_evaluation
 from herdctl.tracking import McapLogReader, RunFolder
 from herdctl.world import HerdingWorld
 from herdctl.world.scenario import SPLITS, SplitRange, _check_disjoint, split_ids, training_ids

@@ -74,7 +74,7 @@ def budget_scale(setup_overrides: Sequence[str], config: BenchmarkConfig) -> flo
 def validate_evaluations(config: BenchmarkConfig) -> None:
     """Compose every condition's evaluation before anything trains, so a bad key fails in seconds, not
     after hours of training (a learned setup's is checked with a baseline standing in for its policy)."""
-    from herdctl.evaluate.command import plan_evaluation
+    from herdctl.evaluate.plan import plan_evaluation
 
     for condition in config.condition_names():
         common = [*config.condition_overrides(condition), *config.eval_overrides]

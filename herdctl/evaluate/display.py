@@ -1,6 +1,6 @@
 """What a person sees while ``herdctl eval`` runs: episodes done of the total per drone count and overall,
 elapsed time and an ETA, as live bars on a terminal and as one compact line every few seconds elsewhere (a
-pipe, a log file), on stderr so that stdout keeps the summary table.
+pipe, a log file), on stderr so that stdout keeps the summary table (:func:`print_summary`).
 
 Work is counted in episode-steps (episodes x control steps): a batch's share is its episodes times its time
 limit, so the ETA assumes every episode left runs to its time limit (those that end sooner make it shorter).
@@ -12,10 +12,11 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from types import TracebackType
-from typing import TextIO
+from typing import Any, TextIO
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
+from rich.table import Table
 
 from herdctl.progress import Ticker, format_duration, live_display
 from herdctl.protocol.play import BatchProgress
@@ -141,3 +142,59 @@ class EvalProgress:
             f"ETA {format_duration(self.eta_s())}",
         ]
         return " | ".join(parts)
+
+
+# The columns that name a summary row's group, in both of print_summary's tables.
+_GROUP_COLUMNS = ("controller", "cows", "drones", "episodes")
+
+
+def _group_cells(r: dict[str, Any]) -> list[str]:
+    """A summary row's group: its controller, herd size, drone count and episodes (:data:`_GROUP_COLUMNS`)."""
+    return [r["controller"], str(r.get("herd_size", "-")), str(r["drone_count"]), str(r["episodes"])]
+
+
+def print_summary(summary: list[dict[str, Any]], console: Console) -> None:
+    """The summary's table per drone count (and herd size), and the drive task's where it was played."""
+    shields = sorted({str(r["shield"]) for r in summary if "shield" in r})
+    title = "herdctl eval: final effectiveness (%) per drone count"
+    table = Table(title=f"{title}, shield={','.join(shields)}" if shields else title)
+    columns = (*_GROUP_COLUMNS, "mean", "median", "q1", "q3", "collisions", "unsafe")
+    for col in (*columns, "closest m", "shielded", "infeasible"):
+        table.add_column(col, justify="right")
+    for r in summary:
+        table.add_row(
+            *_group_cells(r),
+            f"{r['effectiveness_mean']:.1f}",
+            f"{r['effectiveness_median']:.1f}",
+            f"{r['effectiveness_q1']:.1f}",
+            f"{r['effectiveness_q3']:.1f}",
+            str(r["collisions"]),
+            str(r["unsafe_episodes"]),
+            f"{r['min_drone_distance']:.2f}/{r['min_cow_distance']:.2f}",
+            f"{r['interventions_mean']:.0f}" if "interventions_mean" in r else "-",
+            str(r.get("infeasible_steps", "-")),
+        )
+    console.print(table)
+    console.print(
+        "closest m: drone-drone/drone-cow; shielded: mean steps per episode in which the shield changed a "
+        "command; infeasible: steps with an infeasible shield QP, all episodes"
+    )
+    drive = [r for r in summary if "goal_80_rate" in r]
+    if drive:
+        table = Table(title="task=drive: the herd in the goal paddock")
+        for col in (*_GROUP_COLUMNS, ">=80 % in", ">=90 % in", "in at end %"):
+            table.add_column(col, justify="right")
+        for col in ("t90 median s", "strays", "peak cow m/s"):
+            table.add_column(col, justify="right")
+        for r in drive:
+            t90 = r["goal_time_90_median_s"]
+            table.add_row(
+                *_group_cells(r),
+                f"{100 * r['goal_80_rate']:.0f} %",
+                f"{100 * r['goal_90_rate']:.0f} %",
+                f"{100 * r['goal_fraction_final_mean']:.1f}",
+                "-" if t90 is None else f"{t90:.1f}",
+                f"{r['stray_cows_mean']:.2f}",
+                f"{r['max_cow_speed_max']:.2f}",
+            )
+        console.print(table)
