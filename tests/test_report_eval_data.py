@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from herdctl.protocol.episodes import summarise
+from herdctl.report import episode_data as ep
 from herdctl.report import eval_data as ev
 from herdctl.report.errors import ReportInputError
 from herdctl.report.inputs import EvalSource, load_eval_source
@@ -163,9 +164,9 @@ def test_comparison_rows_pool_a_controllers_folders_with_their_spread(sources: l
 
 
 def test_series_band_is_the_median_over_the_episodes_still_running(sources: list[EvalSource]) -> None:
-    group = ev.group_series(sources[0].series, "rl", 8)
+    group = ep.group_series(sources[0].series, "rl", 8)
     assert [s.episode for s in group] == list(range(EPISODES))
-    band = ev.series_band(group, "centroid_distance")
+    band = ep.series_band(group, "centroid_distance")
     longest = max(s.series["centroid_distance"].size for s in group)
     assert band.time.size == longest and band.episodes == EPISODES
     stack = np.full((EPISODES, longest), np.nan)
@@ -177,24 +178,24 @@ def test_series_band_is_the_median_over_the_episodes_still_running(sources: list
 
 
 def test_segments_cover_the_episode_in_four_joined_parts() -> None:
-    bounds = ev.segment_bounds(121)
+    bounds = ep.segment_bounds(121)
     assert len(bounds) == 4 and bounds[0][0] == 0 and bounds[-1][1] == 120
     assert all(bounds[k][1] == bounds[k + 1][0] for k in range(3))
     assert [b - a for a, b in bounds] == [30, 30, 30, 30]
-    assert ev.segment_bounds(1) == ((0, 0),) * 4
+    assert ep.segment_bounds(1) == ((0, 0),) * 4
 
 
 def test_figure5_defaults_to_the_learned_controller_at_8_drones_with_a_scene(
     sources: list[EvalSource],
 ) -> None:
     labels, table = _combined(sources)
-    choice = ev.choose_episode(sources, labels, table)
+    choice = ep.choose_episode(sources, labels, table)
     assert (choice.label, choice.drone_count, choice.episode) == ("rl [rl]", 8, 0)
-    cbf = ev.choose_episode(sources, labels, table, label="cbf", drone_count=4, episode=3)
+    cbf = ep.choose_episode(sources, labels, table, label="cbf", drone_count=4, episode=3)
     assert (cbf.controller, cbf.source, cbf.drone_count, cbf.episode) == ("cbf", 1, 4, 3)
     with pytest.raises(ReportInputError, match="no controller 'ppo'.*allowed rl \\[rl\\], cbf"):
-        ev.choose_episode(sources, labels, table, label="ppo")
+        ep.choose_episode(sources, labels, table, label="ppo")
     with pytest.raises(ReportInputError, match="not evaluated with 6 drones: allowed 4, 8"):
-        ev.choose_episode(sources, labels, table, drone_count=6)
+        ep.choose_episode(sources, labels, table, drone_count=6)
     with pytest.raises(ReportInputError, match="has no episode 50"):
-        ev.choose_episode(sources, labels, table, episode=50)
+        ep.choose_episode(sources, labels, table, episode=50)

@@ -12,15 +12,8 @@ import pytest
 from matplotlib.colors import to_hex
 
 from herdctl.report import plots
-from herdctl.report.eval_data import (
-    BoxGroup,
-    EpisodeFigure,
-    Label,
-    TimingRow,
-    TrajectorySegments,
-    segment_bounds,
-    timing_gaps,
-)
+from herdctl.report.episode_data import EpisodeFigure, TrajectorySegments, segment_bounds
+from herdctl.report.eval_data import BoxGroup, Label, TimingRow, timing_gaps
 from herdctl.report.inputs import SceneFrames
 from herdctl.report.render import _scene
 from herdctl.report.stats import box_stats

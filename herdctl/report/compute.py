@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from herdctl.report import episode_data as ep
 from herdctl.report import eval_data as ev
 from herdctl.report.errors import ReportInputError
 from herdctl.report.inputs import (
@@ -68,15 +69,15 @@ class ReportData:
     collisions: list[ev.CollisionRow] = field(default_factory=list)
     comparison: list[ev.ComparisonRow] = field(default_factory=list)
     paired: list[ev.PairedDifference] = field(default_factory=list)
-    episode: ev.EpisodeChoice | None = None
-    episode_figure: ev.EpisodeFigure | None = None
+    episode: ep.EpisodeChoice | None = None
+    episode_figure: ep.EpisodeFigure | None = None
     curve_groups: list[CurveGroup] = field(default_factory=list)
     run_curves: list[tuple[TrainingRun, LearningCurve]] = field(default_factory=list)
     quality: list[TimeToQuality] = field(default_factory=list)
-    train_segments: ev.TrajectorySegments | None = None
+    train_segments: ep.TrajectorySegments | None = None
     train_segments_title: str = ""
     notes: list[str] = field(default_factory=list)
-    drive: list[ev.DriveGroup] = field(default_factory=list)
+    drive: list[ep.DriveGroup] = field(default_factory=list)
 
     @property
     def incomplete(self) -> list[LogFile]:
@@ -119,7 +120,7 @@ def _compute_eval(data: ReportData, options: ReportOptions) -> None:
                 seed=options.bootstrap_seed,
             )
         )
-    choice = ev.choose_episode(
+    choice = ep.choose_episode(
         sources,
         data.labels,
         table,
@@ -129,10 +130,10 @@ def _compute_eval(data: ReportData, options: ReportOptions) -> None:
     )
     data.episode = choice
     data.episode_figure = _episode_figure(data, choice)
-    data.drive = ev.drive_groups([s for source in sources for s in source.series])
+    data.drive = ep.drive_groups([s for source in sources for s in source.series])
 
 
-def _episode_figure(data: ReportData, choice: ev.EpisodeChoice) -> ev.EpisodeFigure:
+def _episode_figure(data: ReportData, choice: ep.EpisodeChoice) -> ep.EpisodeFigure:
     """Figure 5's data for the chosen episode; what is missing (no scene, no series) is noted."""
     source = data.inputs.evals[choice.source]
     table = data.table
@@ -151,17 +152,17 @@ def _episode_figure(data: ReportData, choice: ev.EpisodeChoice) -> ev.EpisodeFig
         except ReportInputError as exc:
             data.notes.append(f"Figure 5: the trajectory panel is left out: {exc}")
         else:
-            segments = ev.trajectory_segments(frames)
-    group = ev.group_series(source.series, choice.controller, choice.drone_count)
+            segments = ep.trajectory_segments(frames)
+    group = ep.group_series(source.series, choice.controller, choice.drone_count)
     mine = next((s for s in group if s.episode == choice.episode), None)
     if mine is None and source.log is not None:
         data.notes.append(
             f"Figure 5: {source.log_path} holds no series of {choice.label} at {choice.drone_count} drones, "
             f"episode {choice.episode}: the plots show the other episodes only"
         )
-    bands = {name: ev.series_band(group, name) for name in FIG5_SERIES} if group else {}
+    bands = {name: ep.series_band(group, name) for name in FIG5_SERIES} if group else {}
     step_s = ev.control_step_s(table.where(label=choice.label))
-    return ev.EpisodeFigure(
+    return ep.EpisodeFigure(
         title=f"{choice.label}, {choice.drone_count} drones, episode {choice.episode}",
         segments=segments,
         episode=mine.series if mine else None,
@@ -202,5 +203,5 @@ def _compute_train(data: ReportData) -> None:
         except ReportInputError as exc:
             data.notes.append(f"training episode {episode} of {first.name} is not shown: {exc}")
         else:
-            data.train_segments = ev.trajectory_segments(frames)
+            data.train_segments = ep.trajectory_segments(frames)
             data.train_segments_title = f"{first.name}: sampled training episode {episode}"

@@ -17,16 +17,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import to_hex, to_rgb
 from matplotlib.figure import Figure
 
-from herdctl.report.eval_data import (
-    PAPER_FOCUS_DRONES,
-    BoxGroup,
-    DriveGroup,
-    EpisodeFigure,
-    Label,
-    TimingRow,
-    TrajectorySegments,
-    timing_gaps,
-)
+from herdctl.report.episode_data import DriveGroup, EpisodeFigure, TrajectorySegments
+from herdctl.report.eval_data import PAPER_FOCUS_DRONES, BoxGroup, Label, TimingRow, timing_gaps
 from herdctl.report.train_data import (
     CURVE_PANELS,
     REWARD_TERMS,

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from herdctl.report import episode_data as ep
 from herdctl.report import eval_data as ev
 from herdctl.report.compute import ReportData
 from herdctl.report.document import Section, Table, fmt
@@ -286,7 +287,7 @@ def paired_table(rows: Sequence[ev.PairedDifference]) -> Table:
     )
 
 
-def drive_table(groups: Sequence[ev.DriveGroup]) -> Table:
+def drive_table(groups: Sequence[ep.DriveGroup]) -> Table:
     """The drive task's outcomes per controller and drone count (from the episodes' goal records)."""
     rows = []
     for g in groups:
