@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from matplotlib.colors import to_hex
 
-from herdctl.report import plots
+from herdctl.report import plots, train_plots
 from herdctl.report.episode_data import EpisodeFigure, TrajectorySegments, segment_bounds
 from herdctl.report.eval_data import BoxGroup, Label, TimingRow, timing_gaps
 from herdctl.report.inputs import SceneFrames
@@ -229,7 +229,7 @@ def _records(n: int = 40) -> list[dict[str, object]]:
 def test_learning_curves_have_the_named_panels_with_units_smoothing_and_level_lines() -> None:
     curve = learning_curve("run-a", _records())
     window = smoothing_window(curve.steps.size)
-    fig = plots.plot_learning_curves([CurveGroup("run-a", [curve], {}, window)])
+    fig = train_plots.plot_learning_curves([CurveGroup("run-a", [curve], {}, window)])
     shown = [ax for ax in fig.axes if ax.get_visible()]
     titles = [ax.get_title() for ax in shown]
     assert titles == [title for title, _ in CURVE_PANELS.values()] + ["reward terms of run-a"]

@@ -17,7 +17,8 @@ Layers, each using only those above it:
 - :mod:`~herdctl.report.stats`, :mod:`~herdctl.report.eval_data`, :mod:`~herdctl.report.episode_data`,
   :mod:`~herdctl.report.train_data`: the numbers behind every figure and table (pure functions, tested
   against ``episodes.csv``);
-- :mod:`~herdctl.report.plots` (matplotlib, Agg), :mod:`~herdctl.report.document` (HTML, Markdown, rich);
+- :mod:`~herdctl.report.plots`, :mod:`~herdctl.report.train_plots` (matplotlib, Agg),
+  :mod:`~herdctl.report.document` (HTML, Markdown, rich);
 - :mod:`~herdctl.report.compute` (every number of a report), :mod:`~herdctl.report.sections` (its tables and
   sections);
 - :mod:`~herdctl.report.build` (``herdctl report``), :mod:`~herdctl.report.render` (``herdctl render``);

@@ -66,7 +66,7 @@ class Report:
 
 def draw_figures(data: ReportData, out_dir: Path) -> dict[str, Path]:
     """Draw and write every figure the data allows; returns name -> path."""
-    from herdctl.report import plots
+    from herdctl.report import plots, train_plots
 
     figures: dict[str, Path] = {}
     labels = list(data.labels)
@@ -83,9 +83,9 @@ def draw_figures(data: ReportData, out_dir: Path) -> dict[str, Path]:
     if data.drive:
         write("drive", plots.plot_drive(data.drive))
     if data.curve_groups:
-        write("learning_curves", plots.plot_learning_curves(data.curve_groups))
+        write("learning_curves", train_plots.plot_learning_curves(data.curve_groups))
     if data.quality:
-        write("time_to_quality", plots.plot_time_to_quality(data.quality))
+        write("time_to_quality", train_plots.plot_time_to_quality(data.quality))
     if data.train_segments is not None:
         write("train_episode", plots.plot_trajectory(data.train_segments, data.train_segments_title))
     return figures
