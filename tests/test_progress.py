@@ -163,7 +163,7 @@ def test_eval_progress_counts_episodes_per_drone_count_and_prints_lines_when_pip
 def test_tables_printed_to_a_pipe_keep_every_heading_whole(tiny_evals, capsys) -> None:
     import json
 
-    from herdctl.evaluate.command import print_summary
+    from herdctl.evaluate.display import print_summary
     from herdctl.progress import TABLE_WIDTH, table_console
 
     console = table_console()  # pytest captures stdout: not a terminal

@@ -37,7 +37,8 @@ def report_command(
 ) -> None:
     """Write an HTML and Markdown report (paper Figures 3-5, learning curves, collisions, comparisons)."""
     from herdctl.progress import table_console
-    from herdctl.report.build import ReportOptions, make_report
+    from herdctl.report.build import make_report
+    from herdctl.report.compute import ReportOptions
 
     console = table_console()
     options = ReportOptions(
