@@ -82,3 +82,38 @@ def test_negative_seed_is_rejected(world_config: WorldConfig) -> None:
         sample_scenarios(world_config, seed=-1, scenario_ids=np.arange(1))
     with pytest.raises(ConfigError, match="scenario ids"):
         sample_scenarios(dataclasses.replace(world_config), seed=0, scenario_ids=np.array([-2]))
+
+
+def _grid_world(world_config: WorldConfig, herd_origin: str) -> WorldConfig:
+    scenario = dataclasses.replace(world_config.env.scenario, drone_spawn="grid", herd_origin=herd_origin)
+    return dataclasses.replace(world_config, env=dataclasses.replace(world_config.env, scenario=scenario))
+
+
+def test_the_herd_measured_from_the_drones_never_starts_lost(world_config: WorldConfig) -> None:
+    ids = np.arange(200)
+    by_origin = sample_scenarios(
+        _grid_world(world_config, "origin"), seed=0, scenario_ids=ids, drone_counts=12
+    )
+    by_drones = sample_scenarios(
+        _grid_world(world_config, "drones"), seed=0, scenario_ids=ids, drone_counts=12
+    )
+
+    def gap(sc) -> np.ndarray:  # herd centre to the flying drones' centroid, m
+        return np.linalg.norm(sc.herd_centre - sc.drone_xy[:, :12].mean(1), axis=1)
+
+    # The authors' rule (from the origin): a 12-drone grid is centred ~4.5 m away, so some herds start
+    # beyond the 15 m "herd lost" limit; measured from the drones, every gap is the drawn 8-13 m.
+    assert (gap(by_origin) > 15.0).any()
+    assert gap(by_drones).min() >= 8.0 - 1e-9 and gap(by_drones).max() <= 13.0 + 1e-9
+    # The same draws: drones where they were, each herd the same shape about its centre.
+    np.testing.assert_array_equal(by_origin.drone_xy, by_drones.drone_xy)
+    np.testing.assert_allclose(
+        by_drones.cattle_xy - by_drones.herd_centre[:, None],
+        by_origin.cattle_xy - by_origin.herd_centre[:, None],
+        atol=1e-12,
+    )
+
+
+def test_an_unknown_herd_origin_is_refused(world_config: WorldConfig) -> None:
+    with pytest.raises(ConfigError, match=r"herd_origin='drone' is unknown: allowed origin, drones"):
+        _grid_world(world_config, "drone").env.scenario.validate("env.scenario")

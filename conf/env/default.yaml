@@ -47,6 +47,10 @@ pybullet:  # the pybullet backend (env.backend=pybullet): Crazyflie 2.x motors a
 scenario:  # spawn distribution; docs/facts.md section 2
   herd_distance_min: 8.0    # [m] herd centre at least this far from the origin (authors' code)
   herd_distance_max: 13.0   # [m] and at most this far, at a uniform bearing (authors' code)
+  herd_origin: origin       # what the herd's distance is measured from: origin, the world's origin (authors'
+                            #     code, utils/cattle_spawn.py; a drone grid grown from the origin can then start
+                            #     beyond termination.centroid_distance) | drones, the flying drones' spawn
+                            #     centroid, so that no episode starts beyond it (herdctl)
   herd_half_width: 2.0      # [m] each cow within +- this of the herd centre per axis (authors' code);
                             #     grown automatically when the herd cannot fit at cow_min_separation
   cow_min_separation: 0.8   # [m] minimum spawn distance between cows (authors' code)

@@ -24,6 +24,8 @@ from herdctl.errors import ConfigError
 BACKENDS: tuple[str, ...] = ("kinematic", "pybullet")
 # How drones are placed at an episode's start (``env.scenario.drone_spawn``, herdctl.world.scenario).
 DRONE_SPAWNS: tuple[str, ...] = ("box", "grid")
+# What the herd's spawn distance is measured from (``env.scenario.herd_origin``).
+HERD_ORIGINS: tuple[str, ...] = ("origin", "drones")
 
 
 @dataclass(frozen=True)
@@ -143,6 +145,7 @@ class ScenarioConfig:
 
     herd_distance_min: float
     herd_distance_max: float
+    herd_origin: str
     herd_half_width: float
     cow_min_separation: float
     drone_spawn: str
@@ -158,6 +161,10 @@ class ScenarioConfig:
             self.herd_distance_max,
             f">= herd_distance_min ({self.herd_distance_min} m)",
         )
+        if self.herd_origin not in HERD_ORIGINS:
+            raise ConfigError(
+                f"{prefix}.herd_origin={self.herd_origin!r} is unknown: allowed {', '.join(HERD_ORIGINS)}"
+            )
         require(self.herd_half_width > 0, f"{prefix}.herd_half_width", self.herd_half_width, "> 0 m")
         require(
             self.cow_min_separation >= 0, f"{prefix}.cow_min_separation", self.cow_min_separation, ">= 0 m"

@@ -15,7 +15,12 @@ refuses a request that does not fit in it.
 
 Drones spawn either at random in a box at the origin (``env.scenario.drone_spawn=box``, herdctl's) or on
 the authors' grid (``grid``: rows 1.75 m apart from the origin, :func:`drone_grid`), which depends on the
-drone count alone.
+drone count alone. The herd's centre is drawn 8-13 m from the origin (``env.scenario.herd_origin=origin``,
+the authors' ``utils/cattle_spawn.py``); a grid of 10-12 drones is centred 4-5 m from the origin, so some
+such episodes start with the herd farther from the drones than ``termination.centroid_distance`` and end at
+their first step. ``herd_origin=drones`` measures the same draw from the flying drones' spawn centroid
+instead: the herd keeps its shape and moves with the centroid, which for the grid depends on the drone
+count, so episodes still pair up across drone counts by id, the herd in another place.
 
 Sampling uses only uniform draws, comparisons, products and square roots (all exactly rounded in IEEE
 arithmetic, no trigonometry), so a seed gives the same arrays bit for bit on every machine.
@@ -406,4 +411,11 @@ def sample_scenarios(
         drones[:] = 0.0
         for row, count in enumerate(counts):
             drones[row, :count] = drone_grid(int(count), sc.drone_grid_spacing)
+    if sc.herd_origin == "drones":
+        # The herd's distance from the flying drones' centroid rather than the origin: the same draws,
+        # the whole herd moved by that centroid, so no episode starts with its herd already "lost".
+        flying = np.arange(n_slots)[None, :] < counts[:, None]
+        offset = (drones * flying[..., None]).sum(1) / counts[:, None]
+        centres += offset
+        cattle += offset[:, None, :]
     return Scenario(cattle_xy=cattle, drone_xy=drones, drone_count=counts, herd_centre=centres)
