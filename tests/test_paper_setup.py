@@ -392,6 +392,7 @@ def _flat_config(overrides: tuple[str, ...]) -> dict[str, object]:
         ("no_bonus", {"reward.weights.terminal"}),
         ("no_penalty", {"reward.weights.failure", "reward.weights.time_limit"}),
         ("no_entropy", {"algo.ent_coef"}),
+        ("success_pays", {"reward.terminal.success_bonus"}),
     ],
 )
 def test_each_ablation_switches_its_suspect_and_nothing_else(ablation, changed):
