@@ -393,6 +393,7 @@ def _flat_config(overrides: tuple[str, ...]) -> dict[str, object]:
         ("no_penalty", {"reward.weights.failure", "reward.weights.time_limit"}),
         ("no_entropy", {"algo.ent_coef"}),
         ("success_pays", {"reward.terminal.success_bonus"}),
+        ("long_horizon", {"algo.gamma"}),
     ],
 )
 def test_each_ablation_switches_its_suspect_and_nothing_else(ablation, changed):
