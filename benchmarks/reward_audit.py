@@ -44,7 +44,7 @@ import torch as th
 
 from herdctl.config.hydra import compose
 from herdctl.env import HerdingVecEnv
-from herdctl.env.rewards import TERM_NAMES
+from herdctl.env.reward_model import TERM_NAMES
 from herdctl.env.terminations import ENDINGS
 from herdctl.errors import HerdctlError
 from herdctl.report.document import Table, markdown_table
@@ -200,7 +200,8 @@ def make_actor(plan: TrainingPlan, policy: str, deterministic: bool = False) -> 
                 f"--policy {policy!r}: no such checkpoint file; allowed init, random, cbf or a "
                 "checkpoint .zip"
             )
-    from herdctl.train.trainer import Trainer, check_checkpoint
+    from herdctl.train.checks import check_checkpoint
+    from herdctl.train.trainer import Trainer
 
     if init_from is not None:
         check_checkpoint(init_from, plan)
