@@ -139,7 +139,8 @@ def install(timers: Timers) -> None:
         (RolloutBuffer, "compute_returns_and_advantage", "rollout: GAE"),
         (trainer.CurriculumCallback, "_on_step", "logging: per-step bookkeeping"),
         (trainer.CurriculumCallback, "_on_rollout_end", "logging: per-update metrics"),
-        (trainer.Trainer, "save", "checkpoints"),
+        (trainer.Trainer, "save", "checkpoints"),  # older trees
+        (trainer.Trainer, "write", "checkpoints"),
         (ppo.HerdingPPO, "train", "update: other (losses, logging)"),
         (policy.SharedActorCentralCriticPolicy, "evaluate_actions", "update: forward"),
         (policy.SharedActorCentralCriticPolicy, "evaluate_actions_shared", "update: forward"),
