@@ -19,14 +19,35 @@ from herdctl.report.document import Table, fmt, markdown_table
 MEASURES = ("mean effectiveness (%)", "collision endings", "unsafe episodes")
 
 
+# Overrides that say where a folder's inputs and outputs lie, or what it logs, not what it evaluated.
+_PLACES = ("run=", "out=", "eval.trajectory_episodes=", "eval.live")
+
+
+def _distinct_overrides(folders: list[Path]) -> list[list[str]]:
+    """Per folder, the overrides of its evaluation (``manifest.json``) that not every folder shares, so that
+    two columns of one controller say what sets them apart (a folder without a manifest has none)."""
+    given = []
+    for folder in folders:
+        manifest = folder / "manifest.json"
+        overrides = json.loads(manifest.read_text()).get("overrides", []) if manifest.is_file() else []
+        given.append([o for o in overrides if not o.startswith(_PLACES)])
+    common = set.intersection(*(set(g) for g in given)) if given else set()
+    return [
+        [o for o in g if o not in common and not o.startswith(("controller=", "eval.split=", "shield="))]
+        for g in given
+    ]
+
+
 def table(folders: list[Path]) -> str:
     """The Markdown table (:func:`herdctl.report.document.markdown_table`): one row per drone count of the
     first folder, each folder's controller's mean final effectiveness (%), collision-ended and unsafe
     episodes, with the split and shield in the column names."""
     summaries = [json.loads((f / "summary.json").read_text()) for f in folders]
+    extras = _distinct_overrides(folders)
     columns = ["drones"]
-    for s in summaries:
-        name = f"{s['controller']} ({s['split']}, shield {s['shield']})"
+    for s, extra in zip(summaries, extras, strict=True):
+        conditions = ", ".join([s["split"], f"shield {s['shield']}", *extra])
+        name = f"{s['controller']} ({conditions})"
         columns += [f"{name}: {what}" for what in MEASURES]
     by_count = [{r["drone_count"]: r for r in s["rows"]} for s in summaries]
     rows = []

@@ -76,3 +76,21 @@ def test_the_eval_table_reads_each_folders_summary_and_refuses_a_folder_without_
         assert cells[5] == f"{cbf['collisions']} of {cbf['episodes']}"
     assert eval_table.main([str(tmp_path)]) == 2
     assert "has no summary.json" in capsys.readouterr().err
+
+
+def test_the_eval_table_names_the_overrides_that_set_two_folders_apart(tiny_evals, tmp_path, capsys) -> None:
+    import shutil
+
+    import eval_table
+
+    cbf = Path(tiny_evals["cbf"])
+    other = tmp_path / "cbf-other"
+    shutil.copytree(cbf, other)
+    manifest = json.loads((other / "manifest.json").read_text())
+    manifest["overrides"] = [*manifest["overrides"], "env.scenario.herd_origin=drones", f"out={other}"]
+    (other / "manifest.json").write_text(json.dumps(manifest))
+    assert eval_table.main([str(cbf), str(other)]) == 0
+    header = capsys.readouterr().out.splitlines()[2]
+    shared = [o for o in manifest["overrides"] if o.startswith("eval.episodes=")]
+    assert shared and shared[0] not in header  # what both folders share is not repeated
+    assert header.count("herd_origin=drones") == 3 and "out=" not in header  # its 3 columns, not the path
