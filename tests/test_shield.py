@@ -17,7 +17,7 @@ from herdctl.control import RushConfig, RushController
 from herdctl.errors import ConfigError
 from herdctl.world import HerdingWorld
 from herdctl.world.qp import project_planar, solve_batch
-from herdctl.world.shield import Shield
+from herdctl.world.shield import BarrierRows, Shield, ShieldReport
 
 FULL = world_config(compose(["shield=full"]))
 OFF = preset_config(ShieldConfig, "shield", "shield/off")  # the paper's world: no barrier
@@ -229,58 +229,170 @@ def test_daqp_on_polygons_is_feasible_for_the_exact_problem_and_never_nearer(sce
 
 
 # -- the compiled loop against the batched NumPy reference ----------------------------------------------
+RELAX_TOL = 1e-4  # m/s: the compiled fallback's commands against the reference's (see the equality test)
+
+
 @st.composite
 def batches(draw):
-    """1-4 worlds of 2-8 drone slots (some not flying) and 0-8 cows crowded into a 4 m square, velocities
-    up to 1.2 x top speed (pybullet overshoots it), commands up to 1.5 x, sometimes two drones at one point
-    or a drone on a cow: every branch of the barriers, the QP and the infeasible fallback."""
+    """1-4 worlds of 2-8 drone slots (some not flying) and 0-8 cows in a 4 m square, or crowded into a
+    0.8 m one (drones within each other's 0.6 m and on cows: most QPs infeasible), velocities up to 1.2 x
+    top speed (pybullet overshoots it), commands up to 1.5 x, sometimes two drones at one point or drones
+    on cows: every branch of the barriers, the QP and the infeasible fallback."""
     worlds, slots, cows = draw(st.integers(1, 4)), draw(st.integers(2, 8)), draw(st.integers(0, 8))
+    half = draw(st.sampled_from([2.0, 0.4]))  # m, half the side of the square
     speed = DRONE.max_speed
-    pos = draw(arrays(float, (worlds, slots, 2), elements=st.floats(-2, 2, **finite)))
+    pos = draw(arrays(float, (worlds, slots, 2), elements=st.floats(-half, half, **finite)))
     vel = draw(arrays(float, (worlds, slots, 2), elements=st.floats(-1.2 * speed, 1.2 * speed, **finite)))
     cmd = draw(arrays(float, (worlds, slots, 2), elements=st.floats(-1.5 * speed, 1.5 * speed, **finite)))
-    herd = draw(arrays(float, (worlds, cows, 2), elements=st.floats(-2.5, 2.5, **finite)))
+    herd = draw(arrays(float, (worlds, cows, 2), elements=st.floats(-1.25 * half, 1.25 * half, **finite)))
     mask = draw(arrays(bool, (worlds, slots)))
     if draw(st.booleans()):
         pos[:, 1] = pos[:, 0]  # a collision already: the barrier's direction is arbitrary
-    if cows and draw(st.booleans()):
-        herd[:, 0] = pos[:, 0]
+    on_cows = draw(st.integers(0, min(cows, slots)))  # drones pressed onto cows, 0.1-0.3 m off them
+    offset = draw(arrays(float, (worlds, on_cows, 2), elements=st.floats(-0.3, 0.3, **finite)))
+    herd[:, :on_cows] = pos[:, :on_cows] + offset
     return cmd, pos, vel, mask, herd
 
 
-@PROPERTY
-@given(batches(), st.sampled_from([FULL.shield, dataclasses.replace(FULL.shield, cattle=False)]))
-def test_the_compiled_loop_gives_the_batched_numpy_results_bit_for_bit(batch, config):
-    """The loop does the reference's floating-point operations in the same order, one drone at a time
-    (no FMA contraction or reassociation: numba compiles without fastmath), so the commands, the report
-    and the counters agree exactly, not to a tolerance (``shield=full`` and ``shield=drones``)."""
-    compiled, batched = (Shield(config, DRONE, FULL.env.cattle.max_speed) for _ in range(2))
-    out, report = compiled.filter(*batch)
-    ref, ref_report = batched.filter_batched(*batch)
-    np.testing.assert_array_equal(out, ref)
-    for got, want in zip(report, ref_report, strict=True):
-        np.testing.assert_array_equal(got, want)
+def _assert_same_results(got: tuple[np.ndarray, ShieldReport], want: tuple[np.ndarray, ShieldReport]) -> None:
+    """The compiled loop's ``(commands, report)`` against the reference's: the same report flags, the same
+    commands and changes bit for bit where the QP was feasible and within :data:`RELAX_TOL` where the
+    fallback flew."""
+    (out, report), (ref, ref_report) = got, want
+    np.testing.assert_array_equal(report.changed, ref_report.changed)
+    np.testing.assert_array_equal(report.infeasible, ref_report.infeasible)
+    feasible = ~report.infeasible
+    np.testing.assert_array_equal(out[feasible], ref[feasible])
+    np.testing.assert_array_equal(report.change[feasible], ref_report.change[feasible])
+    np.testing.assert_allclose(out[~feasible], ref[~feasible], rtol=0, atol=RELAX_TOL)
+    np.testing.assert_allclose(report.change[~feasible], ref_report.change[~feasible], rtol=0, atol=RELAX_TOL)
+
+
+def _compare_to_reference(compiled: Shield, batched: Shield, batch) -> None:
+    """Filter ``batch`` on both paths (:func:`_assert_same_results`); the counters agree too."""
+    _assert_same_results(compiled.filter(*batch), batched.filter_batched(*batch))
     counters = ("problems", "solved", "infeasible")
     assert [getattr(compiled, c) for c in counters] == [getattr(batched, c) for c in counters]
 
 
+@PROPERTY
+@given(batches(), st.sampled_from([FULL.shield, dataclasses.replace(FULL.shield, cattle=False)]))
+def test_the_compiled_loop_gives_the_batched_numpy_results(batch, config):
+    """Where the QP is feasible the loop does the reference's floating-point operations in the same order,
+    one drone at a time (no FMA contraction or reassociation: numba compiles without fastmath), so the
+    commands and changes agree exactly, not to a tolerance (``shield=full`` and ``shield=drones``). Where
+    it is infeasible, the loop's fallback does :meth:`Shield.relax`'s steps with the same bits but for the
+    least relaxation, which the reference takes from DAQP (stopping at its primal tolerance, 1e-6) and the
+    loop from its own active-set solver (to 1e-10 m/s): the commands agree within :data:`RELAX_TOL`. The
+    report's flags and the counters agree exactly."""
+    compiled, batched = (Shield(config, DRONE, FULL.env.cattle.max_speed) for _ in range(2))
+    _compare_to_reference(compiled, batched, batch)
+
+
+def test_crowded_worlds_send_most_drones_to_the_fallback_on_both_paths():
+    """The equality test's crowded geometries, seeded: drones within 0.6 m of each other and on cows make
+    many infeasible QPs (so the comparison of the fallbacks is not empty) on both presets."""
+    rng = np.random.default_rng(0)
+    for config in (FULL.shield, dataclasses.replace(FULL.shield, cattle=False)):
+        compiled, batched = (Shield(config, DRONE, FULL.env.cattle.max_speed) for _ in range(2))
+        for _ in range(10):
+            pos = rng.uniform(-0.4, 0.4, (3, 8, 2))
+            vel = rng.uniform(-2.5, 2.5, (3, 8, 2))
+            herd = np.concatenate(
+                [pos[:, :3] + rng.uniform(-0.3, 0.3, (3, 3, 2)), rng.uniform(-1, 1, (3, 3, 2))], 1
+            )
+            batch = (rng.uniform(-2.5, 2.5, (3, 8, 2)), pos, vel, rng.uniform(size=(3, 8)) < 0.9, herd)
+            _compare_to_reference(compiled, batched, batch)
+        assert compiled.infeasible > 0.3 * compiled.problems
+
+
+def _kept_rows(shield: Shield, u_ref, vel, rows: BarrierRows) -> np.ndarray:
+    """``(m,)`` bool, the rows the fallback keeps hard for one drone: its cow rows if they and the bounds
+    are feasible together, else none."""
+    cows = rows.valid & rows.cow
+    _, ok = project_planar(
+        u_ref[None],
+        np.stack([rows.nx, rows.ny], -1)[None],
+        rows.offset[None],
+        cows[None],
+        np.stack([np.zeros(2), vel])[None],
+        np.array([[shield.max_speed, shield.reach]]),
+        shield.config.tolerance,
+    )
+    return cows if ok[0] else np.zeros_like(cows)
+
+
+@PROPERTY
+@given(batches())
+def test_the_fallback_keeps_the_cow_barriers_and_bounds_and_relaxes_the_rest_least(batch):
+    """Where the QP is infeasible, the compiled fallback's command meets the rows it keeps (the cow
+    barriers, when they and the bounds are feasible together) and both bounds; it breaks the relaxed rows
+    by no more than any sampled command within the kept rows and the bounds' inscribed polygons (DAQP's
+    least relaxation, posed on them, plus its 1e-7 m/s slack and the 1e-6 weight of |u - u_ref|^2); and
+    no sampled command that meets the kept rows and bounds and breaks the relaxed rows by no more than it
+    does is nearer to ``u_ref``."""
+    shield = Shield(FULL.shield, DRONE, FULL.env.cattle.max_speed)
+    cmd, pos, vel, mask, herd = batch
+    out, report = shield.filter(cmd, pos, vel, mask, herd)
+    bw, bd = np.nonzero(report.infeasible)
+    if not bw.size:
+        return
+    rows = shield.barrier_rows(pos, vel, mask, herd, bw, bd)
+    u_ref = shield.reference(cmd[bw, bd] * 1.0, vel[bw, bd])
+    rng = np.random.default_rng(2)
+    polygon, inner = shield._polygon, shield._inner
+    for k in range(bw.size):
+        v, u = vel[bw[k], bd[k]], out[bw[k], bd[k]]
+        if np.linalg.norm(v) > shield.max_speed + shield.reach:
+            continue  # the bounds do not meet (pybullet's overshoot): the stated last resort flies
+        part = rows.take(np.array([k]))
+        kept = _kept_rows(shield, u_ref[k], v, rows.take(k))
+        relaxed = part.valid[0] & ~kept
+        breach = part.breach(u[None, 0], u[None, 1])[0]
+        assert np.all(breach[kept] <= TOL)
+        assert np.linalg.norm(u) <= shield.max_speed + TOL and np.linalg.norm(u - v) <= shield.reach + TOL
+        t = breach[relaxed].max(initial=0.0)
+        samples = v + rng.uniform(-shield.reach, shield.reach, (4000, 2))
+        sample_breach = samples @ np.stack([part.nx[0], part.ny[0]]) - part.offset[0]  # (N, m), inf: invalid
+        bounds = (np.linalg.norm(samples, axis=-1) <= shield.max_speed) & (
+            np.linalg.norm(samples - v, axis=-1) <= shield.reach
+        )
+        meets_kept = (sample_breach[:, kept] <= 0).all(-1)
+        in_polygons = ((samples @ polygon.T) <= shield.max_speed * inner).all(-1) & (
+            ((samples - v) @ polygon.T) <= shield.reach * inner
+        ).all(-1)
+        relaxed_breach = np.where(relaxed, sample_breach, -np.inf).max(-1, initial=0.0)
+        least = relaxed_breach[meets_kept & in_polygons]
+        if least.size:
+            assert t <= max(least.min(), 0.0) + 1e-4
+        alternative = meets_kept & bounds & (relaxed_breach <= t)
+        if alternative.any():
+            nearest = np.linalg.norm(samples[alternative] - u_ref[k], axis=-1).min()
+            assert np.linalg.norm(u - u_ref[k]) <= nearest + 1e-9
+
+
 def test_the_compiled_loop_meets_rush_in_the_herd_as_the_reference_does():
     """Rush at 12 drones pressed into the herd: hundreds of active QPs and infeasible ones a step, the
-    workload the bench's second table times: the two paths fly the same worlds."""
+    workload the bench's second table times. Every step's inputs go to both paths: the same results (as
+    the equality test), and counters that agree over the episode."""
     config = world_config(compose(["shield=full", "drones.min=12", "drones.max=12"]))
-    worlds = {solver: HerdingWorld(config, 3, seed=2) for solver in ("compiled", "batched")}
-    batched = worlds["batched"].shield
-    batched.filter = batched.filter_batched  # type: ignore[method-assign]
+    world = HerdingWorld(config, 3, seed=2)
+    compiled = world.shield
+    batched = Shield(config.shield, DRONE, config.env.cattle.max_speed)
+    fly = compiled.filter
+
+    def checked(*batch):
+        result = fly(*batch)
+        _assert_same_results(result, batched.filter_batched(*batch))
+        return result
+
+    compiled.filter = checked  # type: ignore[method-assign]
     rush = RushController()
-    for world in worlds.values():
-        world.reset(drone_counts=12)
+    world.reset(drone_counts=12)
     for _ in range(330):  # 5.5 s: in the herd from about 4 s
-        for world in worlds.values():
-            world.step(rush.act(world))
-    compiled = worlds["compiled"]
-    np.testing.assert_array_equal(compiled.drone_pos, worlds["batched"].drone_pos)
-    assert compiled.shield.infeasible == batched.infeasible > 0
-    assert compiled.shield.solved == batched.solved
+        world.step(rush.act(world))
+    assert compiled.infeasible == batched.infeasible > 0
+    assert compiled.solved == batched.solved
 
 
 def test_a_config_saved_with_the_numpy_solver_reads_as_exact():

@@ -44,7 +44,9 @@ compiled loop is tested against, bit for bit.
 a drone, or between two drones, or already too close when the shield came on) get a stated fallback
 (:meth:`Shield.relax`): the drone-drone barriers are relaxed by the least common amount (m/s of command)
 that makes the QP feasible with the cow barriers hard, or, where the cow barriers alone conflict, all
-barriers are; the relaxed QP is solved. The drone is flagged ``infeasible``.
+barriers are; the relaxed QP is solved. The drone is flagged ``infeasible``. With ``solver=exact`` the
+compiled loop does the same per drone (:func:`herdctl.world.shield_kernel.shield_step`), the least
+relaxation found by its own active-set solver instead of DAQP.
 """
 
 from __future__ import annotations
@@ -62,6 +64,7 @@ from herdctl.world.qp import project_planar, solve_batch
 _DRONE_SHARE = 0.5  # of a drone-drone barrier, each drone's part (both drones run the shield)
 _COW_SHARE = 1.0  # a cow does not take part: the drone meets the whole barrier
 _RELAX_SLACK = 1e-7  # m/s, added to the least relaxation DAQP finds (it meets its rows to about 1e-8)
+_RELAX_WEIGHT = 1e-6  # of |u - u_ref|^2 beside t^2 in the least-relaxation QP: makes it strictly convex
 
 
 def _kernel() -> ModuleType:
@@ -183,9 +186,12 @@ class Shield:
     ) -> tuple[np.ndarray, ShieldReport]:
         """The shielded commands ``(W, D, 2)`` (a new array) and what the shield did.
 
-        With ``solver=exact`` the barriers and QPs run in the compiled per-drone loop
-        (:func:`herdctl.world.shield_kernel.shield_step`), which gives the same bits as
-        :meth:`filter_batched`; with ``daqp``, :meth:`filter_batched` solves them with DAQP.
+        With ``solver=exact`` the barriers, the QPs and the infeasible drones' fallback run in the compiled
+        per-drone loop (:func:`herdctl.world.shield_kernel.shield_step`), which gives the same bits as
+        :meth:`filter_batched` wherever the QP is feasible, and the fallback's commands to within 1e-4 m/s
+        (:meth:`relax` takes its least relaxation from DAQP, which stops at its primal tolerance, the
+        loop from its own active-set solver: on rush in the herd they differ by a median 1e-11 m/s, at
+        most 2e-5); with ``daqp``, :meth:`filter_batched` solves them with DAQP.
 
         Args:
             command: ``(W, D, 2)`` the controller's velocity commands, m/s.
@@ -218,20 +224,24 @@ class Shield:
             cfg.decay_rate,
             cfg.tolerance,
         )
-        out, u_ref, status, change = kernel.shield_step(
-            masked, position, velocity, mask, cattle, bool(cfg.drones), bool(cfg.cattle), *map(float, params)
+        out, status, change = kernel.shield_step(
+            masked,
+            position,
+            velocity,
+            mask,
+            cattle,
+            bool(cfg.drones),
+            bool(cfg.cattle),
+            *map(float, params),
+            self._polygon,
+            self._inner,
+            _RELAX_WEIGHT,
+            _RELAX_SLACK,
         )
         self.problems += int(np.count_nonzero(mask))
         self.solved += int(np.count_nonzero(status))
         report = ShieldReport(status != kernel.UNCHANGED, change, status == kernel.INFEASIBLE)
-        bw, bd = np.nonzero(report.infeasible)
-        if bw.size:
-            self.infeasible += bw.size
-            rows = self.barrier_rows(position, velocity, mask, cattle, bw, bd)
-            u = self.relax(u_ref[bw, bd], velocity[bw, bd], rows)
-            out[bw, bd] = u
-            miss = u - u_ref[bw, bd]
-            change[bw, bd] = np.sqrt(miss[:, 0] ** 2 + miss[:, 1] ** 2)
+        self.infeasible += int(np.count_nonzero(report.infeasible))
         return out, report
 
     def filter_batched(
@@ -422,10 +432,8 @@ class Shield:
         """
         rows = rows.compact()
         out = clip_speed(u_ref, self.max_speed)
-        if rows.cow.any():
-            u_cow, cows_ok = self.solve(u_ref, vel, rows._replace(valid=rows.valid & rows.cow))
-        else:
-            u_cow, cows_ok = u_ref, np.ones(len(u_ref), dtype=bool)
+        # Per drone, whatever the batch: a drone without a cow row gets the bounds alone here.
+        u_cow, cows_ok = self.solve(u_ref, vel, rows._replace(valid=rows.valid & rows.cow))
         first = np.flatnonzero(cows_ok)
         if first.size:
             part = rows.take(first)
@@ -459,7 +467,7 @@ class Shield:
         A[:, m + S : m + 2 * S, :2] = self._polygon
         b[:, m + S : m + 2 * S] = self.reach * self._inner + vel @ self._polygon.T
         A[:, -1, 2] = -1.0  # t >= 0
-        weight = 1e-6
+        weight = _RELAX_WEIGHT
         linear = np.concatenate([-2.0 * weight * u_ref, np.zeros((P, 1))], axis=1)
         x, found = solve_batch(np.diag([2.0 * weight, 2.0 * weight, 2.0]), linear, A, b)
         t = x[:, 2] + _RELAX_SLACK

@@ -12,12 +12,18 @@ arrays, with the same floating-point operations in the same order, so that both 
 3. if ``u_ref`` breaks a barrier, the projection of ``u_ref`` onto the barriers and the two bound discs
    by enumeration (:func:`herdctl.world.qp.project_planar`): the point, then its projections onto each
    constraint it breaks, then the crossings of two boundaries; the nearest feasible candidate, exact ties
-   to the smallest ``x``, then ``y``.
+   to the smallest ``x``, then ``y``;
+4. if the QP is infeasible, the fallback of :meth:`herdctl.world.shield.Shield.relax` (:func:`_relax`): the
+   cow barriers kept hard where they and the bounds are feasible together, the other barriers relaxed by
+   their least common amount, the relaxed QP solved as in 3. The reference finds that amount with DAQP;
+   the loop solves the same 3-variable QP with a dual active-set method of its own
+   (:func:`_nearest_in_polytope`, Goldfarb and Idnani 1983) to 1e-10 m/s, where DAQP stops at its primal
+   tolerance (1e-6), so that the fallback's commands agree with the reference's to about 1e-4 m/s, not
+   bit for bit (``tests/test_shield.py``); the flags and counters agree exactly.
 
 Why compiled: the per-drone problems are tiny (a dozen rows, a few broken) and of uneven size, which NumPy
 can batch only by padding every drone to the widest one; the padded batch cost ~15 ms a step at 256 worlds
-x 12 drones, the loop well under 1 ms (``benchmarks/bench_shield.py``). A drone whose QP is infeasible
-comes back flagged; :meth:`herdctl.world.shield.Shield.relax` (NumPy and DAQP, rare) gives its fallback.
+x 12 drones, the loop well under 1 ms (``benchmarks/bench_shield.py``).
 
 The loop is compiled on first use and cached on disk (numba's ``cache=True``: next to this file, or in the
 user's cache folder where that is read-only, as in an installed wheel); where no cache folder is writable it
@@ -41,15 +47,22 @@ INFEASIBLE = 2  # status: no command meets every barrier within the bounds (the 
 _PARALLEL = 1e-12  # |det| of two unit normals below which their lines count as parallel (as qp.py)
 _CLIP_FLOOR = 1e-12  # m/s, floor of a speed used as a divisor (herdctl.world.drones.clip_speed)
 _DIST_FLOOR = 1e-300  # floor of a distance to a disc centre used as a divisor (as qp.py)
+_PRIMAL = 1e-10  # m/s, a row of the least-relaxation QP broken by no more counts as met
+_DEPENDENT = 1e-16  # |z|^2 below which a row lies in the span of the active ones (unit rows in R^3)
+_ITERATIONS = 100  # steps of the least-relaxation QP before it gives up (a few suffice: 3 variables)
 
 
 _uncached: list[str] = []  # the functions numba found no writable cache folder for
 
 
-def _jit(function):  # type: ignore[no-untyped-def]
+def _jit(function=None, *, inline: str = "never"):  # type: ignore[no-untyped-def]
     """``njit`` cached on disk where a cache folder is writable, else in memory (numba raises at decoration
-    when it finds no writable cache location); the first such function warns, once."""
-    options = {"nogil": True, "error_model": "numpy"}  # numpy: x / 0 is inf or nan, as in NumPy
+    when it finds no writable cache location); the first such function warns, once. ``inline="always"``
+    (``@_jit(inline="always")``) has numba inline the function into its callers' IR, for small helpers on
+    the hot path."""
+    if function is None:
+        return lambda f: _jit(f, inline=inline)
+    options = {"nogil": True, "error_model": "numpy", "inline": inline}  # numpy: x / 0 is inf or nan
     try:
         return njit(cache=True, **options)(function)
     except RuntimeError as error:  # "cannot cache function ...: no locator available for file ..."
@@ -88,6 +101,19 @@ def _better(x, y, cost, bx, by, best):  # type: ignore[no-untyped-def]
     return False
 
 
+@_jit(inline="always")
+def _consider(x, y, px, py, nx, ny, lv, m, cx, cy, radius, tol, bx, by, best, found):  # type: ignore[no-untyped-def]
+    """The best candidate so far ``(bx, by, best, found)`` after candidate ``(x, y)``: it replaces the best
+    if it is feasible (:func:`_feasible`) and nearer to ``(px, py)`` (:func:`_better`). Inlined into
+    :func:`_project`, where every candidate goes through it."""
+    if _feasible(x, y, nx, ny, lv, m, cx, cy, radius, tol):
+        dx, dy = x - px, y - py
+        cost = dx * dx + dy * dy
+        if _better(x, y, cost, bx, by, best):
+            return x, y, cost, True
+    return bx, by, best, found
+
+
 @_jit
 def _project(px, py, nx, ny, lv, m, cx, cy, radius, tol, out):  # type: ignore[no-untyped-def]
     """The nearest point to ``(px, py)`` inside ``m`` unit half-planes ``nx u_x + ny u_y <= lv`` and two
@@ -104,11 +130,9 @@ def _project(px, py, nx, ny, lv, m, cx, cy, radius, tol, out):  # type: ignore[n
         if excess > 0:
             x = px - excess * nx[k]
             y = py - excess * ny[k]
-            if _feasible(x, y, nx, ny, lv, m, cx, cy, radius, tol):
-                dx, dy = x - px, y - py
-                cost = dx * dx + dy * dy
-                if _better(x, y, cost, bx, by, best):
-                    bx, by, best, found = x, y, cost, True
+            bx, by, best, found = _consider(
+                x, y, px, py, nx, ny, lv, m, cx, cy, radius, tol, bx, by, best, found
+            )
     for k in range(2):
         dx, dy = px - cx[k], py - cy[k]
         dist = math.sqrt(dx * dx + dy * dy)
@@ -116,11 +140,9 @@ def _project(px, py, nx, ny, lv, m, cx, cy, radius, tol, out):  # type: ignore[n
             scale = radius[k] / max(dist, _DIST_FLOOR)
             x = cx[k] + dx * scale
             y = cy[k] + dy * scale
-            if _feasible(x, y, nx, ny, lv, m, cx, cy, radius, tol):
-                ex, ey = x - px, y - py
-                cost = ex * ex + ey * ey
-                if _better(x, y, cost, bx, by, best):
-                    bx, by, best, found = x, y, cost, True
+            bx, by, best, found = _consider(
+                x, y, px, py, nx, ny, lv, m, cx, cy, radius, tol, bx, by, best, found
+            )
     if found:
         out[0], out[1] = bx, by
         return True
@@ -152,11 +174,9 @@ def _project(px, py, nx, ny, lv, m, cx, cy, radius, tol, out):  # type: ignore[n
             if abs(det) > _PARALLEL:
                 x = (lv[i] * ny[j] - lv[j] * ny[i]) / det
                 y = (nx[i] * lv[j] - nx[j] * lv[i]) / det
-                if _feasible(x, y, nx, ny, lv, m, cx, cy, radius, tol):
-                    dx, dy = x - px, y - py
-                    cost = dx * dx + dy * dy
-                    if _better(x, y, cost, bx, by, best):
-                        bx, by, best, found = x, y, cost, True
+                bx, by, best, found = _consider(
+                    x, y, px, py, nx, ny, lv, m, cx, cy, radius, tol, bx, by, best, found
+                )
     # Line-disc.
     for k in range(2):
         r = radius[k]
@@ -171,11 +191,9 @@ def _project(px, py, nx, ny, lv, m, cx, cy, radius, tol, out):  # type: ignore[n
             chord = math.sqrt(max(half, 0.0))
             tx, ty = -ny[a] * chord, nx[a] * chord
             for x, y in ((fx + tx, fy + ty), (fx - tx, fy - ty)):
-                if _feasible(x, y, nx, ny, lv, m, cx, cy, radius, tol):
-                    dx, dy = x - px, y - py
-                    cost = dx * dx + dy * dy
-                    if _better(x, y, cost, bx, by, best):
-                        bx, by, best, found = x, y, cost, True
+                bx, by, best, found = _consider(
+                    x, y, px, py, nx, ny, lv, m, cx, cy, radius, tol, bx, by, best, found
+                )
     # Disc-disc.
     gx, gy = cx[1] - cx[0], cy[1] - cy[0]
     r1, r2 = radius[0], radius[1]
@@ -186,11 +204,9 @@ def _project(px, py, nx, ny, lv, m, cx, cy, radius, tol, out):  # type: ignore[n
         ax, ay = gx / d, gy / d
         ox, oy = cx[0] + along * ax, cy[0] + along * ay
         for x, y in ((ox - height * ay, oy + height * ax), (ox + height * ay, oy - height * ax)):
-            if _feasible(x, y, nx, ny, lv, m, cx, cy, radius, tol):
-                dx, dy = x - px, y - py
-                cost = dx * dx + dy * dy
-                if _better(x, y, cost, bx, by, best):
-                    bx, by, best, found = x, y, cost, True
+            bx, by, best, found = _consider(
+                x, y, px, py, nx, ny, lv, m, cx, cy, radius, tol, bx, by, best, found
+            )
     if found:
         out[0], out[1] = bx, by
     return found
@@ -216,6 +232,231 @@ def _row(dx, dy, wx, wy, vx, vy, distance, accel, scale, decay):  # type: ignore
 
 
 @_jit
+def _unit_rows(nx, ny, offset, use, shift, m, unit_x, unit_y, level):  # type: ignore[no-untyped-def]
+    """The rows ``k < m`` with ``use[k]`` as unit half-planes (``project_planar`` normalises them), each
+    offset moved out by ``shift[k]`` first; written to ``unit_x, unit_y, level``; returns their count."""
+    q = 0
+    for k in range(m):
+        if not use[k]:
+            continue
+        length = math.sqrt(nx[k] * nx[k] + ny[k] * ny[k])
+        if length > 0:
+            inv = 1.0 / length
+            unit_x[q], unit_y[q], level[q] = nx[k] * inv, ny[k] * inv, (offset[k] + shift[k]) * inv
+            q += 1
+    return q
+
+
+@_jit
+def _nearest_in_polytope(rows, beta, norm, count, point, tol, y):  # type: ignore[no-untyped-def]
+    """The point of ``{y : rows[i] . y <= beta[i]}`` (``rows (count, 3)`` unit) nearest to ``point (3,)``,
+    by the dual active-set method of Goldfarb and Idnani (1983, "A numerically stable dual method for
+    solving strictly convex quadratic programs", Math. Programming 27; the method DAQP also follows):
+    start at ``point``, add the most broken row (``norm[i]`` times its breach, in the caller's units,
+    above ``tol``) with a full step, dropping active rows whose multiplier would turn negative (partial
+    steps), until none is broken. Writes ``y (3,)``; returns False where the set is empty (or after
+    :data:`_ITERATIONS` steps)."""
+    y[0], y[1], y[2] = point[0], point[1], point[2]
+    active = np.empty(3, dtype=np.int64)
+    lam = np.zeros(3)
+    q = 0
+    basis = np.zeros((3, 3))  # orthonormal basis of the active rows (Gram-Schmidt), as rows
+    tri = np.zeros((3, 3))  # active rows = tri^T basis: tri upper triangular
+    proj = np.zeros(3)
+    r = np.zeros(3)
+    z = np.zeros(3)
+    for _ in range(_ITERATIONS):
+        p = -1
+        worst = tol
+        for i in range(count):
+            breach = (rows[i, 0] * y[0] + rows[i, 1] * y[1] + rows[i, 2] * y[2] - beta[i]) * norm[i]
+            if breach > worst:
+                worst, p = breach, i
+        if p < 0:
+            return True
+        lam_p = 0.0
+        added = False
+        for _ in range(_ITERATIONS):
+            # Basis of the active rows, from scratch (at most 3 of them).
+            for a in range(q):
+                v0, v1, v2 = rows[active[a], 0], rows[active[a], 1], rows[active[a], 2]
+                for b in range(a):
+                    c = basis[b, 0] * v0 + basis[b, 1] * v1 + basis[b, 2] * v2
+                    tri[b, a] = c
+                    v0, v1, v2 = v0 - c * basis[b, 0], v1 - c * basis[b, 1], v2 - c * basis[b, 2]
+                length = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+                tri[a, a] = length
+                basis[a, 0], basis[a, 1], basis[a, 2] = v0 / length, v1 / length, v2 / length
+            # The primal direction z (row p's part outside the active rows' span, reversed) and the dual
+            # one r (how fast each active multiplier falls as row p's grows).
+            z[0], z[1], z[2] = -rows[p, 0], -rows[p, 1], -rows[p, 2]
+            for a in range(q):
+                proj[a] = basis[a, 0] * rows[p, 0] + basis[a, 1] * rows[p, 1] + basis[a, 2] * rows[p, 2]
+                z[0] += proj[a] * basis[a, 0]
+                z[1] += proj[a] * basis[a, 1]
+                z[2] += proj[a] * basis[a, 2]
+            for a in range(q - 1, -1, -1):
+                acc = proj[a]
+                for b in range(a + 1, q):
+                    acc -= tri[a, b] * r[b]
+                r[a] = acc / tri[a, a]
+            partial = np.inf
+            drop = -1
+            for a in range(q):
+                if r[a] > 0 and lam[a] / r[a] < partial:
+                    partial, drop = lam[a] / r[a], a
+            zz = z[0] * z[0] + z[1] * z[1] + z[2] * z[2]
+            full = np.inf
+            if zz > _DEPENDENT:
+                breach = rows[p, 0] * y[0] + rows[p, 1] * y[1] + rows[p, 2] * y[2] - beta[p]
+                full = max(breach, 0.0) / zz
+            step = min(partial, full)
+            if step == np.inf:
+                return False  # row p cannot be met with the active ones: the set is empty
+            for a in range(q):
+                lam[a] -= step * r[a]
+            lam_p += step
+            if full < np.inf:
+                y[0] += step * z[0]
+                y[1] += step * z[1]
+                y[2] += step * z[2]
+            if full <= partial:
+                active[q], lam[q] = p, lam_p
+                q += 1
+                added = True
+                break
+            for a in range(drop, q - 1):  # the multiplier of active row `drop` reached 0: it leaves
+                active[a], lam[a] = active[a + 1], lam[a + 1]
+            q -= 1
+        if not added:
+            return False
+    return False
+
+
+@_jit
+def _least_relaxation(  # type: ignore[no-untyped-def]
+    rx,
+    ry,
+    vx,
+    vy,
+    nx,
+    ny,
+    offset,
+    relaxed,
+    m,
+    polygon,
+    inner,
+    max_speed,
+    reach,
+    weight,
+    tol,
+    rows,
+    beta,
+    norm,
+    x,
+):
+    """The least common relaxation ``t`` of the ``relaxed`` rows as :meth:`Shield._least_relaxation` poses
+    it to DAQP: over ``x = (u_x, u_y, t)``, minimise ``t^2 + weight |u - u_ref|^2`` subject to
+    ``n^T u - t <= c`` on the relaxed rows, ``n^T u <= c`` on the others, the speed and acceleration
+    bounds as the inscribed polygons ``polygon (S, 2)`` (``inner`` the polygon's inner radius over its
+    radius) and ``t >= 0``. In the coordinates ``y = H^(1/2) x`` (``H = diag(2 w, 2 w, 2)``) that is the
+    projection of ``H^(1/2) (u_ref, 0)`` onto a polytope (:func:`_nearest_in_polytope`). Writes ``x (3,)``
+    (zeros where infeasible, as :func:`herdctl.world.qp.solve_batch`); returns whether it was solved.
+    ``rows (>= m + 2 S + 1, 3)``, ``beta``, ``norm``: work space."""
+    su = math.sqrt(2.0 * weight)
+    st = math.sqrt(2.0)
+    sides = polygon.shape[0]
+    count = 0
+    for k in range(m + 2 * sides + 1):
+        if k < m:
+            gx, gy, gt, h = nx[k], ny[k], -1.0 if relaxed[k] else 0.0, offset[k]
+        elif k < m + 2 * sides:
+            s = (k - m) % sides
+            gx, gy, gt = polygon[s, 0], polygon[s, 1], 0.0
+            if k < m + sides:
+                h = max_speed * inner
+            else:
+                h = reach * inner + (vx * gx + vy * gy)
+        else:
+            gx, gy, gt, h = 0.0, 0.0, -1.0, 0.0  # t >= 0
+        ax, ay, at = gx / su, gy / su, gt / st
+        length = math.sqrt(ax * ax + ay * ay + at * at)
+        if not length > 0:
+            continue
+        rows[count, 0], rows[count, 1], rows[count, 2] = ax / length, ay / length, at / length
+        beta[count] = h / length
+        norm[count] = length
+        count += 1
+    point = np.empty(3)
+    point[0], point[1], point[2] = su * rx, su * ry, 0.0
+    y = np.empty(3)
+    if _nearest_in_polytope(rows, beta, norm, count, point, tol, y):
+        x[0], x[1], x[2] = y[0] / su, y[1] / su, y[2] / st
+        return True
+    x[0] = x[1] = x[2] = 0.0
+    return False
+
+
+@_jit
+def _relax(  # type: ignore[no-untyped-def]
+    rx,
+    ry,
+    vx,
+    vy,
+    nx,
+    ny,
+    offset,
+    cow,
+    m,
+    cx,
+    cy,
+    radius,
+    tolerance,
+    polygon,
+    inner,
+    weight,
+    slack,
+    work,
+    out,
+):
+    """The fallback of an infeasible drone (:meth:`herdctl.world.shield.Shield.relax`, per drone): the
+    cow rows hard and the drone rows relaxed by their least common amount if the cow rows alone are
+    feasible, else every row relaxed; the relaxed QP solved exactly; DAQP's least relaxation replaced by
+    :func:`_least_relaxation`. ``(rx, ry)`` is ``u_ref``, ``(vx, vy)`` the drone's velocity, the rows
+    ``k < m`` its barriers (``cow[k]``: a drone-cow row), ``cx, cy, radius`` the bound discs (centre 1
+    at the velocity), ``polygon, inner, weight`` the least-relaxation QP's (:func:`_least_relaxation`),
+    ``slack`` (m/s) added to its relaxation, ``work`` the buffers. Writes the command to ``out (2,)``."""
+    unit_x, unit_y, level, relaxed, shift, rows, beta, norm, x, start = work
+    max_speed, reach = radius[0], radius[1]
+    # The cow rows alone (with no cow row: the bounds alone).
+    for k in range(m):
+        shift[k] = 0.0
+    q = _unit_rows(nx, ny, offset, cow, shift, m, unit_x, unit_y, level)
+    cows_ok = _project(rx, ry, unit_x, unit_y, level, q, cx, cy, radius, tolerance, start)
+    for k in range(m):
+        relaxed[k] = not cow[k] if cows_ok else True
+    if not cows_ok:
+        start[0], start[1] = rx, ry
+    found = _least_relaxation(
+        rx, ry, vx, vy, nx, ny, offset, relaxed, m, polygon, inner, max_speed, reach, weight, _PRIMAL,
+        rows, beta, norm, x,
+    )  # fmt: skip
+    t = x[2] + slack
+    for k in range(m):
+        shift[k] = relaxed[k] * t
+        relaxed[k] = True  # now: every row takes part in the relaxed QP
+    q = _unit_rows(nx, ny, offset, relaxed, shift, m, unit_x, unit_y, level)
+    if _project(rx, ry, unit_x, unit_y, level, q, cx, cy, radius, tolerance, out):
+        return
+    if found:
+        out[0], out[1] = x[0], x[1]
+        return
+    speed = math.sqrt(start[0] * start[0] + start[1] * start[1])
+    f = min(1.0, max_speed / max(speed, _CLIP_FLOOR))
+    out[0], out[1] = start[0] * f, start[1] * f
+
+
+@_jit
 def shield_step(  # type: ignore[no-untyped-def]
     command,
     position,
@@ -236,8 +477,12 @@ def shield_step(  # type: ignore[no-untyped-def]
     cow_speed,
     decay,
     tolerance,
+    polygon,
+    inner,
+    relax_weight,
+    relax_slack,
 ):
-    """The shield's step over every drone of every world.
+    """The shield's step over every drone of every world, the infeasible drones' fallback included.
 
     Args:
         command: ``(W, D, 2)`` float64 velocity commands, m/s, zero in the slots that do not fly.
@@ -250,22 +495,30 @@ def shield_step(  # type: ignore[no-untyped-def]
         drone_accel, cow_accel: the braking acceleration ``A`` budgeted per pair, m/s^2.
         drone_scale, cow_scale: ``tau share``, s. cow_speed: m/s. decay: ``alpha``, 1/s.
         tolerance: m/s, a command that breaks no barrier by more passes unchanged.
+        polygon: ``(S, 2)`` the unit vertices of the inscribed polygon of the least-relaxation QP;
+            inner: its inner radius over its radius. relax_weight: the weight of ``|u - u_ref|^2`` in that
+            QP; relax_slack: m/s, added to its relaxation (:func:`_relax`).
 
     Returns:
-        ``(out, u_ref, status, change)``: ``(W, D, 2)`` the filtered commands (as sent where unchanged;
-        ``u_ref`` where infeasible: the caller's fallback replaces them), ``(W, D, 2)`` the references,
-        ``(W, D)`` int8 :data:`UNCHANGED` / :data:`CHANGED` / :data:`INFEASIBLE`, and ``(W, D)``
-        ``|out - u_ref|``.
+        ``(out, status, change)``: ``(W, D, 2)`` the filtered commands (as sent where unchanged; the
+        fallback's where infeasible), ``(W, D)`` int8 :data:`UNCHANGED` / :data:`CHANGED` /
+        :data:`INFEASIBLE`, and ``(W, D)`` ``|out - u_ref|``.
     """
     W, D = mask.shape
     n_cows = cattle.shape[1]
     out = command.copy()
-    u_ref = np.zeros((W, D, 2))
     status = np.zeros((W, D), dtype=np.int8)
     change = np.zeros((W, D))
     size = D + n_cows
     nx, ny, offset = np.empty(size), np.empty(size), np.empty(size)
+    cow = np.zeros(size, dtype=np.bool_)
     unit_x, unit_y, level = np.empty(size), np.empty(size), np.empty(size)
+    everything, no_shift = np.ones(size, dtype=np.bool_), np.zeros(size)
+    wide = size + 2 * polygon.shape[0] + 1
+    work = (
+        unit_x, unit_y, level, np.empty(size, dtype=np.bool_), np.empty(size),
+        np.empty((wide, 3)), np.empty(wide), np.empty(wide), np.empty(3), np.empty(2),
+    )  # fmt: skip
     cx, cy, radius = np.zeros(2), np.zeros(2), np.empty(2)
     radius[0], radius[1] = max_speed, reach
     solution = np.empty(2)
@@ -284,7 +537,6 @@ def shield_step(  # type: ignore[no-untyped-def]
             speed = math.sqrt(ex * ex + ey * ey)
             g = min(1.0, reach / max(speed, _CLIP_FLOOR))
             rx, ry = vx + ex * g, vy + ey * g
-            u_ref[w, d, 0], u_ref[w, d, 1] = rx, ry
             # The barriers, drones first then cows (Shield.barrier_rows with prune).
             m = 0
             if drones:
@@ -297,7 +549,7 @@ def shield_step(  # type: ignore[no-untyped-def]
                     wx, wy = vx - velocity[w, j, 0], vy - velocity[w, j, 1]
                     a, b, c = _row(dx, dy, wx, wy, vx, vy, drone_distance, drone_accel, drone_scale, decay)
                     if a * vx + b * vy + reach > c:
-                        nx[m], ny[m], offset[m] = a, b, c
+                        nx[m], ny[m], offset[m], cow[m] = a, b, c, False
                         m += 1
             if cows:
                 for j in range(n_cows):
@@ -309,7 +561,7 @@ def shield_step(  # type: ignore[no-untyped-def]
                     wx, wy = vx - dx * s, vy - dy * s
                     a, b, c = _row(dx, dy, wx, wy, vx, vy, cow_distance, cow_accel, cow_scale, decay)
                     if a * vx + b * vy + reach > c:
-                        nx[m], ny[m], offset[m] = a, b, c
+                        nx[m], ny[m], offset[m], cow[m] = a, b, c, True
                         m += 1
             worst = -np.inf
             for k in range(m):
@@ -317,20 +569,15 @@ def shield_step(  # type: ignore[no-untyped-def]
             if not worst > tolerance:
                 continue
             # The QP on unit rows (project_planar normalises them).
-            q = 0
-            for k in range(m):
-                length = math.sqrt(nx[k] * nx[k] + ny[k] * ny[k])
-                if length > 0:
-                    inv = 1.0 / length
-                    unit_x[q], unit_y[q], level[q] = nx[k] * inv, ny[k] * inv, offset[k] * inv
-                    q += 1
+            q = _unit_rows(nx, ny, offset, everything, no_shift, m, unit_x, unit_y, level)
             cx[1], cy[1] = vx, vy
             if _project(rx, ry, unit_x, unit_y, level, q, cx, cy, radius, tolerance, solution):
                 status[w, d] = CHANGED
-                out[w, d, 0], out[w, d, 1] = solution[0], solution[1]
-                mx, my = solution[0] - rx, solution[1] - ry
-                change[w, d] = math.sqrt(mx * mx + my * my)
             else:
                 status[w, d] = INFEASIBLE
-                out[w, d, 0], out[w, d, 1] = rx, ry
-    return out, u_ref, status, change
+                _relax(rx, ry, vx, vy, nx, ny, offset, cow, m, cx, cy, radius, tolerance, polygon, inner,
+                       relax_weight, relax_slack, work, solution)  # fmt: skip
+            out[w, d, 0], out[w, d, 1] = solution[0], solution[1]
+            mx, my = solution[0] - rx, solution[1] - ry
+            change[w, d] = math.sqrt(mx * mx + my * my)
+    return out, status, change
