@@ -343,8 +343,8 @@ def test_the_fallback_keeps_the_cow_barriers_and_bounds_and_relaxes_the_rest_lea
     polygon, inner = shield._polygon, shield._inner
     for k in range(bw.size):
         v, u = vel[bw[k], bd[k]], out[bw[k], bd[k]]
-        if np.linalg.norm(v) > shield.max_speed + shield.reach:
-            continue  # the bounds do not meet (pybullet's overshoot): the stated last resort flies
+        if np.linalg.norm(v) > (shield.max_speed + shield.reach) * shield._inner:
+            continue  # the bounds' polygons may not meet (pybullet's overshoot): the stated last resort flies
         part = rows.take(np.array([k]))
         kept = _kept_rows(shield, u_ref[k], v, rows.take(k))
         relaxed = part.valid[0] & ~kept

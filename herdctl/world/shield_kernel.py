@@ -55,14 +55,10 @@ _ITERATIONS = 100  # steps of the least-relaxation QP before it gives up (a few 
 _uncached: list[str] = []  # the functions numba found no writable cache folder for
 
 
-def _jit(function=None, *, inline: str = "never"):  # type: ignore[no-untyped-def]
+def _jit(function):  # type: ignore[no-untyped-def]
     """``njit`` cached on disk where a cache folder is writable, else in memory (numba raises at decoration
-    when it finds no writable cache location); the first such function warns, once. ``inline="always"``
-    (``@_jit(inline="always")``) has numba inline the function into its callers' IR, for small helpers on
-    the hot path."""
-    if function is None:
-        return lambda f: _jit(f, inline=inline)
-    options = {"nogil": True, "error_model": "numpy", "inline": inline}  # numpy: x / 0 is inf or nan
+    when it finds no writable cache location); the first such function warns, once."""
+    options = {"nogil": True, "error_model": "numpy"}  # numpy: x / 0 is inf or nan, as in NumPy
     try:
         return njit(cache=True, **options)(function)
     except RuntimeError as error:  # "cannot cache function ...: no locator available for file ..."
@@ -101,23 +97,15 @@ def _better(x, y, cost, bx, by, best):  # type: ignore[no-untyped-def]
     return False
 
 
-@_jit(inline="always")
-def _consider(x, y, px, py, nx, ny, lv, m, cx, cy, radius, tol, bx, by, best, found):  # type: ignore[no-untyped-def]
-    """The best candidate so far ``(bx, by, best, found)`` after candidate ``(x, y)``: it replaces the best
-    if it is feasible (:func:`_feasible`) and nearer to ``(px, py)`` (:func:`_better`). Inlined into
-    :func:`_project`, where every candidate goes through it."""
-    if _feasible(x, y, nx, ny, lv, m, cx, cy, radius, tol):
-        dx, dy = x - px, y - py
-        cost = dx * dx + dy * dy
-        if _better(x, y, cost, bx, by, best):
-            return x, y, cost, True
-    return bx, by, best, found
-
-
 @_jit
 def _project(px, py, nx, ny, lv, m, cx, cy, radius, tol, out):  # type: ignore[no-untyped-def]
     """The nearest point to ``(px, py)`` inside ``m`` unit half-planes ``nx u_x + ny u_y <= lv`` and two
-    discs; writes it to ``out (2,)`` and returns True, or returns False (infeasible)."""
+    discs; writes it to ``out (2,)`` and returns True, or returns False (infeasible).
+
+    Each candidate's check (feasible, then nearer than the best so far) is written out where the candidate
+    is made: the same check as one helper (``@njit(inline="always")`` or not, returning the new best or
+    only its cost) made :meth:`herdctl.world.shield.Shield.filter` 1.4-1.6x slower on the training env's
+    random actions and 2x on rush in the herd (recorded inputs, interleaved; machine shared)."""
     if _feasible(px, py, nx, ny, lv, m, cx, cy, radius, tol):
         out[0], out[1] = px, py
         return True
@@ -130,9 +118,11 @@ def _project(px, py, nx, ny, lv, m, cx, cy, radius, tol, out):  # type: ignore[n
         if excess > 0:
             x = px - excess * nx[k]
             y = py - excess * ny[k]
-            bx, by, best, found = _consider(
-                x, y, px, py, nx, ny, lv, m, cx, cy, radius, tol, bx, by, best, found
-            )
+            if _feasible(x, y, nx, ny, lv, m, cx, cy, radius, tol):
+                dx, dy = x - px, y - py
+                cost = dx * dx + dy * dy
+                if _better(x, y, cost, bx, by, best):
+                    bx, by, best, found = x, y, cost, True
     for k in range(2):
         dx, dy = px - cx[k], py - cy[k]
         dist = math.sqrt(dx * dx + dy * dy)
@@ -140,9 +130,11 @@ def _project(px, py, nx, ny, lv, m, cx, cy, radius, tol, out):  # type: ignore[n
             scale = radius[k] / max(dist, _DIST_FLOOR)
             x = cx[k] + dx * scale
             y = cy[k] + dy * scale
-            bx, by, best, found = _consider(
-                x, y, px, py, nx, ny, lv, m, cx, cy, radius, tol, bx, by, best, found
-            )
+            if _feasible(x, y, nx, ny, lv, m, cx, cy, radius, tol):
+                ex, ey = x - px, y - py
+                cost = ex * ex + ey * ey
+                if _better(x, y, cost, bx, by, best):
+                    bx, by, best, found = x, y, cost, True
     if found:
         out[0], out[1] = bx, by
         return True
@@ -174,9 +166,11 @@ def _project(px, py, nx, ny, lv, m, cx, cy, radius, tol, out):  # type: ignore[n
             if abs(det) > _PARALLEL:
                 x = (lv[i] * ny[j] - lv[j] * ny[i]) / det
                 y = (nx[i] * lv[j] - nx[j] * lv[i]) / det
-                bx, by, best, found = _consider(
-                    x, y, px, py, nx, ny, lv, m, cx, cy, radius, tol, bx, by, best, found
-                )
+                if _feasible(x, y, nx, ny, lv, m, cx, cy, radius, tol):
+                    dx, dy = x - px, y - py
+                    cost = dx * dx + dy * dy
+                    if _better(x, y, cost, bx, by, best):
+                        bx, by, best, found = x, y, cost, True
     # Line-disc.
     for k in range(2):
         r = radius[k]
@@ -191,9 +185,11 @@ def _project(px, py, nx, ny, lv, m, cx, cy, radius, tol, out):  # type: ignore[n
             chord = math.sqrt(max(half, 0.0))
             tx, ty = -ny[a] * chord, nx[a] * chord
             for x, y in ((fx + tx, fy + ty), (fx - tx, fy - ty)):
-                bx, by, best, found = _consider(
-                    x, y, px, py, nx, ny, lv, m, cx, cy, radius, tol, bx, by, best, found
-                )
+                if _feasible(x, y, nx, ny, lv, m, cx, cy, radius, tol):
+                    dx, dy = x - px, y - py
+                    cost = dx * dx + dy * dy
+                    if _better(x, y, cost, bx, by, best):
+                        bx, by, best, found = x, y, cost, True
     # Disc-disc.
     gx, gy = cx[1] - cx[0], cy[1] - cy[0]
     r1, r2 = radius[0], radius[1]
@@ -204,9 +200,11 @@ def _project(px, py, nx, ny, lv, m, cx, cy, radius, tol, out):  # type: ignore[n
         ax, ay = gx / d, gy / d
         ox, oy = cx[0] + along * ax, cy[0] + along * ay
         for x, y in ((ox - height * ay, oy + height * ax), (ox + height * ay, oy - height * ax)):
-            bx, by, best, found = _consider(
-                x, y, px, py, nx, ny, lv, m, cx, cy, radius, tol, bx, by, best, found
-            )
+            if _feasible(x, y, nx, ny, lv, m, cx, cy, radius, tol):
+                dx, dy = x - px, y - py
+                cost = dx * dx + dy * dy
+                if _better(x, y, cost, bx, by, best):
+                    bx, by, best, found = x, y, cost, True
     if found:
         out[0], out[1] = bx, by
     return found
