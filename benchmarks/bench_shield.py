@@ -19,17 +19,28 @@
    the bounds as 32-gons), in turns, microseconds per problem, and their largest disagreement (the polygons
    cut the discs by up to 0.5 %, which moves the answer more where a barrier cuts a thin sliver off a disc).
 
-Run: ``.venv/bin/python benchmarks/bench_shield.py [--repeats N] [--steps N]`` (or ``main()``).
+3. With ``--against REV`` (a git revision, e.g. ``main``; repeatable): table 1 also times that revision's
+   shield (its compiled loop and fallback, ``git show``-loaded beside this tree's) as ``drones (REV)`` and
+   ``full (REV)``, and a third table times ``Shield.filter`` alone, this tree's against the revision's, on
+   the same recorded inputs (the training env under random actions, rush at 12 drones in the herd), in
+   turns: the shield's own time without the env's noise around it.
+
+Run: ``.venv/bin/python benchmarks/bench_shield.py [--repeats N] [--steps N] [--against REV] [--no-batched]
+[--no-solvers]`` (or ``main()``).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.util
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
@@ -48,6 +59,7 @@ from herdctl.world.shield import BarrierRows, Shield  # noqa: E402
 
 SHIELDS = ("off", "drones", "full")
 BATCHED = " (batched)"  # the suffix of a preset run on Shield.filter_batched, the NumPy reference path
+_AGAINST: dict[str, type] = {}  # " (<revision>)": that revision's Shield class (--against)
 TARGET_RATIO = 1.2  # full / off step time (issue 15)
 
 
@@ -57,13 +69,50 @@ def _shield_of(env: HerdingVecEnv) -> list[Shield]:
     return [] if shield is None else [shield]
 
 
+def _load(name: str, path: Path) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def shield_at(revision: str) -> type:
+    """The ``Shield`` class of ``revision`` (a git revision of this repository): its ``shield.py`` and
+    ``shield_kernel.py`` (``git show``), loaded as modules of their own beside this tree's, the rest of
+    herdctl (barriers, qp) this tree's. For timing that revision's compiled loop and fallback in the same
+    turns as this tree's."""
+    root = Path(__file__).resolve().parent.parent
+    folder = Path(tempfile.mkdtemp(prefix="bench_shield_"))
+    tag = "".join(c if c.isalnum() else "_" for c in revision)
+    modules = {}
+    for stem in ("shield_kernel", "shield"):
+        source = subprocess.run(
+            ["git", "-C", str(root), "show", f"{revision}:herdctl/world/{stem}.py"],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
+        path = folder / f"{stem}_at_{tag}.py"
+        path.write_text(source)
+        modules[stem] = _load(f"_bench_{stem}_at_{tag}", path)
+    kernel = modules["shield_kernel"]
+    modules["shield"]._kernel = lambda: kernel  # that revision's loop, not this tree's
+    return modules["shield"].Shield
+
+
 def _env(name: str, n_worlds: int) -> HerdingVecEnv:
     """The training env of shield preset ``name``; with the :data:`BATCHED` suffix its shield runs the
-    batched NumPy path (the same results, the path before the compiled loop)."""
-    preset = name.removesuffix(BATCHED)
-    env = HerdingVecEnv(
-        env_config(compose([f"shield={preset}"])), n_worlds, seed=0, global_state_in_obs=True, processes=1
-    )
+    batched NumPy path (the same results, the path before the compiled loop), with a suffix of
+    :data:`_AGAINST` that revision's shield."""
+    preset, _, suffix = name.partition(" ")
+    config = env_config(compose([f"shield={preset}"]))
+    env = HerdingVecEnv(config, n_worlds, seed=0, global_state_in_obs=True, processes=1)
+    world = env.core.world
+    if f" {suffix}" in _AGAINST and world.shield is not None:
+        drone, cows = config.world.env.drone, config.world.env.cattle.max_speed
+        world.shield = _AGAINST[f" {suffix}"](config.world.shield, drone, cows)
     for shield in _shield_of(env):
         if name.endswith(BATCHED) and hasattr(shield, "filter_batched"):
             shield.filter = shield.filter_batched  # type: ignore[method-assign]
@@ -80,6 +129,7 @@ def env_step_times(
     counted. With ``batched``, ``drones`` and ``full`` also run on the batched NumPy path, in the same
     turns (a source tree without the compiled loop runs its only path twice)."""
     names = SHIELDS + ((f"drones{BATCHED}", f"full{BATCHED}") if batched else ())
+    names += tuple(f"{preset}{suffix}" for suffix in _AGAINST for preset in SHIELDS[1:])
     envs = {name: _env(name, n_worlds) for name in names}
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1.0, 1.0, size=(steps, envs["off"].num_envs, 2)).astype(np.float32)
@@ -211,9 +261,93 @@ def solver_times(problems: Problems, repeats: int) -> dict[str, dict[str, float]
     }
 
 
-def main(repeats: int = 15, steps: int = 20, n_worlds: int = 256, batched: bool = True) -> dict[str, float]:
-    """Both tables; returns ``{"<shield>/<actions>/ratio": step time / off's, "<solver>/<calls>/us": per
+Call = tuple[np.ndarray, ...]  # the arguments of one Shield.filter call
+
+
+def _recording(shield: Shield) -> list[Call]:
+    """Keep a copy of the arguments of every later ``shield.filter`` call."""
+    calls: list[Call] = []
+    fly = shield.filter
+
+    def record(*args: np.ndarray) -> tuple[np.ndarray, object]:
+        calls.append(tuple(np.array(a) for a in args))
+        return fly(*args)
+
+    shield.filter = record  # type: ignore[method-assign]
+    return calls
+
+
+def filter_inputs(n_worlds: int, steps: int) -> dict[str, list[Call]]:
+    """The inputs of ``steps`` ``Shield.filter`` calls of ``shield=full`` in the training env (random
+    actions, after 20 steps) and against rush at 12 drones in the herd (16 worlds, after 5 s)."""
+    env = _env("full", n_worlds)
+    try:
+        rng = np.random.default_rng(1)
+        env.reset()
+        for _ in range(20):
+            env.step(rng.uniform(-1.0, 1.0, size=(env.num_envs, 2)).astype(np.float32))
+        training = _recording(_shield_of(env)[0])
+        for _ in range(steps):
+            env.step(rng.uniform(-1.0, 1.0, size=(env.num_envs, 2)).astype(np.float32))
+    finally:
+        env.close()
+    config = world_config(compose(["shield=full", "drones.min=12", "drones.max=12"]))
+    world = HerdingWorld(config, 16, seed=0)
+    world.reset(drone_counts=12)
+    rush = RushController()
+    for _ in range(300):
+        world.step(rush.act(world))
+    assert world.shield is not None
+    rushing = _recording(world.shield)
+    for _ in range(steps):
+        world.step(rush.act(world))
+    return {"training env, random actions": training, "rush, 12 drones in the herd": rushing}
+
+
+def filter_times(inputs: dict[str, list[Call]], repeats: int) -> dict[str, dict[str, float]]:
+    """Milliseconds per call of ``Shield.filter`` alone (``shield=full``, ``solver=exact``) on the recorded
+    ``inputs``, this tree's and each :data:`_AGAINST` revision's, in turns (median of ``repeats``), with
+    the infeasible drones per call."""
+    config = world_config(compose(["shield=full"]))
+    classes = {"this tree": Shield, **{suffix.strip(" ()"): cls for suffix, cls in _AGAINST.items()}}
+    out: dict[str, dict[str, float]] = {}
+    for label, calls in inputs.items():
+        shields = {
+            name: cls(config.shield, config.env.drone, config.env.cattle.max_speed)
+            for name, cls in classes.items()
+        }
+        for shield in shields.values():
+            shield.filter(*calls[0])  # compiled (or loaded from the cache) before the clock runs
+            shield.infeasible = 0
+        times: dict[str, list[float]] = {name: [] for name in shields}
+        for _ in range(repeats):
+            for name, shield in shields.items():
+                start = time.perf_counter()
+                for call in calls:
+                    shield.filter(*call)
+                times[name].append((time.perf_counter() - start) / len(calls))
+        for name, shield in shields.items():
+            out[f"{label}/{name}"] = {
+                "ms": 1e3 * statistics.median(times[name]),
+                "infeasible": shield.infeasible / (repeats * len(calls)),
+            }
+    return out
+
+
+def main(
+    repeats: int = 15,
+    steps: int = 20,
+    n_worlds: int = 256,
+    batched: bool = True,
+    against: tuple[str, ...] = (),
+    solvers: bool = True,
+) -> dict[str, float]:
+    """Both tables (the second unless ``solvers`` is False); with ``against``, table 1 also times those
+    git revisions' shields (their compiled loop and fallback) as ``<preset> (<revision>)``, in the same
+    turns. Returns ``{"<shield>/<actions>/ratio": step time / off's, "<solver>/<calls>/us": per
     problem}``."""
+    _AGAINST.clear()
+    _AGAINST.update({f" ({revision})": shield_at(revision) for revision in against})
     result: dict[str, float] = {}
     for herder in (False, True):
         env = env_step_times(n_worlds, steps, repeats, herder=herder, batched=batched)
@@ -249,6 +383,22 @@ def main(repeats: int = 15, steps: int = 20, n_worlds: int = 256, batched: bool 
             ),
             rows,
         )
+    if _AGAINST:
+        timed = filter_times(filter_inputs(n_worlds, steps), repeats)
+        rows = []
+        for key, r in timed.items():
+            label, name = key.split("/")
+            base = timed[f"{label}/this tree"]["ms"]
+            rows.append((label, name, f"{r['ms']:.2f}", f"{r['ms'] / base:.2f}x", f"{r['infeasible']:.1f}"))
+            result[f"filter/{key}/ms"] = r["ms"]
+        print_table(
+            f"bench_shield: Shield.filter alone (shield=full, solver=exact) on {steps} recorded calls, "
+            f"median of {repeats}, interleaved",
+            ("workload", "shield", "ms/call", "vs this tree", "infeasible drones per call"),
+            rows,
+        )
+    if not solvers:
+        return result
     rows = []
     result_solvers: dict[str, float] = {}
     workloads = (
@@ -285,5 +435,22 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=15, help="turns of each shield (default 15)")
     parser.add_argument("--steps", type=int, default=20, help="env steps per turn (default 20)")
+    parser.add_argument(
+        "--against",
+        action="append",
+        default=[],
+        metavar="REV",
+        help="also time this git revision's shield (its loop and fallback) in the same turns; repeatable",
+    )
+    parser.add_argument("--no-batched", action="store_true", help="leave out the batched NumPy rows")
+    parser.add_argument(
+        "--no-solvers", action="store_true", help="leave out the second table (the QP solvers)"
+    )
     args = parser.parse_args()
-    main(repeats=args.repeats, steps=args.steps)
+    main(
+        repeats=args.repeats,
+        steps=args.steps,
+        batched=not args.no_batched,
+        against=tuple(args.against),
+        solvers=not args.no_solvers,
+    )
