@@ -15,8 +15,9 @@ the herd (``--herding-warmup`` steps, 600 = 10 s by default), and the rush contr
 herd (16 worlds, after 5 s). The timers cost about a microsecond a call, a few dozen calls per step.
 
 With ``shield.solver=exact`` (the default) the barriers and QPs run in one compiled call
-(:func:`herdctl.world.shield_kernel.shield_step`), timed as a whole; the NumPy functions below it then time
-only the infeasible drones' fallback.
+(:func:`herdctl.world.shield_kernel.shield_step`), timed as a whole, the infeasible drones' fallback
+included (from revision f3cbf85 on; an older tree's loop leaves the fallback to the NumPy functions below
+it, which then time it).
 
 Run: ``.venv/bin/python benchmarks/profile_shield.py [--steps N] [--repeats N] [--shield full|drones]``.
 It imports whichever herdctl is first on ``PYTHONPATH``, so the same script profiles an older source tree
@@ -153,7 +154,7 @@ def _plan() -> list[tuple[object, str, str]]:
         kernel = None
     return [
         (Shield, "filter", "filter: reference, breach check, scatter of results"),
-        (kernel, "shield_step", "compiled loop: barriers, breach check, QPs"),
+        (kernel, "shield_step", "compiled loop: barriers, breach check, QPs (and fallback)"),
         (Shield, "barrier_rows", "barriers: sensing, distances, layout"),
         (Shield, "_rows", "barriers: rows (h, L_f h) of sensed pairs"),
         (Shield, "_block", "barriers: pruning, layout"),

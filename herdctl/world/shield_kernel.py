@@ -249,7 +249,8 @@ def _unit_rows(nx, ny, offset, use, shift, m, unit_x, unit_y, level):  # type: i
 def _nearest_in_polytope(rows, beta, norm, count, point, tol, y):  # type: ignore[no-untyped-def]
     """The point of ``{y : rows[i] . y <= beta[i]}`` (``rows (count, 3)`` unit) nearest to ``point (3,)``,
     by the dual active-set method of Goldfarb and Idnani (1983, "A numerically stable dual method for
-    solving strictly convex quadratic programs", Math. Programming 27; the method DAQP also follows):
+    solving strictly convex quadratic programs", Math. Programming 27; DAQP, Arnström, Bemporad and
+    Axehill 2022, is a dual active-set method too), the active rows' basis rebuilt at every step:
     start at ``point``, add the most broken row (``norm[i]`` times its breach, in the caller's units,
     above ``tol``) with a full step, dropping active rows whose multiplier would turn negative (partial
     steps), until none is broken. Writes ``y (3,)``; returns False where the set is empty (or after
