@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -15,7 +15,7 @@ from herdctl.config.hydra import compose
 from herdctl.config.schema import ShieldConfig, WorldConfig, legacy_shield, preset_config, world_config
 from herdctl.control import RushConfig, RushController
 from herdctl.errors import ConfigError
-from herdctl.world import HerdingWorld
+from herdctl.world import HerdingWorld, shield_kernel
 from herdctl.world.qp import project_planar, solve_batch
 from herdctl.world.shield import BarrierRows, Shield, ShieldReport
 
@@ -304,6 +304,44 @@ def test_crowded_worlds_send_most_drones_to_the_fallback_on_both_paths():
             batch = (rng.uniform(-2.5, 2.5, (3, 8, 2)), pos, vel, rng.uniform(size=(3, 8)) < 0.9, herd)
             _compare_to_reference(compiled, batched, batch)
         assert compiled.infeasible > 0.3 * compiled.problems
+
+
+@st.composite
+def polytopes(draw):
+    """A point of R^3 and 1-12 half-spaces (unit normals, offsets in [-2, 2]): often empty, often not."""
+    m = draw(st.integers(1, 12))
+    normals = draw(arrays(float, (m, 3), elements=st.floats(-1, 1, **finite)))
+    normals = normals[np.linalg.norm(normals, axis=-1) > 0.1]
+    assume(len(normals) > 0)
+    normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
+    offsets = draw(arrays(float, len(normals), elements=st.floats(-2, 2, **finite)))
+    point = draw(arrays(float, 3, elements=st.floats(-3, 3, **finite)))
+    return point, normals, offsets
+
+
+@PROPERTY
+@given(polytopes())
+def test_the_fallbacks_active_set_solver_agrees_with_daqp(problem):
+    """The compiled fallback's least-relaxation solver (the nearest point of a polytope in R^3) on random
+    polytopes: where DAQP finds the nearest point, it finds the same one (to DAQP's 1e-6 primal tolerance);
+    where it finds one, that point meets every row; where it finds none, neither does DAQP."""
+    point, normals, offsets = problem
+    count = len(offsets)
+
+    def nearest(levels):
+        y = np.empty(3)
+        found = shield_kernel._nearest_in_polytope(normals, levels, np.ones(count), count, point, 1e-10, y)
+        return y, found
+
+    y, found = nearest(offsets)
+    x, (ok,) = solve_batch(np.eye(3), -point[None], normals[None], offsets[None])
+    if found:
+        assert (normals @ y - offsets).max() <= 1e-9
+    if ok and found:
+        np.testing.assert_allclose(y, x[0], atol=1e-5)
+    elif ok != found:
+        # Only a polytope within 1e-6 of empty may be judged differently.
+        assert not nearest(offsets - 1e-6)[1] if found else nearest(offsets + 1e-6)[1]
 
 
 def _kept_rows(shield: Shield, u_ref, vel, rows: BarrierRows) -> np.ndarray:
