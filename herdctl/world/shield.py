@@ -188,10 +188,10 @@ class Shield:
 
         With ``solver=exact`` the barriers, the QPs and the infeasible drones' fallback run in the compiled
         per-drone loop (:func:`herdctl.world.shield_kernel.shield_step`), which gives the same bits as
-        :meth:`filter_batched` wherever the QP is feasible, and the fallback's commands to within 1e-4 m/s
-        (:meth:`relax` takes its least relaxation from DAQP, which stops at its primal tolerance, the
-        loop from its own active-set solver: on rush in the herd they differ by a median 1e-11 m/s, at
-        most 2e-5); with ``daqp``, :meth:`filter_batched` solves them with DAQP.
+        :meth:`filter_batched` wherever the QP is feasible, and the fallback's commands to within 1e-5 m/s
+        (:meth:`relax` takes its least relaxation from DAQP, the loop from its own active-set solver: on
+        rush in the herd they differ by at most 5e-11 m/s, on crowded random geometries 1e-6); with
+        ``daqp``, :meth:`filter_batched` solves them with DAQP.
 
         Args:
             command: ``(W, D, 2)`` the controller's velocity commands, m/s.

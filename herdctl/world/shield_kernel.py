@@ -17,9 +17,9 @@ arrays, with the same floating-point operations in the same order, so that both 
    cow barriers kept hard where they and the bounds are feasible together, the other barriers relaxed by
    their least common amount, the relaxed QP solved as in 3. The reference finds that amount with DAQP;
    the loop solves the same 3-variable QP with a dual active-set method of its own
-   (:func:`_nearest_in_polytope`, Goldfarb and Idnani 1983) to 1e-10 m/s, where DAQP stops at its primal
-   tolerance (1e-6), so that the fallback's commands agree with the reference's to about 1e-4 m/s, not
-   bit for bit (``tests/test_shield.py``); the flags and counters agree exactly.
+   (:func:`_nearest_in_polytope`, Goldfarb and Idnani 1983), so that the fallback's commands agree with
+   the reference's to rounding (within 1e-5 m/s, ``tests/test_shield.py``; at most 5e-11 m/s on rush in
+   the herd), not bit for bit; the flags and counters agree exactly.
 
 Why compiled: the per-drone problems are tiny (a dozen rows, a few broken) and of uneven size, which NumPy
 can batch only by padding every drone to the widest one; the padded batch cost ~15 ms a step at 256 worlds
@@ -246,6 +246,21 @@ def _unit_rows(nx, ny, offset, use, shift, m, unit_x, unit_y, level):  # type: i
 
 
 @_jit
+def _active_basis(rows, active, q, basis, tri):  # type: ignore[no-untyped-def]
+    """An orthonormal basis ``basis[:q]`` (as rows) of the rows ``rows[active[:q]]`` by Gram-Schmidt, and
+    ``tri`` upper triangular with ``rows[active[a]] = sum_b tri[b, a] basis[b]``."""
+    for a in range(q):
+        v0, v1, v2 = rows[active[a], 0], rows[active[a], 1], rows[active[a], 2]
+        for b in range(a):
+            c = basis[b, 0] * v0 + basis[b, 1] * v1 + basis[b, 2] * v2
+            tri[b, a] = c
+            v0, v1, v2 = v0 - c * basis[b, 0], v1 - c * basis[b, 1], v2 - c * basis[b, 2]
+        length = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+        tri[a, a] = length
+        basis[a, 0], basis[a, 1], basis[a, 2] = v0 / length, v1 / length, v2 / length
+
+
+@_jit
 def _nearest_in_polytope(rows, beta, norm, count, point, tol, y):  # type: ignore[no-untyped-def]
     """The point of ``{y : rows[i] . y <= beta[i]}`` (``rows (count, 3)`` unit) nearest to ``point (3,)``,
     by the dual active-set method of Goldfarb and Idnani (1983, "A numerically stable dual method for
@@ -253,7 +268,9 @@ def _nearest_in_polytope(rows, beta, norm, count, point, tol, y):  # type: ignor
     Axehill 2022, is a dual active-set method too), the active rows' basis rebuilt at every step:
     start at ``point``, add the most broken row (``norm[i]`` times its breach, in the caller's units,
     above ``tol``) with a full step, dropping active rows whose multiplier would turn negative (partial
-    steps), until none is broken. Writes ``y (3,)``; returns False where the set is empty (or after
+    steps), until none is broken; then ``y`` is computed anew as the projection of ``point`` onto the
+    active rows' planes (the sum of the steps carried rounding that moved ``t`` by up to 1e-7 m/s where it
+    ran to hundreds). Writes ``y (3,)``; returns False where the set is empty (or after
     :data:`_ITERATIONS` steps)."""
     y[0], y[1], y[2] = point[0], point[1], point[2]
     active = np.empty(3, dtype=np.int64)
@@ -272,20 +289,24 @@ def _nearest_in_polytope(rows, beta, norm, count, point, tol, y):  # type: ignor
             if breach > worst:
                 worst, p = breach, i
         if p < 0:
+            # y anew, not as the sum of its steps: the projection of the point onto the active rows' planes.
+            _active_basis(rows, active, q, basis, tri)
+            for a in range(q):
+                i = active[a]
+                acc = rows[i, 0] * point[0] + rows[i, 1] * point[1] + rows[i, 2] * point[2] - beta[i]
+                for b in range(a):
+                    acc -= tri[b, a] * r[b]
+                r[a] = acc / tri[a, a]
+            y[0], y[1], y[2] = point[0], point[1], point[2]
+            for a in range(q):
+                y[0] -= r[a] * basis[a, 0]
+                y[1] -= r[a] * basis[a, 1]
+                y[2] -= r[a] * basis[a, 2]
             return True
         lam_p = 0.0
         added = False
         for _ in range(_ITERATIONS):
-            # Basis of the active rows, from scratch (at most 3 of them).
-            for a in range(q):
-                v0, v1, v2 = rows[active[a], 0], rows[active[a], 1], rows[active[a], 2]
-                for b in range(a):
-                    c = basis[b, 0] * v0 + basis[b, 1] * v1 + basis[b, 2] * v2
-                    tri[b, a] = c
-                    v0, v1, v2 = v0 - c * basis[b, 0], v1 - c * basis[b, 1], v2 - c * basis[b, 2]
-                length = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-                tri[a, a] = length
-                basis[a, 0], basis[a, 1], basis[a, 2] = v0 / length, v1 / length, v2 / length
+            _active_basis(rows, active, q, basis, tri)
             # The primal direction z (row p's part outside the active rows' span, reversed) and the dual
             # one r (how fast each active multiplier falls as row p's grows).
             z[0], z[1], z[2] = -rows[p, 0], -rows[p, 1], -rows[p, 2]
