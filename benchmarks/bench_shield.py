@@ -39,8 +39,10 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
+from typing import TypeVar
 
 import numpy as np
 
@@ -59,6 +61,7 @@ from herdctl.world.shield import BarrierRows, Shield  # noqa: E402
 
 SHIELDS = ("off", "drones", "full")
 BATCHED = " (batched)"  # the suffix of a preset run on Shield.filter_batched, the NumPy reference path
+T = TypeVar("T")
 _AGAINST: dict[str, type] = {}  # " (<revision>)": that revision's Shield class (--against)
 TARGET_RATIO = 1.2  # full / off step time (issue 15)
 
@@ -193,20 +196,26 @@ class _Recorder:
 Problems = list[tuple[np.ndarray, np.ndarray, BarrierRows]]
 
 
-def training_problems(n_worlds: int, steps: int) -> Problems:
-    """The QP batches ``shield=full`` poses in the training env under random actions (as table 1)."""
-    env = _env(f"full{BATCHED}", n_worlds)
+def _after_random_steps(name: str, n_worlds: int, steps: int, record: Callable[[Shield], T]) -> T:
+    """Step the training env of shield ``name`` 20 steps of uniform random actions, hand its shield to
+    ``record``, step ``steps`` more; returns what ``record`` returned (a recorder, filled by then)."""
+    env = _env(name, n_worlds)
     try:
         rng = np.random.default_rng(1)
         env.reset()
         for _ in range(20):
             env.step(rng.uniform(-1.0, 1.0, size=(env.num_envs, 2)).astype(np.float32))
-        recorder = _Recorder(_shield_of(env)[0])
+        kept = record(_shield_of(env)[0])
         for _ in range(steps):
             env.step(rng.uniform(-1.0, 1.0, size=(env.num_envs, 2)).astype(np.float32))
-        return recorder.problems
+        return kept
     finally:
         env.close()
+
+
+def training_problems(n_worlds: int, steps: int) -> Problems:
+    """The QP batches ``shield=full`` poses in the training env under random actions (as table 1)."""
+    return _after_random_steps(f"full{BATCHED}", n_worlds, steps, _Recorder).problems
 
 
 def rush_problems(steps: int) -> Problems:
@@ -280,17 +289,7 @@ def _recording(shield: Shield) -> list[Call]:
 def filter_inputs(n_worlds: int, steps: int) -> dict[str, list[Call]]:
     """The inputs of ``steps`` ``Shield.filter`` calls of ``shield=full`` in the training env (random
     actions, after 20 steps) and against rush at 12 drones in the herd (16 worlds, after 5 s)."""
-    env = _env("full", n_worlds)
-    try:
-        rng = np.random.default_rng(1)
-        env.reset()
-        for _ in range(20):
-            env.step(rng.uniform(-1.0, 1.0, size=(env.num_envs, 2)).astype(np.float32))
-        training = _recording(_shield_of(env)[0])
-        for _ in range(steps):
-            env.step(rng.uniform(-1.0, 1.0, size=(env.num_envs, 2)).astype(np.float32))
-    finally:
-        env.close()
+    training = _after_random_steps("full", n_worlds, steps, _recording)
     config = world_config(compose(["shield=full", "drones.min=12", "drones.max=12"]))
     world = HerdingWorld(config, 16, seed=0)
     world.reset(drone_counts=12)
