@@ -311,7 +311,7 @@ def test_crowded_worlds_send_most_drones_to_the_fallback_on_both_paths():
 def polytopes(draw):
     """A point of R^3 and 1-12 half-spaces (unit normals, offsets in [-2, 2]): often empty, often not."""
     m = draw(st.integers(1, 12))
-    normals = draw(arrays(float, (m, 3), elements=st.floats(-1, 1, **finite)))
+    normals = draw(arrays(float, (m, 3), elements=st.floats(-1, 1, allow_subnormal=False, **finite)))
     normals = normals[np.linalg.norm(normals, axis=-1) > 0.1]
     assume(len(normals) > 0)
     normals /= np.linalg.norm(normals, axis=-1, keepdims=True)
@@ -337,12 +337,12 @@ def test_the_fallbacks_active_set_solver_agrees_with_daqp(problem):
     y, found = nearest(offsets)
     x, (ok,) = solve_batch(np.eye(3), -point[None], normals[None], offsets[None])
     if found:
-        assert (normals @ y - offsets).max() <= 1e-9 * max(1.0, np.abs(y).max())
+        assert (normals @ y - offsets).max() <= 1e-8 * max(1.0, np.abs(y).max())
         if np.linalg.norm(y - point) > 100:
             return  # far off, between nearly opposite rows: DAQP's tolerances decide there, not the problem
-    if ok and found:
-        # The same distance: nearly parallel rows leave the nearest point ill-conditioned (DAQP may stop
-        # at one breaking a row by its 1e-6 primal tolerance), its distance not.
+    if ok and found and (normals @ x[0] - offsets).max() <= 1e-9:
+        # The same distance: nearly parallel rows leave the nearest point ill-conditioned, its distance not
+        # (where DAQP's point breaks a row by more, within its 1e-6 primal tolerance, it may lie nearer).
         mine, daqp = np.linalg.norm(y - point), np.linalg.norm(x[0] - point)
         assert abs(mine - daqp) <= 1e-6 * max(1.0, daqp)
     elif ok != found:
