@@ -56,8 +56,9 @@ def runs_command(
 ) -> None:
     """List runs: id, name, kind, status (dead: its process is gone), level reached, best effectiveness at 8
     drones, agent-steps, wall time, overrides. Newest first unless --sort says otherwise."""
+    from herdctl.progress import table_console
     from herdctl.registry.records import list_runs
-    from herdctl.registry.render import console, runs_caption, runs_table
+    from herdctl.registry.render import runs_caption, runs_table
 
     if ctx.invoked_subcommand is not None:
         given = [f"--{k}" for k, v in (("status", status), ("name", name), ("kind", kind)) if v is not None]
@@ -69,7 +70,7 @@ def runs_command(
             )
         return
     scan, records = list_runs(_root(ctx, root), status=status, name=name, kind=kind, sort=sort)
-    out = console()
+    out = table_console()
     if records:
         out.print(runs_table(records))
     out.print(runs_caption(records, scan))
@@ -86,12 +87,13 @@ def show_command(
     root: RootOption = None,
 ) -> None:
     """Show one run: manifest, curriculum progress, checkpoints, evaluations and its composed config."""
+    from herdctl.progress import table_console
     from herdctl.registry.details import run_details
     from herdctl.registry.records import resolve_run, scan_runs
-    from herdctl.registry.render import console, details_renderables
+    from herdctl.registry.render import details_renderables
 
     details = run_details(resolve_run(scan_runs(_root(ctx, root)), run_id))
-    out = console()
+    out = table_console()
     for renderable in details_renderables(details):
         out.print(renderable)
 
@@ -103,12 +105,13 @@ def compare_command(
     root: RootOption = None,
 ) -> None:
     """Compare runs side by side: key metrics, and every config key whose value differs."""
+    from herdctl.progress import table_console
     from herdctl.registry.details import compare_runs
     from herdctl.registry.records import resolve_runs, scan_runs
-    from herdctl.registry.render import comparison_renderables, console
+    from herdctl.registry.render import comparison_renderables
 
     comparison = compare_runs(resolve_runs(scan_runs(_root(ctx, root)), run_ids))
-    out = console()
+    out = table_console()
     for renderable in comparison_renderables(comparison):
         out.print(renderable)
 

@@ -7,13 +7,12 @@ from pathlib import Path
 from typing import Any
 
 from rich import box
-from rich.console import Console, RenderableType
+from rich.console import RenderableType
 from rich.panel import Panel
 from rich.syntax import Syntax
 from rich.table import Table
 from rich.text import Text
 
-from herdctl.progress import table_console
 from herdctl.registry.details import ABSENT, Comparison, RunDetails
 from herdctl.registry.records import EVAL_DRONES, RunRecord, Scan
 
@@ -25,11 +24,6 @@ STATUS_STYLES = {
     "failed": "red",
     "dead": "bold red",
 }
-
-
-def console() -> Console:
-    """A console for the ``runs`` commands (:func:`herdctl.progress.table_console`)."""
-    return table_console()
 
 
 # -- values ----------------------------------------------------------------------------------------------
