@@ -293,11 +293,22 @@ def sweep_size(overrides: Sequence[str]) -> int | None:
     return jobs
 
 
-def _note_job_done(sweep_dir: Path, total: int | None, outcome: JobOutcome) -> None:
-    """One line per finished job of a sweep: how many of its jobs are done (the outcomes its jobs left,
-    whichever process ran them) and how this one ended."""
+def _note_job_done(sweep_dir: Path, num: int, total: int | None, outcome: JobOutcome) -> None:
+    """Write job ``num``'s outcome and log one line: how many of the sweep's jobs are done (the outcomes its
+    jobs left, whichever process ran them) and how this one ended. The write and the count hold one lock
+    (POSIX ``flock``; none where there is no ``fcntl``), so two jobs that end together count 2 and 3, not
+    3 and 3."""
     folder = sweep_dir / OUTCOMES_DIR
-    done = len(list(folder.glob("*.json"))) if folder.is_dir() else 0
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / ".lock", "a") as lock:
+        try:
+            import fcntl
+
+            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        except ImportError:
+            pass
+        _write_outcome(sweep_dir, num, outcome)
+        done = len(list(folder.glob("*.json")))
     of = "" if total is None else f" of {total}"
     how = "completed" if outcome.ok else f"failed: {outcome.error}"
     logging.getLogger("herdctl").info(
@@ -363,8 +374,7 @@ def run_hydra(
         finally:
             sys.argv = hydra_argv
         if parsed.multirun:  # the job may run in another process: its outcome goes through a file
-            _write_outcome(Path(runtime.sweep.dir), int(runtime.job.num), outcome)
-            _note_job_done(Path(runtime.sweep.dir), jobs, outcome)
+            _note_job_done(Path(runtime.sweep.dir), int(runtime.job.num), jobs, outcome)
         else:
             outcomes.append(outcome)
 
