@@ -16,6 +16,10 @@ share (episodes are the trials).
 ``--level N`` (1-based, default 1) reads level N's points instead, its windows taken over that level's own
 agent-steps (from the end of the level before it); ``--level all`` gives one row per level a run trained,
 which is how a whole curriculum's run is read (one run folder is also accepted in place of a sweep).
+
+A resumed run's points come from every attempt's log (``train.mcap``, ``train-2.mcap``, ...), in order; an
+attempt's points from the next attempt's first agent-step on are dropped, since the resumed attempt played
+those rollouts again from its checkpoint.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from herdctl.report.inputs import attempt_logs
 from herdctl.tracking import McapLogReader, flatten_metrics
 
 ENDINGS = ("collision", "success", "time_limit", "centroid_distance", "isolation", "altitude")
@@ -59,26 +64,32 @@ def wilson(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:
     return centre - half, centre + half
 
 
+def metric_points(run: Path) -> list[dict]:
+    """``run``'s ``/train/metrics`` points over all its attempts, each agent-step once (module doc)."""
+    points: list[dict] = []
+    for log in attempt_logs(run / "logs"):
+        attempt = [flatten_metrics(m.data) for m in McapLogReader(log).iter_messages("/train/metrics")]
+        if attempt:
+            resumed_at = int(attempt[0]["agent_steps"])
+            points = [p for p in points if int(p["agent_steps"]) < resumed_at] + attempt
+    return points
+
+
 def trained_levels(run: Path) -> list[int]:
-    """The 1-based levels with ``/train/metrics`` points in ``run``'s training log, in order."""
-    log = run / "logs" / "train.mcap"
-    if not log.is_file():
-        return []
-    points = (flatten_metrics(m.data) for m in McapLogReader(log).iter_messages("/train/metrics"))
-    return sorted({int(p["level"]) for p in points if "level" in p})
+    """The 1-based levels with ``/train/metrics`` points in ``run``'s training logs, in order."""
+    return sorted({int(p["level"]) for p in metric_points(run) if "level" in p})
 
 
 def summarise_run(run: Path, level: int = 1) -> dict | None:
     """One run folder's row for ``level`` (1-based), or None where it has no metrics of that level."""
     manifest_path = run / "manifest.json"
-    log = run / "logs" / "train.mcap"
-    if not manifest_path.is_file() or not log.is_file():
+    if not manifest_path.is_file() or not attempt_logs(run / "logs"):
         return None
     manifest = json.loads(manifest_path.read_text())
     ablation = next(
         (o.split("=", 1)[1] for o in manifest.get("overrides", []) if o.startswith("+ablation=")), "-"
     )
-    every = [flatten_metrics(m.data) for m in McapLogReader(log).iter_messages("/train/metrics")]
+    every = metric_points(run)
     points = [p for p in every if p.get("level") == level]
     if not points:
         return None

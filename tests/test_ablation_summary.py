@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -12,7 +13,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 import ablation_summary  # noqa: E402
 
-from herdctl.tracking import McapLogReader, flatten_metrics  # noqa: E402
+from herdctl.tracking import McapLogReader, McapLogWriter, flatten_metrics  # noqa: E402
 
 
 def _points(run: Path) -> list[dict]:
@@ -46,6 +47,31 @@ def test_level_all_prints_one_row_per_level_and_a_bad_level_is_refused(tiny_run,
     assert [line.split("|")[1].strip() for line in table[2:]] == [f"{n} {names[n]}" for n in sorted(names)]
     assert ablation_summary.main([str(run), "--level", "0"]) == 2
     assert "--level '0' is not allowed: a level number >= 1, or 'all'" in capsys.readouterr().err
+
+
+def test_a_resumed_run_reads_every_attempt_and_counts_replayed_rollouts_once(tiny_run, tmp_path) -> None:
+    """Split one run's log as a resume splits it: attempt 2 replays attempt 1's last two rollouts."""
+    run = Path(tiny_run.output_dir)
+    points = _points(run)
+    resumed = tmp_path / "resumed"
+    shutil.copytree(run, resumed)
+    (resumed / "logs" / "train.mcap").unlink()
+    k = len(points) // 2
+    for name, part in (("train.mcap", points[: k + 2]), ("train-2.mcap", points[k:])):
+        with McapLogWriter(resumed / "logs" / name) as log:
+            for i, point in enumerate(part):
+                log.write_metrics("/train/metrics", point, float(i))
+    assert ablation_summary.metric_points(resumed) == points
+    levels = ablation_summary.trained_levels(run)
+    assert ablation_summary.trained_levels(resumed) == levels
+    for level in levels:
+        row = ablation_summary.summarise_run(resumed, level)
+        whole = ablation_summary.summarise_run(run, level)
+        # as JSON, where NaN (a window with no episodes) equals NaN
+        assert json.dumps({**row, "path": ""}) == json.dumps({**whole, "path": ""})
+    # attempt 1 alone (what the script read before) misses the rest of the run: the check above can fail
+    (resumed / "logs" / "train-2.mcap").unlink()
+    assert ablation_summary.metric_points(resumed) == points[: k + 2] != points
 
 
 @pytest.mark.parametrize("level", ["1", "2"])
