@@ -3,7 +3,8 @@
 Read top to bottom it is the algorithm: build the environment and the model, then for every curriculum
 level set the task, learn until the level is mastered or its budget spent, and checkpoint; log every update;
 evaluate on fixed dev-split scenarios every ``train.eval.every`` agent-steps
-(:mod:`herdctl.train.periodic_eval`).
+(:mod:`herdctl.train.periodic_eval`; the run's bookkeeping of it, due dates and the best,
+:mod:`herdctl.train.eval_bookkeeping`).
 Checkpoints are taken at rollout boundaries and hold everything that decides the run's future
 (:mod:`herdctl.train.boundary`), so that a resumed run continues exactly as it would have gone on
 (:class:`Trainer`). A new or resumed run is started by :mod:`herdctl.train.launch`, after everything that
@@ -53,9 +54,9 @@ from herdctl.train.callback import CurriculumCallback
 from herdctl.train.checks import check_checkpoint
 from herdctl.train.curriculum import PromotionTracker
 from herdctl.train.display import Snapshot, TrainingDisplay
+from herdctl.train.eval_bookkeeping import EvalBookkeepingMixin
 from herdctl.train.model import build_model
 from herdctl.train.normalize import ReturnNormalizer
-from herdctl.train.periodic_eval import PeriodicEvaluator
 from herdctl.train.plan import (
     TrainingPlan,
 )
@@ -100,7 +101,7 @@ def open_train_log(run: RunFolder, checkpoint: Path | None = None) -> McapLogWri
     return mcap
 
 
-class Trainer:
+class Trainer(EvalBookkeepingMixin):
     """One training run: the environment, the model and the curriculum loop.
 
     A resumed run is a continuation: a checkpoint holds every state that decides the run's future (the
@@ -184,18 +185,7 @@ class Trainer:
         }
         # Evaluation during training (train.eval): its counters are checkpointed with the others, so a
         # resumed run evaluates at the same points and keeps the same best.
-        self.evaluator: PeriodicEvaluator | None = None
-        if plan.train.eval.enabled:
-            self.evaluator = PeriodicEvaluator(plan.env, plan.train.eval)
-            self.counters.update(
-                next_eval=plan.train.eval.every,  # agent-steps past which the next evaluation is due
-                eval_due=False,  # one is due at the next rollout boundary
-                evals=0,  # evaluations so far
-                best_effectiveness=None,  # the best mean effectiveness at train.eval.best_at drones
-                best_agent_steps=None,  # agent-steps of that evaluation (best.zip)
-                evals_wall_s=0.0,  # of which spent in evaluations
-                last_eval_steps=-1,  # agent-steps of the last evaluation (the run's end gets one if not)
-            )
+        self._start_evals()
         self.model = self._new_model()
         if resume_from is not None:
             self._restore(resume_from)
@@ -311,82 +301,6 @@ class Trainer:
             self.counters["checkpoint_due"] = False
             self.boundary.counters["checkpoint_due"] = False
             self._periodic_checkpoint()
-
-    def _periodic_eval(self, final: bool = False) -> bool:
-        """Evaluate the current actor on the fixed scenarios, log the point to ``/train/eval`` and keep the
-        best; True if this point is the best so far (strictly better, as ``EvalCallback`` keeps its best).
-        ``final``: the point at the run's end, after the last level."""
-        assert self.evaluator is not None
-        counters = self.counters
-        wall, spent = self.wall_s, float(counters["evals_wall_s"])  # as the weights stand, before this one
-        if self.ui is not None:
-            self.ui.set_status(
-                f"evaluating: {self.plan.train.eval.episodes} dev episodes at each of "
-                f"{list(self.plan.train.eval.drone_counts or ())} drones"
-            )
-        point = self.evaluator.evaluate(self.model.policy)
-        if self.ui is not None:
-            self.ui.set_status("")
-        counters["evals"] += 1
-        counters["evals_wall_s"] = spent + point.eval_s
-        counters["last_eval_steps"] = int(self.state["agent_steps"])
-        score = point.effectiveness[self.plan.train.eval.best_at]
-        best = counters["best_effectiveness"] is None or score > counters["best_effectiveness"]
-        if best:
-            counters.update(best_effectiveness=score, best_agent_steps=int(self.state["agent_steps"]))
-        level = int(self.state["level"])
-        message = self.evaluator.message(
-            point,
-            agent_steps=int(self.state["agent_steps"]),
-            wall_s=wall,
-            evals_wall_s=spent,
-            evaluation=int(counters["evals"]),
-            final=final,
-            level=level + 1,
-            level_name=self.plan.curriculum.levels[level].name,
-            best=best,
-            best_effectiveness=counters["best_effectiveness"],
-            best_agent_steps=counters["best_agent_steps"],
-        )
-        if self.mcap is not None:
-            self.mcap.write_metrics(formats.TRAIN_EVAL, message, self.mcap.elapsed_s())
-        if self.outputs is not None:
-            self.outputs.write("eval", message, int(self.state["agent_steps"]), keep_namespaces=False)
-        counts = ", ".join(f"{c}: {point.effectiveness[c]:.1f} %" for c in self.plan.train.eval.drone_counts)
-        log.info(
-            "eval %d at %s agent-steps (%d dev episodes per count, %.0f s): %s%s",
-            counters["evals"],
-            f"{self.state['agent_steps']:,}",
-            self.plan.train.eval.episodes,
-            point.eval_s,
-            counts,
-            " (best so far: best.zip)" if best else "",
-        )
-        if best:
-            self.run_folder.update(extra={"eval_best": self._best_record()})
-        return best
-
-    def _final_eval_due(self) -> bool:
-        """Whether the run's end gets an evaluation: one of ``train.eval`` that has evaluated before (a run
-        shorter than ``every`` gets none) and not yet at these agent-steps."""
-        if self.evaluator is None or not self.counters["evals"]:
-            return False
-        return int(self.counters["last_eval_steps"]) != int(self.state["agent_steps"])
-
-    def _best_record(self) -> dict[str, Any]:
-        """What ``best.zip`` scored and on what (the manifest's ``extra.eval_best``)."""
-        cfg = self.plan.train.eval
-        return {
-            "effectiveness": self.counters["best_effectiveness"],
-            "agent_steps": self.counters["best_agent_steps"],
-            "drone_count": cfg.best_at,
-            "episodes": cfg.episodes,
-            "split": "dev",
-            "seed": cfg.seed,
-            "episode_seconds": cfg.episode_seconds,
-            "shield": self.plan.env.world.shield.label,
-            "checkpoint": "best.zip",
-        }
 
     def _periodic_checkpoint(self) -> None:
         steps = self.state["agent_steps"]
