@@ -20,7 +20,8 @@ from herdctl.report.cli import render_command, report_command
 from herdctl.report.compute import ReportOptions
 from herdctl.report.document import fmt
 from herdctl.report.eval_data import timing_gaps
-from herdctl.report.inputs import load_training_run, read_scene
+from herdctl.report.inputs import load_training_run
+from herdctl.report.logs import read_scene
 from herdctl.report.render import DEFAULT_FPS, frame_indices
 
 PNG = b"\x89PNG\r\n\x1a\n"

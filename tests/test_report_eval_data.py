@@ -14,7 +14,7 @@ from herdctl.protocol.episodes import summarise
 from herdctl.report import episode_data as ep
 from herdctl.report import eval_data as ev
 from herdctl.report.errors import ReportInputError
-from herdctl.report.inputs import EvalSource, load_eval_source
+from herdctl.report.eval_folder import EvalSource, load_eval_source
 from herdctl.report.table import table_from_rows
 from herdctl.tracking.formats import EPISODE_COLUMNS
 

@@ -14,7 +14,7 @@ from matplotlib.colors import to_hex
 from herdctl.report import plots, train_plots
 from herdctl.report.episode_data import EpisodeFigure, TrajectorySegments, segment_bounds
 from herdctl.report.eval_data import BoxGroup, Label, TimingRow, timing_gaps
-from herdctl.report.inputs import SceneFrames
+from herdctl.report.logs import SceneFrames
 from herdctl.report.render import _scene
 from herdctl.report.stats import box_stats
 from herdctl.report.train_data import (

@@ -14,15 +14,9 @@ from conftest import SWEEP_FAILURE, cut_file
 
 from herdctl.errors import HerdctlError
 from herdctl.report.errors import EmptyInputError, ReportInputError
-from herdctl.report.inputs import (
-    attempt_logs,
-    folder_kind,
-    load_eval_source,
-    load_inputs,
-    load_sweep,
-    load_training_run,
-    read_scene,
-)
+from herdctl.report.eval_folder import load_eval_source
+from herdctl.report.inputs import attempt_logs, folder_kind, load_inputs, load_sweep, load_training_run
+from herdctl.report.logs import read_scene
 from herdctl.report.train_data import time_to_quality
 from herdctl.tracking import McapLogReader, RunFolder, flatten_metrics
 from herdctl.tracking.formats import train_scene_topic

@@ -11,7 +11,7 @@ from matplotlib import animation
 from PIL import Image
 
 from herdctl.report.errors import RenderError
-from herdctl.report.inputs import read_scene
+from herdctl.report.logs import read_scene
 from herdctl.report.render import frame_indices, pick_scene, render_episode
 
 

@@ -13,7 +13,8 @@ Damaged MCAP files are read up to their last whole chunk and named in the report
 
 Layers, each using only those above it:
 
-- :mod:`~herdctl.report.table`, :mod:`~herdctl.report.inputs`: reading folders into typed data;
+- :mod:`~herdctl.report.table`, :mod:`~herdctl.report.logs` (MCAP logs), :mod:`~herdctl.report.eval_folder`,
+  :mod:`~herdctl.report.inputs`: reading folders into typed data;
 - :mod:`~herdctl.report.stats`, :mod:`~herdctl.report.eval_data`, :mod:`~herdctl.report.episode_data`,
   :mod:`~herdctl.report.train_data`: the numbers behind every figure and table (pure functions, tested
   against ``episodes.csv``);

@@ -8,12 +8,8 @@ from dataclasses import dataclass, field
 from herdctl.report import episode_data as ep
 from herdctl.report import eval_data as ev
 from herdctl.report.errors import ReportInputError
-from herdctl.report.inputs import (
-    Inputs,
-    LogFile,
-    TrainingRun,
-    read_scene,
-)
+from herdctl.report.inputs import Inputs, TrainingRun
+from herdctl.report.logs import LogFile, read_scene
 from herdctl.report.stats import BOOTSTRAP_RESAMPLES, CONFIDENCE
 from herdctl.report.table import EpisodeTable
 from herdctl.report.train_data import (

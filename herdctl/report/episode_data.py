@@ -20,7 +20,8 @@ import numpy as np
 
 from herdctl.report.errors import ReportInputError
 from herdctl.report.eval_data import BASELINE_NAMES, PAPER_FOCUS_DRONES, Label
-from herdctl.report.inputs import EpisodeSeries, EvalSource, SceneFrames
+from herdctl.report.eval_folder import EpisodeSeries, EvalSource
+from herdctl.report.logs import SceneFrames
 from herdctl.report.table import EpisodeTable
 
 SEGMENTS = 4  # Figure 5 (a-d)

@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from herdctl.report.inputs import EvalSource
+from herdctl.report.eval_folder import EvalSource
 from herdctl.report.stats import (
     BOOTSTRAP_RESAMPLES,
     CONFIDENCE,

@@ -11,7 +11,8 @@ Only files are read, nothing is re-run:
 - a sweep folder ``runs/sweeps/<date>/<time>-<name>/``: ``sweep.json`` and its jobs' run folders.
 
 An MCAP file cut short (the writing process was killed) is read up to its last whole chunk and listed in
-:attr:`LogFile.problem`; a run or evaluation with nothing in it raises :class:`EmptyInputError`.
+:attr:`~herdctl.report.logs.LogFile.problem` (:mod:`herdctl.report.logs`); a run or evaluation with nothing in
+it raises :class:`EmptyInputError`. An evaluation folder is read by :mod:`herdctl.report.eval_folder`.
 """
 
 from __future__ import annotations
@@ -20,135 +21,26 @@ import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, NamedTuple
-
-import numpy as np
-from mcap.exceptions import McapError
-from mcap.reader import SeekingReader
+from typing import Any, Literal
 
 from herdctl.report.errors import EmptyInputError, ReportInputError
-from herdctl.report.table import EpisodeTable, read_episodes_csv
+from herdctl.report.eval_folder import EvalSource, load_eval_source
+from herdctl.report.logs import LogFile, log_topics, read_messages
 from herdctl.report.train_data import group_key, merge_attempts
-from herdctl.tracking import (
-    LoggedMessage,
-    McapLogReader,
-    RunFolder,
-    RunManifest,
-    flatten_metrics,
-    scene_positions,
-)
+from herdctl.tracking import RunFolder, RunManifest, flatten_metrics
 from herdctl.tracking.errors import TrackingError
 from herdctl.tracking.formats import (
     EPISODES_CSV,
-    EVAL_EPISODES,
-    EVAL_LOG,
     MANIFEST,
-    SUMMARY_JSON,
-    SUMMARY_ROWS,
     SWEEP_JOBS,
     SWEEP_JSON,
     TRAIN_EVAL,
     TRAIN_METRICS,
-    parse_eval_scene_topic,
     parse_train_log_name,
     parse_train_scene_topic,
 )
-from herdctl.tracking.mcap_reader import MCAP_MAGIC
-
-_SUMMARY_ERRORS = (McapError, ValueError, KeyError, IndexError, EOFError, RuntimeError, OSError)
 
 FolderKind = Literal["train", "eval", "sweep"]
-
-
-class LogFile(NamedTuple):
-    """How an MCAP file read.
-
-    :param path: the file.
-    :param complete: whether it was whole; ``False``: cut short, read up to its last whole chunk.
-    :param problem: why it is incomplete (names the file and the byte), else ``None``.
-    :param messages: messages recovered from it (of the topics the report read).
-    """
-
-    path: Path
-    complete: bool
-    problem: str | None
-    messages: int
-
-
-def read_messages(path: Path, topics: str | Sequence[str]) -> tuple[list[LoggedMessage], LogFile]:
-    """The messages of ``topics`` in ``path`` and how the file read; a damaged file gives what it holds."""
-    try:
-        reader = McapLogReader(path)
-        messages = reader.read(topics)
-    except TrackingError as exc:
-        raise ReportInputError(f"cannot read {path}: {exc}") from exc
-    return messages, LogFile(path, bool(reader.complete), reader.problem, len(messages))
-
-
-def log_topics(path: Path) -> dict[str, int]:
-    """Messages per topic: from the file's summary when it is whole, else by reading what it holds."""
-    with open(path, "rb") as fh:
-        fh.seek(0, 2)
-        size = fh.tell()
-        summary = None
-        if size >= 2 * len(MCAP_MAGIC):
-            fh.seek(-len(MCAP_MAGIC), 2)
-            if fh.read(len(MCAP_MAGIC)) == MCAP_MAGIC:
-                fh.seek(0)
-                try:
-                    summary = SeekingReader(fh).get_summary()
-                except _SUMMARY_ERRORS:
-                    summary = None
-    if summary is not None and summary.statistics is not None:
-        counts = summary.statistics.channel_message_counts
-        return {ch.topic: counts.get(cid, 0) for cid, ch in summary.channels.items()}
-    try:
-        return McapLogReader(path).topic_counts()
-    except TrackingError as exc:
-        raise ReportInputError(f"cannot read {path}: {exc}") from exc
-
-
-class SceneFrames(NamedTuple):
-    """An episode's recorded positions.
-
-    :param times: ``(T,)`` seconds since the first frame.
-    :param drones: ``(T, D, 2)`` drone positions, m.
-    :param cows: ``(T, C, 2)`` cow positions, m.
-    """
-
-    times: np.ndarray
-    drones: np.ndarray
-    cows: np.ndarray
-
-
-def scene_frames(messages: Sequence[LoggedMessage], source: str = "scene") -> SceneFrames:
-    """Stack ``foxglove.SceneUpdate`` messages of one episode into arrays.
-
-    :raises ReportInputError: no messages, or frames with differing numbers of drones or cows.
-    """
-    if not messages:
-        raise ReportInputError(f"{source} has no scene messages")
-    positions = [scene_positions(m.data) for m in messages]
-    shapes = {(p.drones.shape, p.cows.shape) for p in positions}
-    if len(shapes) > 1:
-        raise ReportInputError(
-            f"{source} mixes frames of different sizes {sorted(shapes)}: expected one drone and cow count"
-        )
-    times = np.array([m.log_time_ns for m in messages], dtype=float) / 1e9
-    return SceneFrames(
-        times - times[0],
-        np.stack([p.drones for p in positions]),
-        np.stack([p.cows for p in positions]),
-    )
-
-
-def read_scene(path: Path, topic: str) -> tuple[SceneFrames, LogFile]:
-    """The frames of one scene topic."""
-    messages, log = read_messages(path, topic)
-    try:
-        return scene_frames(messages, f"{path} topic {topic}"), log
-    except TrackingError as exc:
-        raise ReportInputError(f"{path} topic {topic}: {exc}") from exc
 
 
 # -- training runs ---------------------------------------------------------------------------------------
@@ -237,187 +129,6 @@ def load_training_run(path: str | Path) -> TrainingRun:
         )
     evals, _ = merge_attempts(eval_attempts)
     return TrainingRun(folder, run.manifest, records, logs, superseded, scenes, evals)
-
-
-# -- evaluation folders ----------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class EpisodeSeries:
-    """One evaluated episode's series from ``/eval/episodes``.
-
-    :param controller: the controller's name.
-    :param drone_count: drones flying.
-    :param episode: the scenario id.
-    :param dt: seconds per sample (10 Hz: 0.1).
-    :param steps: control steps the episode lasted.
-    :param ending: how it ended (``collision``, ``time_limit``, ...).
-    :param series: name -> ``(S,)`` samples; NaN for nulls.
-    :param goal: task=drive: the goal paddock (``x``, ``y``, ``radius``, m) and the episode's goal metrics;
-        ``None`` without one (and in logs written before the drive task).
-    """
-
-    controller: str
-    drone_count: int
-    episode: int
-    dt: float
-    steps: int
-    ending: str
-    series: dict[str, np.ndarray]
-    goal: dict[str, Any] | None = None
-
-
-def episode_series(data: Any, source: str) -> EpisodeSeries:
-    """Check and convert one decoded ``/eval/episodes`` message."""
-    if not isinstance(data, dict):
-        raise ReportInputError(f"{source}: an /eval/episodes message must be a JSON object, got {data!r:.60}")
-    required = ("controller", "drone_count", "episode", "dt", "steps", "ending", "series")
-    missing = [k for k in required if k not in data]
-    if missing:
-        raise ReportInputError(f"{source}: an /eval/episodes message lacks {', '.join(missing)}")
-    series = data["series"]
-    if not isinstance(series, dict):
-        raise ReportInputError(f"{source}: 'series' must map names to lists, got {type(series).__name__}")
-    dt = data["dt"]
-    if not isinstance(dt, (int, float)) or isinstance(dt, bool) or not dt > 0:
-        raise ReportInputError(f"{source}: 'dt' is {dt!r}: expected seconds per sample > 0")
-    return EpisodeSeries(
-        controller=str(data["controller"]),
-        drone_count=int(data["drone_count"]),
-        episode=int(data["episode"]),
-        dt=float(dt),
-        steps=int(data["steps"]),
-        ending=str(data["ending"]),
-        series={str(k): np.array(v, dtype=float) for k, v in series.items() if isinstance(v, list)},
-        goal=data.get("goal") if isinstance(data.get("goal"), dict) else None,
-    )
-
-
-SceneKey = tuple[str, int, int]  # controller, drone count, episode
-
-
-@dataclass
-class EvalSource:
-    """An evaluation folder.
-
-    :param path: the folder.
-    :param manifest: its manifest (``None`` if it has none).
-    :param table: ``episodes.csv``.
-    :param summary: the rows of ``summary.json`` (empty if absent).
-    :param log: how ``logs/eval.mcap`` read (``None`` if absent).
-    :param series: the ``/eval/episodes`` messages recovered.
-    :param scenes: scene topics by (controller, drone count, episode).
-    :param notes: what the report should say about this folder (missing files, disagreements).
-    """
-
-    path: Path
-    manifest: RunManifest | None
-    table: EpisodeTable
-    summary: list[dict[str, Any]]
-    log: LogFile | None
-    series: list[EpisodeSeries]
-    scenes: dict[SceneKey, str]
-    notes: list[str] = field(default_factory=list)
-
-    @property
-    def name(self) -> str:
-        """The folder's name."""
-        return self.path.name
-
-    @property
-    def scenario_seed(self) -> int | None:
-        """The seed of the evaluated scenarios (manifest ``extra.seed``), if recorded."""
-        seed = self.manifest.extra.get("seed") if self.manifest else None
-        return seed if isinstance(seed, int) and not isinstance(seed, bool) else None
-
-    @property
-    def log_path(self) -> Path:
-        """``logs/eval.mcap``."""
-        return self.path / "logs" / EVAL_LOG
-
-
-def _check_unique_episodes(table: EpisodeTable, path: Path) -> None:
-    seen: set[tuple[Any, ...]] = set()
-    columns = (table["controller"].tolist(), table["drone_count"].tolist(), table["episode"].tolist())
-    for key in zip(*columns, strict=True):
-        if key in seen:
-            raise ReportInputError(
-                f"{path}/episodes.csv lists controller {key[0]}, {key[1]} drones, episode {key[2]} twice: "
-                "expected one row per controller, drone count and episode"
-            )
-        seen.add(key)
-
-
-def _summary_notes(summary: list[dict[str, Any]], table: EpisodeTable, path: Path) -> list[str]:
-    notes = []
-    for row in summary:
-        try:
-            group = table.where(controller=row["controller"], drone_count=row["drone_count"])
-        except KeyError:
-            continue
-        expected = (row.get("episodes"), row.get("collisions"))
-        found = (len(group), int(group["collided"].sum()))
-        if expected != found:
-            notes.append(
-                f"{path}/summary.json says {expected[0]} episodes and {expected[1]} collisions for "
-                f"{row['controller']} at {row['drone_count']} drones, episodes.csv holds {found[0]} and "
-                f"{found[1]}: the report uses episodes.csv"
-            )
-    return notes
-
-
-def load_eval_source(path: str | Path) -> EvalSource:
-    """Read an evaluation folder.
-
-    :raises ReportInputError: a damaged manifest, table or log.
-    :raises EmptyInputError: no ``episodes.csv``, or one without rows.
-    """
-    folder = Path(path)
-    manifest = None
-    notes: list[str] = []
-    if (folder / MANIFEST).is_file():
-        try:
-            manifest = RunFolder.open(folder).manifest
-        except TrackingError as exc:
-            raise ReportInputError(str(exc)) from exc
-    else:
-        notes.append(f"{folder} has no manifest.json: its controller, seed and checkpoint are unknown")
-    csv_path = folder / EPISODES_CSV
-    if not csv_path.is_file():
-        status = f" (status {manifest.status.value})" if manifest else ""
-        raise EmptyInputError(
-            f"evaluation folder {folder}{status} has no episodes.csv: an evaluation writes one row per "
-            "episode there when its episodes finish"
-        )
-    table = read_episodes_csv(csv_path)
-    _check_unique_episodes(table, folder)
-    summary: list[dict[str, Any]] = []
-    summary_path = folder / SUMMARY_JSON
-    if summary_path.is_file():
-        try:
-            rows = json.loads(summary_path.read_text(encoding="utf-8")).get(SUMMARY_ROWS, [])
-        except (ValueError, AttributeError, OSError) as exc:
-            raise ReportInputError(f'damaged {summary_path}: expected {{"rows": [...]}} ({exc})') from exc
-        summary = [r for r in rows if isinstance(r, dict)]
-        notes.extend(_summary_notes(summary, table, folder))
-    source = EvalSource(folder, manifest, table, summary, None, [], {}, notes)
-    if source.log_path.is_file():
-        messages, log = read_messages(source.log_path, EVAL_EPISODES)
-        where = f"{source.log_path} topic {EVAL_EPISODES}"
-        source.series = [episode_series(m.data, where) for m in messages]
-        source.log = log
-        for topic in log_topics(source.log_path):
-            key = parse_eval_scene_topic(topic)
-            if key is not None:
-                source.scenes[key] = topic
-        if len(source.series) != len(table):
-            notes.append(
-                f"{source.log_path} holds {len(source.series)} episode series for {len(table)} rows of "
-                "episodes.csv: the per-episode plots use those recovered"
-            )
-    else:
-        notes.append(f"{folder} has no logs/eval.mcap: figures that need per-step series are left out")
-    return source
 
 
 # -- sweeps and dispatch ---------------------------------------------------------------------------------

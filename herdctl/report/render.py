@@ -24,7 +24,9 @@ from PIL import Image
 
 from herdctl import metrics
 from herdctl.report.errors import RenderError
-from herdctl.report.inputs import SceneFrames, SceneKey, folder_kind, load_eval_source, read_scene
+from herdctl.report.eval_folder import SceneKey, load_eval_source
+from herdctl.report.inputs import folder_kind
+from herdctl.report.logs import SceneFrames, read_scene
 from herdctl.tracking.palette import COW_COLOUR, controller_colour
 
 FORMATS = (".gif", ".mp4")

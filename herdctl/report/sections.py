@@ -12,10 +12,8 @@ from herdctl.report import episode_data as ep
 from herdctl.report import eval_data as ev
 from herdctl.report.compute import ReportData
 from herdctl.report.document import Section, Table, fmt
-from herdctl.report.inputs import (
-    Inputs,
-    LogFile,
-)
+from herdctl.report.inputs import Inputs
+from herdctl.report.logs import LogFile
 from herdctl.report.stats import CONFIDENCE
 from herdctl.report.train_data import (
     TimeToQuality,
