@@ -27,6 +27,7 @@ import numpy as np
 
 from herdctl import metrics
 from herdctl.env.config import HerdingEnvConfig, TaskConfig
+from herdctl.env.episode_state import EpisodeStateMixin
 from herdctl.env.layout import Layout, observation_layout, state_layout
 from herdctl.env.observation import Geometry, ObservationBuilder, geometry, write_global_state
 from herdctl.env.reward_model import RewardModel
@@ -76,7 +77,7 @@ class StepResult(NamedTuple):
     shield: ShieldReport | None = None
 
 
-class HerdingEnvCore:
+class HerdingEnvCore(EpisodeStateMixin):
     """``n_worlds`` herding episodes of the paper's learning problem, stepped together.
 
     Args:
@@ -453,64 +454,6 @@ class HerdingEnvCore:
             time_left=np.clip(1.0 - steps / self.max_steps, 0.0, 1.0),
         )
         return out
-
-    # -- state (checkpoints) -------------------------------------------------------------------------------
-    _WORLD_STATE = ("cattle_pos", "cattle_vel", "steps", "scenario_id", "episodes_started")
-
-    def get_state(self) -> dict[str, np.ndarray] | None:
-        """Everything that decides how the episodes in progress go on, each array ``(W, ...)`` (copies): the
-        cattle, the drone backend's state (``drones/...``), step and scenario counters, the action buffers
-        and the previous centroid distances. None before the first reset. Observations are not kept: every
-        step writes them anew from this state.
-
-        :raises herdctl.world.drones.StateNotRestorable: the drone backend's state cannot be captured.
-        """
-        if not self._started:
-            return None
-        w = self.world
-        state = {name: getattr(w, name).copy() for name in self._WORLD_STATE}
-        state.update({f"drones/{k}": v for k, v in w.drones.get_state().items()})
-        state["action_buffer"] = self._action_buffer.copy()
-        state["previous_centroid_distance"] = self._previous_centroid_distance.copy()
-        if w.has_goal:  # task=drive: where each world's paddock is, and the goal term's last distance
-            state["goal_centre"] = w.goal_centre.copy()
-            state["previous_goal_distance"] = self._previous_goal_distance.copy()
-        return state
-
-    def set_state(self, state: dict[str, np.ndarray]) -> None:
-        """Continue from what :meth:`get_state` returned (of a core with this config and world count); the
-        observations are recomputed from it."""
-        expected = {*self._WORLD_STATE, "action_buffer", "previous_centroid_distance"}
-        missing = sorted(expected - set(state))
-        if missing:
-            raise ValueError(f"environment state lacks {', '.join(missing)}")
-        w = self.world
-        for name in self._WORLD_STATE:
-            current = getattr(w, name)
-            value = np.asarray(state[name], dtype=current.dtype)
-            if value.shape != current.shape:
-                raise ValueError(
-                    f"environment state {name} has shape {value.shape}: expected {current.shape}"
-                )
-            current[...] = value
-        w.drones.set_state({k.split("/", 1)[1]: v for k, v in state.items() if k.startswith("drones/")})
-        for name, current in (
-            ("action_buffer", self._action_buffer),
-            ("previous_centroid_distance", self._previous_centroid_distance),
-        ):
-            value = np.asarray(state[name], dtype=current.dtype)
-            if value.shape != current.shape:
-                raise ValueError(
-                    f"environment state {name} has shape {value.shape}: expected {current.shape}"
-                )
-            current[...] = value
-        if w.has_goal:
-            if "goal_centre" not in state:
-                raise ValueError("environment state lacks goal_centre (saved without task=drive)")
-            w.goal_centre[...] = np.asarray(state["goal_centre"], dtype=float).reshape(w.goal_centre.shape)
-            self._previous_goal_distance[...] = np.asarray(state["previous_goal_distance"], dtype=float)
-        self._started = True
-        self.observe()
 
     def close(self) -> None:
         self.world.close()
