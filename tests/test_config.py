@@ -66,3 +66,43 @@ def test_strict_loader_rejects_unknown_keys_and_wrong_shapes() -> None:
         ConfigError, match=r"enabled='yes' has the wrong type: expected true or false, got a string"
     ):
         from_mapping(WorldConfig, {"env": {"cattle": {"group_objective": {"enabled": "yes"}}}})
+
+
+def test_the_shared_range_checks_name_the_first_bad_field_with_its_unit() -> None:
+    from dataclasses import dataclass
+
+    from herdctl.config.mapping import require_at_least, require_non_negative, require_positive
+
+    @dataclass
+    class Limits:
+        speed: float = 1.0
+        gap: float = 0.0
+        count: int = 2
+
+    require_positive(Limits(), "x", speed="m/s")
+    require_non_negative(Limits(), "x", gap="m", speed="m/s")
+    require_at_least(Limits(), "x", 2, "count")
+    with pytest.raises(ConfigError, match=r"^x\.speed=-1\.0 is out of range: allowed > 0 m/s$"):
+        require_positive(Limits(speed=-1.0, gap=-1.0), "x", speed="m/s", gap="m")
+    with pytest.raises(ConfigError, match=r"^x\.gap=0\.0 is out of range: allowed > 0$"):
+        require_positive(Limits(), "x", speed="", gap="")
+    with pytest.raises(ConfigError, match=r"^x\.gap=-0\.5 is out of range: allowed >= 0 m$"):
+        require_non_negative(Limits(gap=-0.5), "x", speed="m/s", gap="m")
+    with pytest.raises(ConfigError, match=r"^x\.count=1 is out of range: allowed an integer >= 2$"):
+        require_at_least(Limits(count=1), "x", 2, "count")
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("env.drone.max_speed=0", r"^env\.drone\.max_speed=0\.0 is out of range: allowed > 0 m/s$"),
+        ("env.drone.max_acceleration=-2", r"^env\.drone\.max_acceleration=-2\.0 .*: allowed > 0 m/s\^2$"),
+        (
+            "env.scenario.cow_min_separation=-1",
+            r"^env\.scenario\.cow_min_separation=-1\.0 .*: allowed >= 0 m$",
+        ),
+    ],
+)
+def test_fields_checked_by_the_shared_helpers_keep_their_messages(override: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        world_config(compose([override]))

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from herdctl.config.defaults import conf_defaults
-from herdctl.config.mapping import require
+from herdctl.config.mapping import require, require_at_least, require_non_negative, require_positive
 from herdctl.errors import ConfigError
 
 # Frames of the group objective's target: the world's coordinates, or an offset from the herd's spawn centre.
@@ -32,10 +32,8 @@ class GroupObjectiveConfig:
     def validate(self, prefix: str) -> None:
         if self.frame not in GROUP_FRAMES:
             raise ConfigError(f"{prefix}.frame={self.frame!r} is unknown: allowed {', '.join(GROUP_FRAMES)}")
-        require(self.position_gain >= 0, f"{prefix}.position_gain", self.position_gain, ">= 0")
-        require(self.velocity_gain >= 0, f"{prefix}.velocity_gain", self.velocity_gain, ">= 0")
-        require(self.drift_speed >= 0, f"{prefix}.drift_speed", self.drift_speed, ">= 0 m/s")
-        require(self.drift_turn_sd >= 0, f"{prefix}.drift_turn_sd", self.drift_turn_sd, ">= 0 rad/sqrt(s)")
+        require_non_negative(self, prefix, position_gain="", velocity_gain="", drift_speed="m/s")
+        require_non_negative(self, prefix, drift_turn_sd="rad/sqrt(s)")
 
 
 @dataclass(frozen=True)
@@ -53,8 +51,8 @@ class GrazingConfig:
         return self.speed_sd > 0
 
     def validate(self, prefix: str) -> None:
-        require(self.speed_sd >= 0, f"{prefix}.speed_sd", self.speed_sd, ">= 0 m/s")
-        require(self.correlation_time > 0, f"{prefix}.correlation_time", self.correlation_time, "> 0 s")
+        require_non_negative(self, prefix, speed_sd="m/s")
+        require_positive(self, prefix, correlation_time="s")
 
 
 @dataclass(frozen=True)
@@ -78,9 +76,8 @@ class PanicConfig:
             self.flight_speed,
             f">= the calm top speed max_speed ({max_speed} m/s)",
         )
-        require(self.radius > 0, f"{prefix}.radius", self.radius, "> 0 m")
-        require(self.sharpness > 0, f"{prefix}.sharpness", self.sharpness, "> 0 m")
-        require(self.response_time >= 0, f"{prefix}.response_time", self.response_time, ">= 0 s")
+        require_positive(self, prefix, radius="m", sharpness="m")
+        require_non_negative(self, prefix, response_time="s")
 
 
 @dataclass(frozen=True)
@@ -96,8 +93,8 @@ class LaggardsConfig:
 
     def validate(self, prefix: str) -> None:
         require(0 <= self.fraction <= 1, f"{prefix}.fraction", self.fraction, "[0, 1]")
-        require(self.reaction_time > 0, f"{prefix}.reaction_time", self.reaction_time, "> 0 s")
-        require(self.delay >= 0, f"{prefix}.delay", self.delay, ">= 0 s")
+        require_positive(self, prefix, reaction_time="s")
+        require_non_negative(self, prefix, delay="s")
 
 
 @dataclass(frozen=True)
@@ -136,47 +133,29 @@ class CattleConfig:
         return self.grazing.enabled or drifting or self.laggards.fraction > 0
 
     def validate(self, prefix: str) -> None:
-        require(self.count >= 1, f"{prefix}.count", self.count, "an integer >= 1")
-        require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s")
-        require(self.lattice_distance > 0, f"{prefix}.lattice_distance", self.lattice_distance, "> 0 m")
+        require_at_least(self, prefix, 1, "count")
+        require_positive(self, prefix, max_speed="m/s", lattice_distance="m")
         require(
             self.interaction_range >= self.lattice_distance,
             f"{prefix}.interaction_range",
             self.interaction_range,
             f">= lattice_distance ({self.lattice_distance} m; equal: a lattice that only repels)",
         )
-        require(self.sigma_epsilon > 0, f"{prefix}.sigma_epsilon", self.sigma_epsilon, "> 0")
+        require_positive(self, prefix, sigma_epsilon="")
         require(
             0 < self.phi_a <= self.phi_b, f"{prefix}.phi_a", self.phi_a, f"0 < phi_a <= phi_b ({self.phi_b})"
         )
         require(0 <= self.bump_h < 1, f"{prefix}.bump_h", self.bump_h, "[0, 1)")
-        require(self.gradient_gain >= 0, f"{prefix}.gradient_gain", self.gradient_gain, ">= 0")
-        require(self.consensus_gain >= 0, f"{prefix}.consensus_gain", self.consensus_gain, ">= 0")
-        require(self.acceleration_scale > 0, f"{prefix}.acceleration_scale", self.acceleration_scale, "> 0")
-        require(
-            self.drone_repulsion_radius > 0,
-            f"{prefix}.drone_repulsion_radius",
-            self.drone_repulsion_radius,
-            "> 0 m",
-        )
-        require(
-            self.drone_repulsion_gain >= 0,
-            f"{prefix}.drone_repulsion_gain",
-            self.drone_repulsion_gain,
-            ">= 0",
-        )
+        require_non_negative(self, prefix, gradient_gain="", consensus_gain="")
+        require_positive(self, prefix, acceleration_scale="", drone_repulsion_radius="m")
+        require_non_negative(self, prefix, drone_repulsion_gain="")
         require(
             self.drone_repulsion_power > 0,
             f"{prefix}.drone_repulsion_power",
             self.drone_repulsion_power,
             "> 0 (1: inverse distance, 2: inverse square)",
         )
-        require(
-            self.drone_repulsion_softening > 0,
-            f"{prefix}.drone_repulsion_softening",
-            self.drone_repulsion_softening,
-            "> 0 m",
-        )
+        require_positive(self, prefix, drone_repulsion_softening="m")
         require(self.dense_max_cows >= 1, f"{prefix}.dense_max_cows", self.dense_max_cows, ">= 1")
         self.group_objective.validate(f"{prefix}.group_objective")
         self.grazing.validate(f"{prefix}.grazing")

@@ -25,6 +25,30 @@ def require(ok: bool, key: str, value: Any, allowed: str) -> None:
         raise ConfigError(f"{key}={value!r} is out of range: allowed {allowed}")
 
 
+def require_positive(config: Any, prefix: str, **units: str) -> None:
+    """:func:`require` each named field of ``config`` to be ``> 0``, in order; ``units`` maps a field's name
+    to its unit for the message (``""`` for none): ``require_positive(self, prefix, dt="s")`` raises
+    ``<prefix>.dt=-1.0 is out of range: allowed > 0 s``."""
+    for name, unit in units.items():
+        value = getattr(config, name)
+        require(value > 0, f"{prefix}.{name}", value, f"> 0 {unit}".rstrip())
+
+
+def require_non_negative(config: Any, prefix: str, **units: str) -> None:
+    """As :func:`require_positive`, for fields that must be ``>= 0``."""
+    for name, unit in units.items():
+        value = getattr(config, name)
+        require(value >= 0, f"{prefix}.{name}", value, f">= 0 {unit}".rstrip())
+
+
+def require_at_least(config: Any, prefix: str, minimum: int, *names: str) -> None:
+    """:func:`require` each named integer field of ``config`` to be ``>= minimum``, in order (allowed: ``an
+    integer >= <minimum>``)."""
+    for name in names:
+        value = getattr(config, name)
+        require(value >= minimum, f"{prefix}.{name}", value, f"an integer >= {minimum}")
+
+
 def _type_name(tp: Any) -> str:
     return getattr(tp, "__name__", str(tp))
 

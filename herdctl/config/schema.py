@@ -17,7 +17,14 @@ from omegaconf import DictConfig
 
 from herdctl.config.cattle import CattleConfig
 from herdctl.config.defaults import conf_defaults, preset_config
-from herdctl.config.mapping import from_mapping, require, to_container
+from herdctl.config.mapping import (
+    from_mapping,
+    require,
+    require_at_least,
+    require_non_negative,
+    require_positive,
+    to_container,
+)
 from herdctl.errors import ConfigError
 
 # Drone backends that can be selected with ``env.backend``.
@@ -39,10 +46,9 @@ class DroneConfig:
     max_acceleration: float
 
     def validate(self, prefix: str) -> None:
-        require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s")
-        require(self.altitude > 0, f"{prefix}.altitude", self.altitude, "> 0 m")
-        require(self.time_constant > 0, f"{prefix}.time_constant", self.time_constant, "> 0 s")
-        require(self.max_acceleration > 0, f"{prefix}.max_acceleration", self.max_acceleration, "> 0 m/s^2")
+        require_positive(
+            self, prefix, max_speed="m/s", altitude="m", time_constant="s", max_acceleration="m/s^2"
+        )
 
 
 def _is_whole_multiple(rate: float, base: float) -> bool:
@@ -92,19 +98,9 @@ class PybulletConfig:
     def validate(self, prefix: str) -> None:
         require(0 < self.attitude_hz <= 10000, f"{prefix}.attitude_hz", self.attitude_hz, "(0, 10000] Hz")
         _require_vector(self.velocity_gain, f"{prefix}.velocity_gain", "> 0", lambda v: v > 0)
-        require(self.altitude_gain > 0, f"{prefix}.altitude_gain", self.altitude_gain, "> 0 N/m")
-        require(
-            self.altitude_integral_gain >= 0,
-            f"{prefix}.altitude_integral_gain",
-            self.altitude_integral_gain,
-            ">= 0 N/(m s)",
-        )
-        require(
-            self.altitude_integral_limit >= 0,
-            f"{prefix}.altitude_integral_limit",
-            self.altitude_integral_limit,
-            ">= 0 m s",
-        )
+        require_positive(self, prefix, altitude_gain="N/m")
+        require_non_negative(self, prefix, altitude_integral_gain="N/(m s)")
+        require_non_negative(self, prefix, altitude_integral_limit="m s")
         require(0 < self.max_tilt < 90, f"{prefix}.max_tilt", self.max_tilt, "(0, 90) deg")
         _require_vector(self.attitude_gain, f"{prefix}.attitude_gain", "> 0", lambda v: v > 0)
         _require_vector(
@@ -114,21 +110,15 @@ class PybulletConfig:
         _require_vector(
             self.attitude_integral_limit, f"{prefix}.attitude_integral_limit", ">= 0", lambda v: v >= 0
         )
-        require(self.max_torque_pwm > 0, f"{prefix}.max_torque_pwm", self.max_torque_pwm, "> 0 PWM")
-        require(
-            self.thrust_coefficient > 0,
-            f"{prefix}.thrust_coefficient",
-            self.thrust_coefficient,
-            "> 0 N/rpm^2",
+        require_positive(
+            self,
+            prefix,
+            max_torque_pwm="PWM",
+            thrust_coefficient="N/rpm^2",
+            torque_coefficient="N m/rpm^2",
+            pwm_to_rpm_scale="",
         )
-        require(
-            self.torque_coefficient > 0,
-            f"{prefix}.torque_coefficient",
-            self.torque_coefficient,
-            "> 0 N m/rpm^2",
-        )
-        require(self.pwm_to_rpm_scale > 0, f"{prefix}.pwm_to_rpm_scale", self.pwm_to_rpm_scale, "> 0")
-        require(self.pwm_min >= 0, f"{prefix}.pwm_min", self.pwm_min, ">= 0 PWM")
+        require_non_negative(self, prefix, pwm_min="PWM")
         require(self.pwm_max > self.pwm_min, f"{prefix}.pwm_max", self.pwm_max, f"> pwm_min ({self.pwm_min})")
         require(
             self.pwm_to_rpm_scale * self.pwm_min + self.pwm_to_rpm_offset >= 0,
@@ -154,7 +144,7 @@ class ScenarioConfig:
     drone_grid_spacing: float
 
     def validate(self, prefix: str) -> None:
-        require(self.herd_distance_min >= 0, f"{prefix}.herd_distance_min", self.herd_distance_min, ">= 0 m")
+        require_non_negative(self, prefix, herd_distance_min="m")
         require(
             self.herd_distance_max >= self.herd_distance_min,
             f"{prefix}.herd_distance_max",
@@ -165,27 +155,15 @@ class ScenarioConfig:
             raise ConfigError(
                 f"{prefix}.herd_origin={self.herd_origin!r} is unknown: allowed {', '.join(HERD_ORIGINS)}"
             )
-        require(self.herd_half_width > 0, f"{prefix}.herd_half_width", self.herd_half_width, "> 0 m")
-        require(
-            self.cow_min_separation >= 0, f"{prefix}.cow_min_separation", self.cow_min_separation, ">= 0 m"
-        )
-        require(
-            self.drone_spawn_half_width > 0,
-            f"{prefix}.drone_spawn_half_width",
-            self.drone_spawn_half_width,
-            "> 0 m",
-        )
-        require(
-            self.drone_min_separation >= 0,
-            f"{prefix}.drone_min_separation",
-            self.drone_min_separation,
-            ">= 0 m",
-        )
+        require_positive(self, prefix, herd_half_width="m")
+        require_non_negative(self, prefix, cow_min_separation="m")
+        require_positive(self, prefix, drone_spawn_half_width="m")
+        require_non_negative(self, prefix, drone_min_separation="m")
         if self.drone_spawn not in DRONE_SPAWNS:
             raise ConfigError(
                 f"{prefix}.drone_spawn={self.drone_spawn!r} is unknown: allowed {', '.join(DRONE_SPAWNS)}"
             )
-        require(self.drone_grid_spacing > 0, f"{prefix}.drone_grid_spacing", self.drone_grid_spacing, "> 0 m")
+        require_positive(self, prefix, drone_grid_spacing="m")
 
 
 # The shield's solvers (``shield.solver``): exact enumeration per drone in a compiled loop, or DAQP one
@@ -233,16 +211,9 @@ class ShieldConfig:
         )
 
     def validate(self, prefix: str = "shield") -> None:
-        require(self.drone_distance > 0, f"{prefix}.drone_distance", self.drone_distance, "> 0 m")
-        require(self.cow_distance > 0, f"{prefix}.cow_distance", self.cow_distance, "> 0 m")
-        require(self.margin >= 0, f"{prefix}.margin", self.margin, ">= 0 m")
-        require(
-            self.braking_acceleration > 0,
-            f"{prefix}.braking_acceleration",
-            self.braking_acceleration,
-            "> 0 m/s^2",
-        )
-        require(self.decay_rate > 0, f"{prefix}.decay_rate", self.decay_rate, "> 0 1/s")
+        require_positive(self, prefix, drone_distance="m", cow_distance="m")
+        require_non_negative(self, prefix, margin="m")
+        require_positive(self, prefix, braking_acceleration="m/s^2", decay_rate="1/s")
         reach = max(self.drone_distance, self.cow_distance) + self.margin
         require(
             self.sensing_range > reach,
@@ -256,8 +227,8 @@ class ShieldConfig:
             raise ConfigError(
                 f"{prefix}.solver={self.solver!r} is unknown: allowed {', '.join(SHIELD_SOLVERS)}"
             )
-        require(self.polygon_sides >= 4, f"{prefix}.polygon_sides", self.polygon_sides, "an integer >= 4")
-        require(self.tolerance >= 0, f"{prefix}.tolerance", self.tolerance, ">= 0 m/s")
+        require_at_least(self, prefix, 4, "polygon_sides")
+        require_non_negative(self, prefix, tolerance="m/s")
 
     def check_drones(self, drone: DroneConfig, prefix: str = "shield") -> None:
         """Refuse a braking budget the drones cannot fly (``env.drone.max_acceleration``)."""
@@ -301,8 +272,8 @@ class GoalConfig:
             raise ConfigError(
                 f"{prefix}.bearing={self.bearing!r} is unknown: allowed {', '.join(GOAL_BEARINGS)}"
             )
-        require(self.distance >= 0, f"{prefix}.distance", self.distance, ">= 0 m")
-        require(self.radius > 0, f"{prefix}.radius", self.radius, "> 0 m")
+        require_non_negative(self, prefix, distance="m")
+        require_positive(self, prefix, radius="m")
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,13 @@ from dataclasses import dataclass
 from typing import Any
 
 from herdctl.config.defaults import conf_defaults
-from herdctl.config.mapping import from_mapping, require
+from herdctl.config.mapping import (
+    from_mapping,
+    require,
+    require_at_least,
+    require_non_negative,
+    require_positive,
+)
 from herdctl.errors import ConfigError
 
 
@@ -43,30 +49,23 @@ class NominalConfig:
     max_speed: float | None
 
     def validate(self, prefix: str) -> None:
-        require(self.velocity_gain > 0, f"{prefix}.velocity_gain", self.velocity_gain, "> 0 1/s")
-        require(self.animal_gain >= 0, f"{prefix}.animal_gain", self.animal_gain, ">= 0 m/s")
-        require(self.animal_distance > 0, f"{prefix}.animal_distance", self.animal_distance, "> 0 m")
-        require(
-            self.animal_neighbours >= 1,
-            f"{prefix}.animal_neighbours",
-            self.animal_neighbours,
-            "an integer >= 1",
-        )
-        require(self.length_scale > 0, f"{prefix}.length_scale", self.length_scale, "> 0 m")
-        require(self.drone_gain >= 0, f"{prefix}.drone_gain", self.drone_gain, ">= 0 m/s")
-        require(
-            self.drone_neighbours >= 0, f"{prefix}.drone_neighbours", self.drone_neighbours, "an integer >= 0"
-        )
+        require_positive(self, prefix, velocity_gain="1/s")
+        require_non_negative(self, prefix, animal_gain="m/s")
+        require_positive(self, prefix, animal_distance="m")
+        require_at_least(self, prefix, 1, "animal_neighbours")
+        require_positive(self, prefix, length_scale="m")
+        require_non_negative(self, prefix, drone_gain="m/s")
+        require_at_least(self, prefix, 0, "drone_neighbours")
         if self.drone_spacing is not None:
             require(self.drone_spacing > 0, f"{prefix}.drone_spacing", self.drone_spacing, "> 0 m or null")
-        require(self.drone_spacing_min > 0, f"{prefix}.drone_spacing_min", self.drone_spacing_min, "> 0 m")
+        require_positive(self, prefix, drone_spacing_min="m")
         require(
             self.drone_spacing_max >= self.drone_spacing_min,
             f"{prefix}.drone_spacing_max",
             self.drone_spacing_max,
             f">= drone_spacing_min ({self.drone_spacing_min} m)",
         )
-        require(self.repulsion_cap > 0, f"{prefix}.repulsion_cap", self.repulsion_cap, "> 0")
+        require_positive(self, prefix, repulsion_cap="")
         if self.max_speed is not None:
             require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s or null")
 
@@ -81,8 +80,7 @@ class ConvergenceConfig:
     tolerance: float
 
     def validate(self, prefix: str) -> None:
-        require(self.window > 0, f"{prefix}.window", self.window, "> 0 s")
-        require(self.tolerance > 0, f"{prefix}.tolerance", self.tolerance, "> 0 m")
+        require_positive(self, prefix, window="s", tolerance="m")
 
 
 @dataclass(frozen=True)
@@ -102,8 +100,8 @@ class DriveConfig:
     bearing_tolerance: float
 
     def validate(self, prefix: str) -> None:
-        require(self.standoff > 0, f"{prefix}.standoff", self.standoff, "> 0 m")
-        require(self.circle_speed >= 0, f"{prefix}.circle_speed", self.circle_speed, ">= 0 m/s")
+        require_positive(self, prefix, standoff="m")
+        require_non_negative(self, prefix, circle_speed="m/s")
         require(
             0 < self.bearing_tolerance < 3.14159,
             f"{prefix}.bearing_tolerance",
@@ -130,21 +128,15 @@ class SafetyConfig:
     animal_neighbours: int
 
     def validate(self, prefix: str) -> None:
-        require(self.drone_distance > 0, f"{prefix}.drone_distance", self.drone_distance, "> 0 m")
-        require(self.animal_distance > 0, f"{prefix}.animal_distance", self.animal_distance, "> 0 m")
+        require_positive(self, prefix, drone_distance="m", animal_distance="m")
         require(
             self.max_drone_distance > self.drone_distance + self.margin,
             f"{prefix}.max_drone_distance",
             self.max_drone_distance,
             f"> drone_distance + margin ({self.drone_distance + self.margin} m)",
         )
-        require(self.margin >= 0, f"{prefix}.margin", self.margin, ">= 0 m")
-        require(
-            self.braking_acceleration > 0,
-            f"{prefix}.braking_acceleration",
-            self.braking_acceleration,
-            "> 0 m/s^2",
-        )
+        require_non_negative(self, prefix, margin="m")
+        require_positive(self, prefix, braking_acceleration="m/s^2")
         if self.max_acceleration is not None:
             require(
                 self.max_acceleration >= self.braking_acceleration,
@@ -154,16 +146,8 @@ class SafetyConfig:
             )
         if self.max_speed is not None:
             require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s or null")
-        require(self.polygon_sides >= 4, f"{prefix}.polygon_sides", self.polygon_sides, "an integer >= 4")
-        require(
-            self.drone_neighbours >= 1, f"{prefix}.drone_neighbours", self.drone_neighbours, "an integer >= 1"
-        )
-        require(
-            self.animal_neighbours >= 1,
-            f"{prefix}.animal_neighbours",
-            self.animal_neighbours,
-            "an integer >= 1",
-        )
+        require_at_least(self, prefix, 4, "polygon_sides")
+        require_at_least(self, prefix, 1, "drone_neighbours", "animal_neighbours")
 
 
 @dataclass(frozen=True)
@@ -179,10 +163,9 @@ class QPConfig:
     tolerance: float
 
     def validate(self, prefix: str) -> None:
-        require(self.decay_rate >= 0, f"{prefix}.decay_rate", self.decay_rate, ">= 0 1/s")
-        require(self.decay_weight > 0, f"{prefix}.decay_weight", self.decay_weight, "> 0")
-        require(self.slack_weight > 0, f"{prefix}.slack_weight", self.slack_weight, "> 0")
-        require(self.tolerance >= 0, f"{prefix}.tolerance", self.tolerance, ">= 0")
+        require_non_negative(self, prefix, decay_rate="1/s")
+        require_positive(self, prefix, decay_weight="", slack_weight="")
+        require_non_negative(self, prefix, tolerance="")
 
 
 @dataclass(frozen=True)
@@ -281,12 +264,9 @@ class StrombomConfig:
             value = getattr(self, key)
             if value is not None:
                 require(value > 0, f"{prefix}.{key}", value, "> 0 m or null")
-        require(self.collect_offset >= 0, f"{prefix}.collect_offset", self.collect_offset, ">= 0 m")
-        require(self.hold_margin >= 0, f"{prefix}.hold_margin", self.hold_margin, ">= 0 m")
-        require(self.stop_distance >= 0, f"{prefix}.stop_distance", self.stop_distance, ">= 0 m")
+        require_non_negative(self, prefix, collect_offset="m", hold_margin="m", stop_distance="m")
         require(0 <= self.drive_arc <= 2 * math.pi, f"{prefix}.drive_arc", self.drive_arc, "[0, 2 pi] rad")
-        require(self.gain > 0, f"{prefix}.gain", self.gain, "> 0 1/s")
-        require(self.max_speed > 0, f"{prefix}.max_speed", self.max_speed, "> 0 m/s")
+        require_positive(self, prefix, gain="1/s", max_speed="m/s")
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], prefix: str = "controller") -> StrombomConfig:

@@ -18,7 +18,7 @@ from typing import Any
 from omegaconf import DictConfig
 
 from herdctl.config.defaults import conf_defaults, preset_config
-from herdctl.config.mapping import from_mapping, require
+from herdctl.config.mapping import from_mapping, require, require_non_negative, require_positive
 from herdctl.config.schema import MAX_DRONES, DronesConfig, WorldConfig
 
 
@@ -56,15 +56,10 @@ class ObservationConfig:
                 self.nearby_cattle,
                 f"null (the whole herd) or an integer in [1, env.cattle.count = {cows}]",
             )
-        require(
-            self.action_buffer_seconds >= 0,
-            f"{prefix}.action_buffer_seconds",
-            self.action_buffer_seconds,
-            ">= 0 s",
+        require_non_negative(self, prefix, action_buffer_seconds="s")
+        require_positive(
+            self, prefix, angle_scale="", rate_scale="", drone_range="", cattle_range="", state_range=""
         )
-        for name in ("angle_scale", "rate_scale", "drone_range", "cattle_range", "state_range"):
-            value = getattr(self, name)
-            require(value > 0, f"{prefix}.{name}", value, "> 0")
 
     def cattle_slots(self, world: WorldConfig) -> int:
         """Cows in the observation: ``nearby_cattle``, or the whole herd when it is None."""
@@ -92,10 +87,8 @@ class DroneCattleSpacingConfig:
     nearest_cows: int  # a drone's term is the mean of f over its this many nearest cows
 
     def validate(self, world: WorldConfig, prefix: str) -> None:
-        for name in ("c", "k", "r0"):
-            value = getattr(self, name)
-            require(value > 0, f"{prefix}.{name}", value, "> 0 m")
-        require(self.lam >= 0, f"{prefix}.lam", self.lam, ">= 0 1/m")
+        require_positive(self, prefix, c="m", k="m", r0="m")
+        require_non_negative(self, prefix, lam="1/m")
         cows = world.env.cattle.count
         require(
             1 <= self.nearest_cows <= cows,
@@ -122,12 +115,10 @@ class DroneDroneSpacingConfig:
     distance_bonus: float  # + this x (1 - |r - d*|) (the authors' code: 0.1; not in eq. 4)
 
     def validate(self, world: WorldConfig, prefix: str) -> None:
-        require(self.d_star > 0, f"{prefix}.d_star", self.d_star, "> 0 m")
-        require(self.long_range_gain >= 0, f"{prefix}.long_range_gain", self.long_range_gain, ">= 0")
-        require(self.sigma > 0, f"{prefix}.sigma", self.sigma, "> 0 m")
-        require(self.r_coll > 0, f"{prefix}.r_coll", self.r_coll, "> 0 m")
-        require(self.p_coll >= 0, f"{prefix}.p_coll", self.p_coll, ">= 0")
-        require(self.r_l >= 0, f"{prefix}.r_l", self.r_l, ">= 0 m")
+        require_positive(self, prefix, d_star="m")
+        require_non_negative(self, prefix, long_range_gain="")
+        require_positive(self, prefix, sigma="m", r_coll="m")
+        require_non_negative(self, prefix, p_coll="", r_l="m")
         require(self.r_max > self.r_l, f"{prefix}.r_max", self.r_max, f"> r_l ({self.r_l} m)")
         require(
             1 <= self.neighbours <= MAX_DRONES,
@@ -168,7 +159,7 @@ class CentroidConfig:
     #                             drone's top speed x dt alone (the authors' code)
 
     def validate(self, prefix: str) -> None:
-        require(self.gain > 0, f"{prefix}.gain", self.gain, "> 0")
+        require_positive(self, prefix, gain="")
 
 
 @dataclass(frozen=True)
@@ -180,7 +171,7 @@ class CentringConfig:
     scale: float  # m
 
     def validate(self, prefix: str) -> None:
-        require(self.scale > 0, f"{prefix}.scale", self.scale, "> 0 m")
+        require_positive(self, prefix, scale="m")
 
 
 @dataclass(frozen=True)
@@ -200,16 +191,15 @@ class RingConfig:
     safety_distance: float  # m, the proximity penalty -(1 - r / this)^2 starts here
 
     def validate(self, prefix: str) -> None:
-        require(self.standoff >= 0, f"{prefix}.standoff", self.standoff, ">= 0 m")
-        require(self.radius_scale > 0, f"{prefix}.radius_scale", self.radius_scale, "> 0 m")
-        require(self.spacing_sigma > 0, f"{prefix}.spacing_sigma", self.spacing_sigma, "> 0")
+        require_non_negative(self, prefix, standoff="m")
+        require_positive(self, prefix, radius_scale="m", spacing_sigma="")
         require(
             1 <= self.spacing_neighbours <= MAX_DRONES - 1,
             f"{prefix}.spacing_neighbours",
             self.spacing_neighbours,
             f"an integer in [1, {MAX_DRONES - 1}]",
         )
-        require(self.safety_distance > 0, f"{prefix}.safety_distance", self.safety_distance, "> 0 m")
+        require_positive(self, prefix, safety_distance="m")
 
 
 @dataclass(frozen=True)
@@ -231,8 +221,7 @@ class TerminalBonusConfig:
     effectiveness_bonus: float  # ... and this x effectiveness (%) on one with (2); both paid on success only
 
     def validate(self, prefix: str) -> None:
-        require(self.reach_distance >= 0, f"{prefix}.reach_distance", self.reach_distance, ">= 0 m")
-        require(self.distance_penalty >= 0, f"{prefix}.distance_penalty", self.distance_penalty, ">= 0")
+        require_non_negative(self, prefix, reach_distance="m", distance_penalty="")
 
 
 @dataclass(frozen=True)
@@ -339,12 +328,8 @@ class TerminationConfig:
     success_goal_fraction: float | None  # [-] task=drive: ... and this share of the herd is in the goal
 
     def validate(self, world: WorldConfig, prefix: str = "termination") -> None:
-        require(
-            self.collision_distance >= 0, f"{prefix}.collision_distance", self.collision_distance, ">= 0 m"
-        )
-        require(self.isolation_distance > 0, f"{prefix}.isolation_distance", self.isolation_distance, "> 0 m")
-        require(self.centroid_distance > 0, f"{prefix}.centroid_distance", self.centroid_distance, "> 0 m")
-        require(self.altitude_error > 0, f"{prefix}.altitude_error", self.altitude_error, "> 0")
+        require_non_negative(self, prefix, collision_distance="m")
+        require_positive(self, prefix, isolation_distance="m", centroid_distance="m", altitude_error="")
         hz = world.env.control_hz
         require(
             self.episode_seconds * hz >= 1,
@@ -386,12 +371,7 @@ class TerminationConfig:
                 self.success_goal_fraction,
                 "null unless the world has a goal paddock (task=drive)",
             )
-        require(
-            self.success_spacing_hold >= 0,
-            f"{prefix}.success_spacing_hold",
-            self.success_spacing_hold,
-            ">= 0 s",
-        )
+        require_non_negative(self, prefix, success_spacing_hold="s")
 
     def without_success(self) -> TerminationConfig:
         """This config with every success test off: episodes run to their end or a failure (evaluation)."""

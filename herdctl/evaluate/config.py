@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from herdctl.config.defaults import conf_defaults
-from herdctl.config.mapping import require
+from herdctl.config.mapping import require, require_at_least, require_non_negative, require_positive
 from herdctl.config.schema import MAX_DRONES, MIN_DRONES
 from herdctl.errors import ConfigError
 from herdctl.progress import DISPLAY_MODES
@@ -56,7 +56,7 @@ class EvalConfig:
             list(self.drone_counts),
             "distinct counts",
         )
-        require(self.episodes >= 1, f"{prefix}.episodes", self.episodes, "an integer >= 1")
+        require_at_least(self, prefix, 1, "episodes")
         if self.split not in EVAL_SPLITS:
             raise ConfigError(f"{prefix}.split={self.split!r} is unknown: allowed {', '.join(EVAL_SPLITS)}")
         size = SPLITS[self.split].size
@@ -67,17 +67,14 @@ class EvalConfig:
             f"<= {size:,}, the scenarios of the {self.split} split",
         )
         require(self.seed >= 0, f"{prefix}.seed", self.seed, "a non-negative integer")
-        require(self.episode_seconds > 0, f"{prefix}.episode_seconds", self.episode_seconds, "> 0 s")
-        require(self.batch_size >= 1, f"{prefix}.batch_size", self.batch_size, "an integer >= 1")
-        require(self.series_hz > 0, f"{prefix}.series_hz", self.series_hz, "> 0 Hz")
-        require(
-            self.trajectory_episodes >= 0, f"{prefix}.trajectory_episodes", self.trajectory_episodes, ">= 0"
-        )
-        require(self.min_cow_distance >= 0, f"{prefix}.min_cow_distance", self.min_cow_distance, ">= 0 m")
+        require_positive(self, prefix, episode_seconds="s")
+        require_at_least(self, prefix, 1, "batch_size")
+        require_positive(self, prefix, series_hz="Hz")
+        require_non_negative(self, prefix, trajectory_episodes="", min_cow_distance="m")
         if self.display not in DISPLAY_MODES:
             allowed = ", ".join(DISPLAY_MODES)
             raise ConfigError(f"{prefix}.display={self.display!r} is unknown: allowed {allowed}")
-        require(self.display_every > 0, f"{prefix}.display_every", self.display_every, "> 0 s")
+        require_positive(self, prefix, display_every="s")
         if self.herd_sizes is not None:
             sizes = list(self.herd_sizes)
             require(
@@ -89,7 +86,7 @@ class EvalConfig:
             0 <= self.live_port <= 65535, f"{prefix}.live_port", self.live_port, "a TCP port in [0, 65535]"
         )
         require(bool(self.live_host.strip()), f"{prefix}.live_host", self.live_host, "a host name or address")
-        require(self.live_wait_s >= 0, f"{prefix}.live_wait_s", self.live_wait_s, ">= 0 s")
+        require_non_negative(self, prefix, live_wait_s="s")
         if self.live and self.trajectory_episodes == 0:
             raise ConfigError(
                 f"{prefix}.live=true shows the recorded episodes, but {prefix}.trajectory_episodes=0 records "

@@ -11,7 +11,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from herdctl.config.defaults import conf_defaults
-from herdctl.config.mapping import require
+from herdctl.config.mapping import require, require_at_least, require_non_negative, require_positive
 from herdctl.config.schema import MAX_DRONES, MIN_DRONES
 from herdctl.errors import ConfigError
 from herdctl.progress import DISPLAY_MODES
@@ -53,16 +53,15 @@ class AlgoConfig:
     minibatch: str
 
     def validate(self, prefix: str = "algo") -> None:
-        for name in ("n_worlds", "n_steps", "batch_size", "n_epochs", "torch_threads", "env_processes"):
-            value = getattr(self, name)
-            require(value >= 1, f"{prefix}.{name}", value, "an integer >= 1")
-        require(self.learning_rate > 0, f"{prefix}.learning_rate", self.learning_rate, "> 0")
+        require_at_least(
+            self, prefix, 1, "n_worlds", "n_steps", "batch_size", "n_epochs", "torch_threads", "env_processes"
+        )
+        require_positive(self, prefix, learning_rate="")
         require(0 < self.gamma <= 1, f"{prefix}.gamma", self.gamma, "(0, 1]")
         require(0 <= self.gae_lambda <= 1, f"{prefix}.gae_lambda", self.gae_lambda, "[0, 1]")
-        require(self.clip_range > 0, f"{prefix}.clip_range", self.clip_range, "> 0")
-        require(self.ent_coef >= 0, f"{prefix}.ent_coef", self.ent_coef, ">= 0")
-        require(self.vf_coef >= 0, f"{prefix}.vf_coef", self.vf_coef, ">= 0")
-        require(self.max_grad_norm > 0, f"{prefix}.max_grad_norm", self.max_grad_norm, "> 0")
+        require_positive(self, prefix, clip_range="")
+        require_non_negative(self, prefix, ent_coef="", vf_coef="")
+        require_positive(self, prefix, max_grad_norm="")
         require(0 < self.env_main_share < 1, f"{prefix}.env_main_share", self.env_main_share, "(0, 1)")
         if self.rollout_threads is not None:
             require(
@@ -106,14 +105,13 @@ class PretrainConfig:
         if self.teacher is not None and self.teacher not in PRETRAIN_TEACHERS:
             allowed = ", ".join(PRETRAIN_TEACHERS)
             raise ConfigError(f"{prefix}.teacher={self.teacher!r} is unknown: allowed null (off), {allowed}")
-        require(self.worlds >= 1, f"{prefix}.worlds", self.worlds, "an integer >= 1")
-        require(self.seconds > 0, f"{prefix}.seconds", self.seconds, "> 0 s")
-        require(self.every >= 1, f"{prefix}.every", self.every, "an integer >= 1")
-        require(self.epochs >= 1, f"{prefix}.epochs", self.epochs, "an integer >= 1")
-        require(self.dagger_rounds >= 0, f"{prefix}.dagger_rounds", self.dagger_rounds, "an integer >= 0")
-        require(self.batch_size >= 1, f"{prefix}.batch_size", self.batch_size, "an integer >= 1")
-        require(self.learning_rate > 0, f"{prefix}.learning_rate", self.learning_rate, "> 0")
-        require(self.critic_updates >= 0, f"{prefix}.critic_updates", self.critic_updates, ">= 0")
+        require_at_least(self, prefix, 1, "worlds")
+        require_positive(self, prefix, seconds="s")
+        require_at_least(self, prefix, 1, "every", "epochs")
+        require_at_least(self, prefix, 0, "dagger_rounds")
+        require_at_least(self, prefix, 1, "batch_size")
+        require_positive(self, prefix, learning_rate="")
+        require_non_negative(self, prefix, critic_updates="")
 
 
 EVAL_DRONES = 8  # [drones] the paper's headline drone count (section 4.2), the default periodic evaluation's
@@ -160,7 +158,7 @@ class PeriodicEvalConfig:
             )
             require(len(set(counts)) == len(counts), f"{prefix}.drone_counts", counts, "distinct counts")
         require(self.seed >= 0, f"{prefix}.seed", self.seed, "a non-negative integer")
-        require(self.episode_seconds > 0, f"{prefix}.episode_seconds", self.episode_seconds, "> 0 s")
+        require_positive(self, prefix, episode_seconds="s")
 
     def resolve(self, drones_max: int, prefix: str = "train.eval") -> PeriodicEvalConfig:
         """This config with ``drone_counts`` and ``best_at`` filled in for a run of ``drones_max`` slots;
@@ -225,15 +223,15 @@ class TrainConfig:
     eval: PeriodicEvalConfig
 
     def validate(self, prefix: str = "train") -> None:
-        require(self.checkpoint_every >= 0, f"{prefix}.checkpoint_every", self.checkpoint_every, ">= 0")
+        require_non_negative(self, prefix, checkpoint_every="")
         require(self.keep_checkpoints >= 1, f"{prefix}.keep_checkpoints", self.keep_checkpoints, ">= 1")
-        require(self.trajectory_every >= 0, f"{prefix}.trajectory_every", self.trajectory_every, ">= 0")
-        require(self.trajectory_hz > 0, f"{prefix}.trajectory_hz", self.trajectory_hz, "> 0 Hz")
+        require_non_negative(self, prefix, trajectory_every="")
+        require_positive(self, prefix, trajectory_hz="Hz")
         require(self.log_every >= 1, f"{prefix}.log_every", self.log_every, ">= 1")
         if self.display not in DISPLAY_MODES:
             allowed = ", ".join(DISPLAY_MODES)
             raise ConfigError(f"{prefix}.display={self.display!r} is unknown: allowed {allowed}")
-        require(self.display_every > 0, f"{prefix}.display_every", self.display_every, "> 0 s")
+        require_positive(self, prefix, display_every="s")
         self.log.validate(f"{prefix}.log")
         self.pretrain.validate(f"{prefix}.pretrain")
         self.eval.validate(f"{prefix}.eval")

@@ -23,7 +23,13 @@ from typing import Any
 import numpy as np
 
 from herdctl import metrics
-from herdctl.config.mapping import from_mapping, require
+from herdctl.config.mapping import (
+    from_mapping,
+    require,
+    require_at_least,
+    require_non_negative,
+    require_positive,
+)
 from herdctl.errors import ConfigError
 
 PHASES: tuple[str, ...] = ("formation", "approach", "herding")
@@ -42,12 +48,10 @@ class SuccessConfig:
 
     def validate(self, prefix: str) -> None:
         if self.spacing_tolerance is not None:
-            require(self.spacing_tolerance > 0, f"{prefix}.spacing_tolerance", self.spacing_tolerance, "> 0")
+            require_positive(self, prefix, spacing_tolerance="")
         if self.approach_tolerance is not None:
-            require(
-                self.approach_tolerance > 0, f"{prefix}.approach_tolerance", self.approach_tolerance, "> 0 m"
-            )
-        require(self.standoff >= 0, f"{prefix}.standoff", self.standoff, ">= 0 m")
+            require_positive(self, prefix, approach_tolerance="m")
+        require_non_negative(self, prefix, standoff="m")
         require(
             0 <= self.min_effectiveness <= 100,
             f"{prefix}.min_effectiveness",
@@ -68,10 +72,10 @@ class PromotionConfig:
     max_timesteps: int = 5_000_000  # [agent-steps] budget cap: move on anyway once spent (logged as such)
 
     def validate(self, prefix: str) -> None:
-        require(self.window >= 1, f"{prefix}.window", self.window, "an integer >= 1")
+        require_at_least(self, prefix, 1, "window")
         require(0 < self.success_rate <= 1, f"{prefix}.success_rate", self.success_rate, "(0, 1]")
-        require(self.min_successes >= 0, f"{prefix}.min_successes", self.min_successes, ">= 0")
-        require(self.max_timesteps >= 1, f"{prefix}.max_timesteps", self.max_timesteps, "an integer >= 1")
+        require_non_negative(self, prefix, min_successes="")
+        require_at_least(self, prefix, 1, "max_timesteps")
 
 
 @dataclass(frozen=True)
@@ -121,7 +125,7 @@ class CurriculumConfig:
         names = [level.name for level in self.levels]
         if len(set(names)) != len(names):
             raise ConfigError(f"{prefix}.levels: names must be unique, got {names}")
-        require(self.budget_scale > 0, f"{prefix}.budget_scale", self.budget_scale, "> 0")
+        require_positive(self, prefix, budget_scale="")
         require(0 < self.episode_scale <= 1, f"{prefix}.episode_scale", self.episode_scale, "(0, 1]")
         require(
             0 <= self.start_level < len(self.levels),
