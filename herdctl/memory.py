@@ -88,11 +88,10 @@ def require_memory(estimate: MemoryEstimate, what: str, config: dict[str, Any], 
     """Raise :class:`ConfigError`, in one line with the estimate and the limit, if ``estimate`` exceeds the
     job's memory limit (:func:`memory_limit`).
 
-    Args:
-        estimate: the job's arrays.
-        what: the job, e.g. ``"this training run"``.
-        config: the composed config (for ``memory_limit_gb``).
-        fixes: config keys that shrink the job, e.g. ``("env.cattle.count", "algo.n_worlds")``.
+    :param estimate: the job's arrays.
+    :param what: the job, e.g. ``"this training run"``.
+    :param config: the composed config (for ``memory_limit_gb``).
+    :param fixes: config keys that shrink the job, e.g. ``("env.cattle.count", "algo.n_worlds")``.
     """
     limit, source = memory_limit(config)
     if limit is None or estimate.total <= limit:

@@ -212,10 +212,9 @@ def herd_fragmentation(cattle_xy: np.ndarray, radius: float = 1.2) -> np.ndarray
 def inside_goal(cattle_xy: np.ndarray, goal_centre: np.ndarray, radius: float) -> np.ndarray:
     """``(W, n)`` bool: each cow inside its world's circular goal paddock (task=drive; issue 16).
 
-    Args:
-        cattle_xy: ``(W, n, 2)`` m.
-        goal_centre: ``(W, 2)`` m.
-        radius: the paddock's radius, m (a cow on the boundary is in).
+    :param cattle_xy: ``(W, n, 2)`` m.
+    :param goal_centre: ``(W, 2)`` m.
+    :param radius: the paddock's radius, m (a cow on the boundary is in).
     """
     rel = cattle_xy - np.asarray(goal_centre)[:, None, :]
     return (rel * rel).sum(-1) <= radius * radius

@@ -45,23 +45,22 @@ def _check_overrides(key: str, overrides: tuple[str, ...]) -> None:
 class BenchmarkConfig:
     """One benchmark, as ``conf/benchmark/<name>.yaml`` writes it.
 
-    Attributes:
-        name: the benchmark's name: ``results/<name>/`` and ``runs/benchmarks/<name>/``.
-        description: one paragraph for the results' header.
-        seeds: training seeds of every learned setup.
-        agent_steps: the training budget of every setup, in agent-steps (one drone, one control step): each
-            setup's curriculum budgets are scaled so that their sum is this (``curriculum.budget_scale``),
-            so every setup gets the same budget. ``None`` keeps each curriculum's own budgets.
-        setups: learned setups, name -> training overrides (``[]`` is the default config).
-        train_overrides: overrides for every training job (after the setup's own).
-        launcher_overrides: Hydra launcher settings for the training sweeps (joblib here; submitit_slurm or
-            ray on a cluster: more seeds by changing these, not the code).
-        baselines: rule-based controllers, name -> eval overrides (e.g. ``[controller=cbf]``).
-        conditions: axis name -> level name -> overrides; every controller is evaluated under every
-            combination of one level per axis.
-        eval_overrides: overrides for every evaluation (the split, the protocol's size).
-        eval_jobs: evaluations run at once (one process each).
-        headline: axis -> level of the condition the README's headline table shows.
+    :param name: the benchmark's name: ``results/<name>/`` and ``runs/benchmarks/<name>/``.
+    :param description: one paragraph for the results' header.
+    :param seeds: training seeds of every learned setup.
+    :param agent_steps: the training budget of every setup, in agent-steps (one drone, one control step): each
+        setup's curriculum budgets are scaled so that their sum is this (``curriculum.budget_scale``),
+        so every setup gets the same budget. ``None`` keeps each curriculum's own budgets.
+    :param setups: learned setups, name -> training overrides (``[]`` is the default config).
+    :param train_overrides: overrides for every training job (after the setup's own).
+    :param launcher_overrides: Hydra launcher settings for the training sweeps (joblib here; submitit_slurm or
+        ray on a cluster: more seeds by changing these, not the code).
+    :param baselines: rule-based controllers, name -> eval overrides (e.g. ``[controller=cbf]``).
+    :param conditions: axis name -> level name -> overrides; every controller is evaluated under every
+        combination of one level per axis.
+    :param eval_overrides: overrides for every evaluation (the split, the protocol's size).
+    :param eval_jobs: evaluations run at once (one process each).
+    :param headline: axis -> level of the condition the README's headline table shows.
     """
 
     name: str

@@ -132,9 +132,8 @@ def _mean_or_none(values: Sequence[float]) -> float | None:
 def cell_stats(runs: Sequence[Sequence[dict]], dt: float) -> CellStats:
     """Statistics of a cell from its episode rows (``episodes.csv`` rows, one list per run).
 
-    Args:
-        runs: for each run (training seed), its episodes' rows; every run the same scenarios.
-        dt: seconds per control step.
+    :param runs: for each run (training seed), its episodes' rows; every run the same scenarios.
+    :param dt: seconds per control step.
     """
     if not runs or not all(runs):
         raise ValueError("a cell needs at least one run with at least one episode")

@@ -120,10 +120,9 @@ def default_values(key: str | None = None, preset: str | None = None) -> dict[st
     straight from the YAML: e.g. ``default_values("shield")`` is ``conf/shield/drones.yaml`` merged onto
     ``full.yaml``. Interpolations stay unresolved.
 
-    Args:
-        key: e.g. ``"reward.drone_cattle"``; ``None``: the whole config.
-        preset: ``"group/name"`` composes with that group's preset instead of the default one
-            (``"controller/cbf"``: as ``controller=cbf``).
+    :param key: e.g. ``"reward.drone_cattle"``; ``None``: the whole config.
+    :param preset: ``"group/name"`` composes with that group's preset instead of the default one
+        (``"controller/cbf"``: as ``controller=cbf``).
     """
     picks: tuple[tuple[str, str], ...] = ()
     if preset is not None:
@@ -152,11 +151,10 @@ def conf_defaults(key: str | None = None, preset: str | None = None) -> Callable
     setup ``herdctl train`` runs with no overrides: the preset a group's defaults list picks, not one named
     here.
 
-    Args:
-        key: the dotted path of the schema's mapping in the composed config, e.g. ``"reward.terminal"``;
-            ``None``: the root.
-        preset: for a schema of a preset the default config does not pick (``"controller/cbf"``), compose
-            with that one instead.
+    :param key: the dotted path of the schema's mapping in the composed config, e.g. ``"reward.terminal"``;
+        ``None``: the root.
+    :param preset: for a schema of a preset the default config does not pick (``"controller/cbf"``), compose
+        with that one instead.
     """
 
     def decorate(cls: type[T]) -> type[T]:

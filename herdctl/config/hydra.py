@@ -111,11 +111,10 @@ HYDRA_GROUPS: tuple[str, ...] = ("hydra/launcher",)
 class ConfigGroup:
     """A config group of ``conf/`` and its presets, as Hydra finds them.
 
-    Attributes:
-        name: the group as overrides name it, e.g. ``reward`` or ``env/cattle``.
-        presets: its presets (the ``.yaml`` names in its folder, and those of installed plugins), sorted.
-        default: the preset the root config picks; ``None`` where the root config picks none (an optional
-            group, added with ``+name=preset``).
+    :param name: the group as overrides name it, e.g. ``reward`` or ``env/cattle``.
+    :param presets: its presets (the ``.yaml`` names in its folder, and those of installed plugins), sorted.
+    :param default: the preset the root config picks; ``None`` where the root config picks none (an optional
+        group, added with ``+name=preset``).
     """
 
     name: str
@@ -196,9 +195,8 @@ class JobOutcome:
 class SweepRecorder(Callback):
     """Hydra callback that notes, in the launching process, the folder a multirun puts its jobs in.
 
-    Args:
-        token: the :func:`run_hydra` call it reports to.
-        jobs: how many jobs the sweep makes (``None``: not known before it runs), for its log line.
+    :param token: the :func:`run_hydra` call it reports to.
+    :param jobs: how many jobs the sweep makes (``None``: not known before it runs), for its log line.
     """
 
     def __init__(self, token: str, jobs: int | None = None) -> None:
@@ -331,14 +329,12 @@ def run_hydra(
 ) -> list[JobOutcome]:
     """Run ``task(cfg, output_dir)`` as a Hydra app over the herdctl ``conf/`` tree.
 
-    Args:
-        task: the job; it gets the composed config and the job's run folder.
-        args: overrides and Hydra flags (``-m``, ``--cfg job``, ...), as typed after the command.
-        validate: raises :class:`ConfigError` for a config the task cannot run.
-        config_name: the primary config in ``conf/``.
+    :param task: the job; it gets the composed config and the job's run folder.
+    :param args: overrides and Hydra flags (``-m``, ``--cfg job``, ...), as typed after the command.
+    :param validate: raises :class:`ConfigError` for a config the task cannot run.
+    :param config_name: the primary config in ``conf/``.
 
-    Returns:
-        One outcome per job (none for ``--cfg``, which only prints).
+    :return: One outcome per job (none for ``--cfg``, which only prints).
     """
     import hydra
     from hydra.core.global_hydra import GlobalHydra

@@ -88,20 +88,18 @@ class CBFStats:
 class CBFController(Controller):
     """Edge following with convergence detection, optional driving and a per-drone CBF-QP filter.
 
-    Args:
-        config: the herder's parameters (``conf/controller/cbf.yaml``), validated here.
+    :param config: the herder's parameters (``conf/controller/cbf.yaml``), validated here.
 
-    Attributes:
-        converged: ``(W,)`` bool, True once a world's drones have converged round the herd.
-        converged_step: ``(W,)`` control step of convergence (-1 before).
-        leader: ``(W,)`` slot of the leading drone (-1 before convergence or with driving off).
-        last_filtered: ``(W, D)`` bool, drones whose last command the QP changed.
-        last_solution: ``(W, D, 4)`` the last QP solutions ``[u_x, u_y, omega, delta]`` (the nominal
-            point ``[u_nom, omega_0, 0]`` where it passed unfiltered).
-        stats: :class:`CBFStats`.
-        tau: the drones' velocity time constant, s (set by :meth:`reset`).
-        u_bound, v_bound: inner radii of the acceleration and command-speed polygons, m/s^2 and m/s.
-        v_nominal: top speed of the nominal's desired velocity, m/s.
+    :ivar converged: ``(W,)`` bool, True once a world's drones have converged round the herd.
+    :ivar converged_step: ``(W,)`` control step of convergence (-1 before).
+    :ivar leader: ``(W,)`` slot of the leading drone (-1 before convergence or with driving off).
+    :ivar last_filtered: ``(W, D)`` bool, drones whose last command the QP changed.
+    :ivar last_solution: ``(W, D, 4)`` the last QP solutions ``[u_x, u_y, omega, delta]`` (the nominal
+        point ``[u_nom, omega_0, 0]`` where it passed unfiltered).
+    :ivar stats: :class:`CBFStats`.
+    :ivar tau: the drones' velocity time constant, s (set by :meth:`reset`).
+    :ivar u_bound, v_bound: inner radii of the acceleration and command-speed polygons, m/s^2 and m/s.
+    :ivar v_nominal: top speed of the nominal's desired velocity, m/s.
     """
 
     def __init__(self, config: CBFConfig | None = None) -> None:
@@ -300,8 +298,7 @@ class CBFController(Controller):
     def constraints(self, geo: StepGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The rows of every drone's QP, ``A x <= b`` with ``x = [u_x, u_y, omega, delta]``.
 
-        Returns:
-            ``(A, b, hard)``: ``(W, D, m, 4)``, ``(W, D, m)`` and ``(m,)`` bool marking the CBF rows that
+        :return: ``(A, b, hard)``: ``(W, D, m, 4)``, ``(W, D, m)`` and ``(m,)`` bool marking the CBF rows that
             are hard (minimum distances). Rows of missing neighbours are ``0 <= 1``.
         """
         cfg = self.config.safety
@@ -437,13 +434,12 @@ def _min_distance_rows(
     + A x_hat^T v_ij / sqrt(2 A (r - D_s))``, and drone ``i`` takes ``share`` of ``h_dot + omega h >= 0``:
     ``-x_hat^T u_i - share h omega <= share L_f h``.
 
-    Args:
-        r: ``(W, D, k)`` distances (inf where there is no neighbour: the row becomes ``0 <= 1``).
-        unit: ``(W, D, k, 2)`` unit vectors ``x_hat``; rel_v: ``(W, D, k, 2)`` relative velocities ``v_ij``.
-        distance: ``D_s``, m; accel: ``A``, m/s^2; share: of the pair's constraint, (0, 1].
+    :param r: ``(W, D, k)`` distances (inf where there is no neighbour: the row becomes ``0 <= 1``).
+    :param unit: ``(W, D, k, 2)`` unit vectors ``x_hat``; rel_v: ``(W, D, k, 2)`` relative velocities
+        ``v_ij``.
+    :param distance: ``D_s``, m; accel: ``A``, m/s^2; share: of the pair's constraint, (0, 1].
 
-    Returns:
-        ``(A (W, D, k, 4), b (W, D, k))``.
+    :return: ``(A (W, D, k, 4), b (W, D, k))``.
     """
     valid = np.isfinite(r)
     r = np.where(valid, r, 1.0)

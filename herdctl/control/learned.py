@@ -32,9 +32,8 @@ def actor_of(policy: Any) -> th.nn.Sequential:
 class LearnedController(Controller):
     """Drives the drones of ``core`` with a trained actor.
 
-    Args:
-        actor: maps ``(N, obs_size)`` local observations to ``(N, 2)`` action means.
-        core: the environment whose observations the actor reads (``core.obs`` after each reset/step).
+    :param actor: maps ``(N, obs_size)`` local observations to ``(N, 2)`` action means.
+    :param core: the environment whose observations the actor reads (``core.obs`` after each reset/step).
     """
 
     def __init__(self, actor: th.nn.Module, core: HerdingEnvCore) -> None:

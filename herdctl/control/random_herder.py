@@ -16,9 +16,8 @@ from herdctl.world import HerdingWorld
 class RandomController(Controller):
     """Uniform random velocity commands, piecewise constant over ``hold`` seconds.
 
-    Args:
-        seed: seed of the per-world random streams (each world's stream also keys on its scenario id).
-        hold: seconds a drawn command is held (0 draws every step).
+    :param seed: seed of the per-world random streams (each world's stream also keys on its scenario id).
+    :param hold: seconds a drawn command is held (0 draws every step).
     """
 
     def __init__(self, seed: int = 0, hold: float = 1.0) -> None:

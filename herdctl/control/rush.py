@@ -21,8 +21,7 @@ _TINY = 1e-9  # m, below this a drone is on its target and keeps still
 class RushController(Controller):
     """Top speed towards the herd's centroid or the nearest other drone.
 
-    Args:
-        config: which target (``target: herd`` or ``drone``).
+    :param config: which target (``target: herd`` or ``drone``).
     """
 
     def __init__(self, config: RushConfig | None = None) -> None:

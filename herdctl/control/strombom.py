@@ -81,17 +81,16 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
 class StrombomPlan:
     """One step's decisions (``W`` worlds, ``D`` slots; inactive slots hold zeros and False).
 
-    Attributes:
-        centre: ``(W, 2)`` the herd's GCM, m.
-        bearing: ``(W, D)`` each drone's bearing from the GCM, rad.
-        gap_ccw, gap_cw: ``(W, D)`` angular gaps to the next drone counter-clockwise / clockwise, rad
-            (``2 pi`` for a lone drone).
-        furthest: ``(W, D)`` index of the furthest cow of each drone's sector (-1 for an empty sector).
-        sector_radius: ``(W, D)`` that cow's distance from the GCM, m (0 for an empty sector).
-        collecting: ``(W, D)`` bool, the drone collects (its sector's furthest cow is beyond ``f(N)``).
-        driving: ``(W, D)`` bool, the drone drives the herd (``mode: drive`` only).
-        goal_radius, goal_bearing: ``(W, D)`` the drone's goal in polar coordinates about the GCM, m, rad.
-        goal: ``(W, D, 2)`` the same goal in the world frame, m.
+    :param centre: ``(W, 2)`` the herd's GCM, m.
+    :param bearing: ``(W, D)`` each drone's bearing from the GCM, rad.
+    :param gap_ccw, gap_cw: ``(W, D)`` angular gaps to the next drone counter-clockwise / clockwise, rad
+        (``2 pi`` for a lone drone).
+    :param furthest: ``(W, D)`` index of the furthest cow of each drone's sector (-1 for an empty sector).
+    :param sector_radius: ``(W, D)`` that cow's distance from the GCM, m (0 for an empty sector).
+    :param collecting: ``(W, D)`` bool, the drone collects (its sector's furthest cow is beyond ``f(N)``).
+    :param driving: ``(W, D)`` bool, the drone drives the herd (``mode: drive`` only).
+    :param goal_radius, goal_bearing: ``(W, D)`` the drone's goal in polar coordinates about the GCM, m, rad.
+    :param goal: ``(W, D, 2)`` the same goal in the world frame, m.
     """
 
     centre: np.ndarray
@@ -135,11 +134,9 @@ def angular_gaps(bearing: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.
 class StrombomController(Controller):
     """Strombom's collect-and-drive rule per angular sector of the herd (module docstring).
 
-    Args:
-        config: the herder's parameters (``conf/controller/strombom.yaml``), validated here.
+    :param config: the herder's parameters (``conf/controller/strombom.yaml``), validated here.
 
-    Attributes:
-        last_plan: the :class:`StrombomPlan` of the last :meth:`act` (None before).
+    :ivar last_plan: the :class:`StrombomPlan` of the last :meth:`act` (None before).
     """
 
     def __init__(self, config: StrombomConfig | None = None) -> None:
@@ -173,11 +170,10 @@ class StrombomController(Controller):
     ) -> StrombomPlan:
         """Every drone's role and goal.
 
-        Args:
-            drone_pos: ``(W, D, 2)`` m; mask: ``(W, D)`` bool; cows: ``(W, n, 2)`` m.
-            lattice_distance: the cows' spacing ``d``, m (the default ``r_a``).
-            target: ``(W, 2)`` where the herd is driven, m (the goal paddock's centre, task=drive); with
-                it the rule drives unless ``mode: encircle``; without it, ``mode: drive`` is refused.
+        :param drone_pos: ``(W, D, 2)`` m; mask: ``(W, D)`` bool; cows: ``(W, n, 2)`` m.
+        :param lattice_distance: the cows' spacing ``d``, m (the default ``r_a``).
+        :param target: ``(W, 2)`` where the herd is driven, m (the goal paddock's centre, task=drive); with
+            it the rule drives unless ``mode: encircle``; without it, ``mode: drive`` is refused.
         """
         cfg = self.config
         drive_mode = self.drives(target is not None)

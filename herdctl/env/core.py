@@ -51,19 +51,18 @@ _DRONE_COUNT_STREAM = 0x64726F6E
 class StepResult(NamedTuple):
     """One step of every world.
 
-    Attributes:
-        obs: ``(W, D, obs_size)`` float32, the observation after the step (an episode's last one where it
-            ended); the core's own buffer, which :meth:`HerdingEnvCore.reset` overwrites: copy what you keep.
-        reward: ``(W, D)`` float32, the weighted total; 0 in padded slots.
-        terms: name -> ``(W, D)`` float64, every unweighted reward term
-            (``herdctl.env.reward_model.TERM_NAMES``).
-        terminated: ``(W,)`` bool, the episode ended by a termination (failure or success).
-        truncated: ``(W,)`` bool, the episode hit the time limit (and did not terminate).
-        endings: name -> ``(W,)`` bool for every name of :data:`herdctl.env.terminations.ENDINGS`.
-        mask: ``(W, D)`` bool, the drones that flew this step.
-        centroid_distance: ``(W,)`` m, after the step.
-        shield: what the safety shield did to this step's commands, per drone (all False / 0 with
-            ``shield=off``).
+    :param obs: ``(W, D, obs_size)`` float32, the observation after the step (an episode's last one where it
+        ended); the core's own buffer, which :meth:`HerdingEnvCore.reset` overwrites: copy what you keep.
+    :param reward: ``(W, D)`` float32, the weighted total; 0 in padded slots.
+    :param terms: name -> ``(W, D)`` float64, every unweighted reward term
+        (``herdctl.env.reward_model.TERM_NAMES``).
+    :param terminated: ``(W,)`` bool, the episode ended by a termination (failure or success).
+    :param truncated: ``(W,)`` bool, the episode hit the time limit (and did not terminate).
+    :param endings: name -> ``(W,)`` bool for every name of :data:`herdctl.env.terminations.ENDINGS`.
+    :param mask: ``(W, D)`` bool, the drones that flew this step.
+    :param centroid_distance: ``(W,)`` m, after the step.
+    :param shield: what the safety shield did to this step's commands, per drone (all False / 0 with
+        ``shield=off``).
     """
 
     obs: np.ndarray
@@ -80,20 +79,18 @@ class StepResult(NamedTuple):
 class HerdingEnvCore(EpisodeStateMixin):
     """``n_worlds`` herding episodes of the paper's learning problem, stepped together.
 
-    Args:
-        config: the environment config (validated here).
-        n_worlds: number of worlds ``W``.
-        seed: experiment seed; world ``w``'s ``e``-th episode is scenario ``2**32 + e * W + w`` of this
-            seed, in the training split (:data:`herdctl.world.scenario.SPLITS`), apart from every evaluation.
-        world_offset: global index of world 0, for a core that steps a shard of a bigger environment
-            (:mod:`herdctl.env.shards`): its world ``w`` plays scenario
-            ``2**32 + e * total_worlds + world_offset + w``.
-        total_worlds: worlds of the whole environment (default ``n_worlds``).
+    :param config: the environment config (validated here).
+    :param n_worlds: number of worlds ``W``.
+    :param seed: experiment seed; world ``w``'s ``e``-th episode is scenario ``2**32 + e * W + w`` of this
+        seed, in the training split (:data:`herdctl.world.scenario.SPLITS`), apart from every evaluation.
+    :param world_offset: global index of world 0, for a core that steps a shard of a bigger environment
+        (:mod:`herdctl.env.shards`): its world ``w`` plays scenario
+        ``2**32 + e * total_worlds + world_offset + w``.
+    :param total_worlds: worlds of the whole environment (default ``n_worlds``).
 
-    Attributes:
-        layout: the observation :class:`Layout`; ``obs_size = layout.size``.
-        state_layout: the global-state :class:`Layout`; ``state_size = state_layout.size``.
-        world: the :class:`HerdingWorld` underneath.
+    :ivar layout: the observation :class:`Layout`; ``obs_size = layout.size``.
+    :ivar state_layout: the global-state :class:`Layout`; ``state_size = state_layout.size``.
+    :ivar world: the :class:`HerdingWorld` underneath.
     """
 
     def __init__(
@@ -218,15 +215,13 @@ class HerdingEnvCore(EpisodeStateMixin):
     ) -> np.ndarray:
         """Start new episodes in ``worlds`` (default all) and return every world's observation.
 
-        Args:
-            worlds: ``(k,)`` world indices, default all.
-            scenario_ids: ``(k,)`` scenarios to play; default world ``w``'s next training one,
-                ``2**32 + e * W + w`` (with ``W`` the total worlds and ``w`` the global index, for a shard).
-            drone_counts: force the drone count (int or ``(k,)``), e.g. for evaluation; default drawn from
-                the task's range per scenario (:meth:`draw_drone_counts`).
+        :param worlds: ``(k,)`` world indices, default all.
+        :param scenario_ids: ``(k,)`` scenarios to play; default world ``w``'s next training one,
+            ``2**32 + e * W + w`` (with ``W`` the total worlds and ``w`` the global index, for a shard).
+        :param drone_counts: force the drone count (int or ``(k,)``), e.g. for evaluation; default drawn from
+            the task's range per scenario (:meth:`draw_drone_counts`).
 
-        Returns:
-            ``(W, D, obs_size)`` float32, the current observations (not a copy).
+        :return: ``(W, D, obs_size)`` float32, the current observations (not a copy).
         """
         w = self.world
         idx = np.arange(self.n_worlds) if worlds is None else np.asarray(worlds, dtype=np.int64).reshape(-1)
@@ -250,14 +245,12 @@ class HerdingEnvCore(EpisodeStateMixin):
     ) -> np.ndarray:
         """Start episodes from a given scene (tests, scripted evaluations) instead of a sampled scenario.
 
-        Args:
-            drone_xy: ``(k, D, 2)`` drone positions, m (ignored in slots the mask leaves out).
-            drone_mask: ``(k, D)`` bool, the drones that fly; they must fill slots ``0 .. count - 1``.
-            cattle_xy: ``(k, n, 2)`` cow positions, m (cows start at rest).
-            worlds: ``(k,)`` world indices, default all.
+        :param drone_xy: ``(k, D, 2)`` drone positions, m (ignored in slots the mask leaves out).
+        :param drone_mask: ``(k, D)`` bool, the drones that fly; they must fill slots ``0 .. count - 1``.
+        :param cattle_xy: ``(k, n, 2)`` cow positions, m (cows start at rest).
+        :param worlds: ``(k,)`` world indices, default all.
 
-        Returns:
-            ``(W, D, obs_size)`` float32, the current observations (not a copy).
+        :return: ``(W, D, obs_size)`` float32, the current observations (not a copy).
         """
         idx = np.arange(self.n_worlds) if worlds is None else np.asarray(worlds, dtype=np.int64).reshape(-1)
         mask = np.asarray(drone_mask, dtype=bool).reshape(idx.size, self.n_slots)
@@ -322,8 +315,7 @@ class HerdingEnvCore(EpisodeStateMixin):
     def step(self, actions: np.ndarray) -> StepResult:
         """Advance every world one control period under ``actions``.
 
-        Args:
-            actions: ``(W, D, 2)`` (or ``(W * D, 2)``) in [-1, 1]; padded slots are ignored.
+        :param actions: ``(W, D, 2)`` (or ``(W * D, 2)``) in [-1, 1]; padded slots are ignored.
         """
         if not self._started:
             raise RuntimeError("step() before reset(): call reset() to start the episodes")

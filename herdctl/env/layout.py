@@ -28,12 +28,11 @@ from herdctl.world.drones import OWN_STATE_FIELDS
 class Slice:
     """One named block of a flat vector.
 
-    Attributes:
-        name: identifier, e.g. ``"neighbour_xy"``.
-        offset: first index.
-        length: number of values.
-        normalisation: how raw values map to the stored ones (units included).
-        description: what the values are, in order.
+    :param name: identifier, e.g. ``"neighbour_xy"``.
+    :param offset: first index.
+    :param length: number of values.
+    :param normalisation: how raw values map to the stored ones (units included).
+    :param description: what the values are, in order.
     """
 
     name: str

@@ -28,11 +28,10 @@ def slot_size(config: HerdingEnvConfig) -> int:
 def world_memory(config: HerdingEnvConfig, n_worlds: int, vec_env: bool = False) -> MemoryEstimate:
     """Estimated bytes of ``n_worlds`` worlds of ``config`` while they step.
 
-    Args:
-        config: the environment config.
-        n_worlds: worlds stepped together, ``W``.
-        vec_env: stepped through training's :class:`herdctl.env.HerdingVecEnv`, whose slot observations
-            carry the global state (evaluation steps the core alone).
+    :param config: the environment config.
+    :param n_worlds: worlds stepped together, ``W``.
+    :param vec_env: stepped through training's :class:`herdctl.env.HerdingVecEnv`, whose slot observations
+        carry the global state (evaluation steps the core alone).
     """
     world = config.world
     cows, slots = world.env.cattle.count, world.drones.max

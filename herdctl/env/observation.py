@@ -20,17 +20,16 @@ from herdctl.env.layout import Layout
 class Geometry(NamedTuple):
     """What a step's observation and rewards need to know about distances.
 
-    Attributes:
-        neighbour_dx, neighbour_dy: ``(W, D, K)`` the ``K`` nearest other active drones, nearest first,
-            relative to each drone (``p_j - p_i``), m; 0 where fewer exist.
-        neighbour_distance: ``(W, D, K)`` their distances, m; inf where absent.
-        neighbour_valid: ``(W, D, K)`` bool, False where absent.
-        neighbour_index: ``(W, D, K)`` the neighbours' drone slots; 0 where absent.
-        cow_dx, cow_dy: ``(W, D, M)`` the ``M`` nearest cows, nearest first, relative to each drone, m.
-        cow_distance: ``(W, D, M)`` their distances, m.
-        drone_centroid: ``(W, 2)`` centroid of the active drones, m.
-        herd_centroid: ``(W, 2)`` centroid of the herd, m.
-        centroid_distance: ``(W,)`` distance between the two, m.
+    :param neighbour_dx, neighbour_dy: ``(W, D, K)`` the ``K`` nearest other active drones, nearest first,
+        relative to each drone (``p_j - p_i``), m; 0 where fewer exist.
+    :param neighbour_distance: ``(W, D, K)`` their distances, m; inf where absent.
+    :param neighbour_valid: ``(W, D, K)`` bool, False where absent.
+    :param neighbour_index: ``(W, D, K)`` the neighbours' drone slots; 0 where absent.
+    :param cow_dx, cow_dy: ``(W, D, M)`` the ``M`` nearest cows, nearest first, relative to each drone, m.
+    :param cow_distance: ``(W, D, M)`` their distances, m.
+    :param drone_centroid: ``(W, 2)`` centroid of the active drones, m.
+    :param herd_centroid: ``(W, 2)`` centroid of the herd, m.
+    :param centroid_distance: ``(W,)`` distance between the two, m.
     """
 
     neighbour_dx: np.ndarray
@@ -87,12 +86,11 @@ def geometry(
 ) -> Geometry:
     """Nearest drones and cows of every drone, and both centroids.
 
-    Args:
-        drone_pos: ``(W, D, 2)`` drone positions, m.
-        drone_mask: ``(W, D)`` bool, the drones that fly.
-        cattle_pos: ``(W, n, 2)`` cow positions, m.
-        k_drones: neighbours to keep, ``>= 1`` (beyond the ``D - 1`` other slots they are absent).
-        k_cows: cows to keep, ``1 <= k_cows <= n``.
+    :param drone_pos: ``(W, D, 2)`` drone positions, m.
+    :param drone_mask: ``(W, D)`` bool, the drones that fly.
+    :param cattle_pos: ``(W, n, 2)`` cow positions, m.
+    :param k_drones: neighbours to keep, ``>= 1`` (beyond the ``D - 1`` other slots they are absent).
+    :param k_cows: cows to keep, ``1 <= k_cows <= n``.
     """
     worlds, slots, _ = drone_pos.shape
     n = cattle_pos.shape[1]
@@ -210,13 +208,12 @@ class ObservationBuilder:
     ) -> None:
         """Fill ``out`` ``(W, D, obs_size)`` float32 with the observations of every slot.
 
-        Args:
-            own_state: ``(W, D, 10)`` the backend's own state (m, rad, m/s, rad/s).
-            geo: this step's :class:`Geometry` (with at least ``neighbour_drones`` neighbours and
-                ``nearby_cattle`` cows).
-            action_buffer: ``(W, D, B, 2)`` past actions, newest first.
-            mask: ``(W, D)`` bool, the drones that fly.
-            padded: ``np.nonzero(~mask)`` if already at hand.
+        :param own_state: ``(W, D, 10)`` the backend's own state (m, rad, m/s, rad/s).
+        :param geo: this step's :class:`Geometry` (with at least ``neighbour_drones`` neighbours and
+            ``nearby_cattle`` cows).
+        :param action_buffer: ``(W, D, B, 2)`` past actions, newest first.
+        :param mask: ``(W, D)`` bool, the drones that fly.
+        :param padded: ``np.nonzero(~mask)`` if already at hand.
         """
         worlds, slots = mask.shape
         own = (own_state - self.own_offset) * self.own_scale
@@ -270,11 +267,10 @@ def write_global_state(
 ) -> None:
     """Fill ``out`` ``(W, state_size)`` with the global state of every world (for a centralised critic).
 
-    Args:
-        drone_pos, drone_vel: ``(W, D, 2)`` m, m/s (zeros in padded slots).
-        drone_mask: ``(W, D)`` bool.
-        cattle_pos, cattle_vel: ``(W, n, 2)`` m, m/s.
-        time_left: ``(W,)`` fraction of the episode's time left, in [0, 1].
+    :param drone_pos, drone_vel: ``(W, D, 2)`` m, m/s (zeros in padded slots).
+    :param drone_mask: ``(W, D)`` bool.
+    :param cattle_pos, cattle_vel: ``(W, n, 2)`` m, m/s.
+    :param time_left: ``(W,)`` fraction of the episode's time left, in [0, 1].
     """
     worlds, slots = drone_mask.shape
     n = cattle_pos.shape[1]

@@ -31,11 +31,10 @@ from herdctl.env.terminations import end_reason
 class HerdingParallelEnv(ParallelEnv):
     """PettingZoo ``ParallelEnv`` over a one-world :class:`HerdingEnvCore`.
 
-    Args:
-        config: the environment config (default: the default config's, as ``herdctl train`` runs with no
-            overrides: the ring reward, neighbour velocities, ``shield=drones``).
-        seed: experiment seed; ``reset(seed=s)`` restarts the scenario sequence from ``s``.
-        render_mode: only None (herdctl renders through its logs, not here).
+    :param config: the environment config (default: the default config's, as ``herdctl train`` runs with no
+        overrides: the ring reward, neighbour velocities, ``shield=drones``).
+    :param seed: experiment seed; ``reset(seed=s)`` restarts the scenario sequence from ``s``.
+    :param render_mode: only None (herdctl renders through its logs, not here).
     """
 
     metadata = {"name": "herdctl_herding_v0", "render_modes": [], "is_parallelizable": True}

@@ -159,12 +159,11 @@ class RewardTerms(NamedTuple):
 class RewardModel:
     """A :class:`RewardConfig` with its normalisers computed once; :meth:`compute` is pure.
 
-    Args:
-        config: the reward parameters and weights.
-        max_centroid_change: ``(drone top speed + cow top speed) * dt``, m (normaliser of ``centroid``).
-        max_drone_step: ``drone top speed * dt``, m: the normaliser instead where
-            ``reward.centroid.include_cattle_speed`` is False (the authors' code).
-        max_herd_step: ``cow top speed * dt``, m: the normaliser of ``goal_progress`` (task=drive).
+    :param config: the reward parameters and weights.
+    :param max_centroid_change: ``(drone top speed + cow top speed) * dt``, m (normaliser of ``centroid``).
+    :param max_drone_step: ``drone top speed * dt``, m: the normaliser instead where
+        ``reward.centroid.include_cattle_speed`` is False (the authors' code).
+    :param max_herd_step: ``cow top speed * dt``, m: the normaliser of ``goal_progress`` (task=drive).
     """
 
     def __init__(
@@ -230,27 +229,28 @@ class RewardModel:
     ) -> RewardTerms:
         """All terms and the weighted total of one step.
 
-        Args:
-            mask: ``(W, D)`` bool, the drones that fly.
-            neighbour_distance: ``(W, D, K)`` distances to the nearest other drones (at least
-                ``drone_drone.neighbours`` of them), nearest first, m.
-            neighbour_valid: ``(W, D, K)`` bool, which of those exist.
-            cow_distance: ``(W, D, m)`` distances to the nearest cows (at least ``nearest_cows``), m.
-            centroid_distance: ``(W,)`` this step's drone-centroid to herd-centroid distance, m.
-            previous_centroid_distance: ``(W,)`` the same a step earlier, m.
-            bonus_centroid: ``(W,)`` terminal bonus centroid part (0 where no bonus is due).
-            bonus_herding: ``(W,)`` terminal bonus herding part (0 where no bonus is due).
-            failed: ``(W,)`` bool, the episode ended in a failure this step.
-            time_limit: ``(W,)`` bool, the episode ended by its time limit this step (default none).
-            bonus_success: ``(W,)`` the authors' success bonus (0 where none is due; default none).
-            drone_xy, cattle_xy, herd_centroid: ``(W, D, 2)``, ``(W, n, 2)``, ``(W, 2)`` positions, m; needed
-                only when a ring term is weighted.
-            enclosed_fraction: ``(W,)`` fraction of cows enclosed; needed only when ``enclosure`` is weighted.
-            shield_changed: ``(W, D)`` bool, the drones whose command the shield changed (None: none).
-            shield_change: ``(W, D)`` how far it moved them, as a fraction of the top speed (None: 0).
-            goal_distance, previous_goal_distance: ``(W,)`` the herd centroid's distance to the goal
-                paddock's centre this step and a step earlier, m; goal_fraction: ``(W,)`` the share of the
-                herd inside it; needed only when a goal term is weighted (task=drive).
+        :param mask: ``(W, D)`` bool, the drones that fly.
+        :param neighbour_distance: ``(W, D, K)`` distances to the nearest other drones (at least
+            ``drone_drone.neighbours`` of them), nearest first, m.
+        :param neighbour_valid: ``(W, D, K)`` bool, which of those exist.
+        :param cow_distance: ``(W, D, m)`` distances to the nearest cows (at least ``nearest_cows``), m.
+        :param centroid_distance: ``(W,)`` this step's drone-centroid to herd-centroid distance, m.
+        :param previous_centroid_distance: ``(W,)`` the same a step earlier, m.
+        :param bonus_centroid: ``(W,)`` terminal bonus centroid part (0 where no bonus is due).
+        :param bonus_herding: ``(W,)`` terminal bonus herding part (0 where no bonus is due).
+        :param failed: ``(W,)`` bool, the episode ended in a failure this step.
+        :param time_limit: ``(W,)`` bool, the episode ended by its time limit this step (default none).
+        :param bonus_success: ``(W,)`` the authors' success bonus (0 where none is due; default none).
+        :param drone_xy, cattle_xy, herd_centroid: ``(W, D, 2)``, ``(W, n, 2)``, ``(W, 2)`` positions, m;
+            needed
+            only when a ring term is weighted.
+        :param enclosed_fraction: ``(W,)`` fraction of cows enclosed; needed only when ``enclosure`` is
+            weighted.
+        :param shield_changed: ``(W, D)`` bool, the drones whose command the shield changed (None: none).
+        :param shield_change: ``(W, D)`` how far it moved them, as a fraction of the top speed (None: 0).
+        :param goal_distance, previous_goal_distance: ``(W,)`` the herd centroid's distance to the goal
+            paddock's centre this step and a step earlier, m; goal_fraction: ``(W,)`` the share of the
+            herd inside it; needed only when a goal term is weighted (task=drive).
         """
         cfg = self.config
         kd = cfg.drone_drone.neighbours

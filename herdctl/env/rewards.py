@@ -87,11 +87,9 @@ def drone_cattle_spacing(
     (``conf/reward/paper.yaml``: section 4.1), which peak at about +1.25 near 0.9 m and give about -0.67
     at 0.
 
-    Args:
-        r: distances, any shape, m.
+    :param r: distances, any shape, m.
 
-    Returns:
-        ``f(r)``, the shape of ``r`` (unnormalised).
+    :return: ``f(r)``, the shape of ``r`` (unnormalised).
     """
     return _drone_cattle(r, _given(paper_reward().drone_cattle, a=a, b=b, c=c, k=k, d=d, r0=r0, lam=lam))
 
@@ -174,11 +172,9 @@ def drone_drone_spacing(
     The authors' code departs from eq. (4) in two ways, both off in the paper preset: it scales ``L`` by
     ``long_range_gain`` (0.3) and adds ``distance_bonus * (1 - |r - d*|)`` (0.1).
 
-    Args:
-        r: distances, any shape, m.
+    :param r: distances, any shape, m.
 
-    Returns:
-        ``R(r)``, the shape of ``r`` (unnormalised).
+    :return: ``R(r)``, the shape of ``r`` (unnormalised).
     """
     p = _given(
         paper_reward().drone_drone,
@@ -255,11 +251,11 @@ def drone_drone_term(
 ) -> np.ndarray:
     """Normalised drone-drone term ``(W, D)``: mean of eq. (4) over each drone's valid nearest neighbours.
 
-    Args:
-        distance: ``(W, D, K)`` distances to the ``K`` nearest other drones, nearest first, m.
-        valid: ``(W, D, K)`` bool, False where fewer than ``K`` other drones fly (those entries are ignored).
-        p: the eq. (4)-(7) parameters.
-        peak: :func:`drone_drone_peak` of ``p`` (None: raw values).
+    :param distance: ``(W, D, K)`` distances to the ``K`` nearest other drones, nearest first, m.
+    :param valid: ``(W, D, K)`` bool, False where fewer than ``K`` other drones fly (those entries are
+        ignored).
+    :param p: the eq. (4)-(7) parameters.
+    :param peak: :func:`drone_drone_peak` of ``p`` (None: raw values).
     """
     r = np.where(valid, distance, 0.0)
     value = normalise(_drone_drone(r, p), peak) * valid
@@ -271,11 +267,10 @@ def simple_spacing_term(
 ) -> np.ndarray:
     """The authors' simple spacing term ``(W, D)``: mean of :func:`simple_spacing` over the valid neighbours.
 
-    Args:
-        distance: ``(W, D, K)`` distances to the ``K`` nearest other drones, nearest first, m.
-        valid: ``(W, D, K)`` bool, which of those exist.
-        d_star: desired distance, m.
-        p: tolerance and range.
+    :param distance: ``(W, D, K)`` distances to the ``K`` nearest other drones, nearest first, m.
+    :param valid: ``(W, D, K)`` bool, which of those exist.
+    :param d_star: desired distance, m.
+    :param p: tolerance and range.
     """
     r = np.where(valid, distance, 0.0)
     value = _simple(r, d_star, p) * valid
@@ -291,10 +286,9 @@ def team_mean(term: np.ndarray, maskf: np.ndarray) -> np.ndarray:
 def drone_cattle_term(distance: np.ndarray, p: DroneCattleSpacingConfig, peak: float | None) -> np.ndarray:
     """Normalised drone-cattle term ``(W, D)``: mean of eq. (2) over each drone's nearest cows.
 
-    Args:
-        distance: ``(W, D, m)`` distances to the ``m = nearest_cows`` nearest cows, m.
-        p: the eq. (2)-(3) parameters.
-        peak: :func:`drone_cattle_peak` of ``p`` (None: raw values).
+    :param distance: ``(W, D, m)`` distances to the ``m = nearest_cows`` nearest cows, m.
+    :param p: the eq. (2)-(3) parameters.
+    :param peak: :func:`drone_cattle_peak` of ``p`` (None: raw values).
     """
     value = _drone_cattle(distance, p)
     return normalise(value, peak).mean(-1)
@@ -330,9 +324,8 @@ def success_bonus(effectiveness: ArrayLike, tests_effectiveness: bool, p: Termin
     flat ``success_bonus``. (Their cattle-spacing level pays 50 only when every drone's two nearest drones
     are within tolerance; their formation levels pay 50 / N per such drone: herdctl pays the flat bonus.)
 
-    Args:
-        effectiveness: ``(k,)`` % of cows enclosed at the success.
-        tests_effectiveness: whether the level's success test includes an effectiveness threshold.
+    :param effectiveness: ``(k,)`` % of cows enclosed at the success.
+    :param tests_effectiveness: whether the level's success test includes an effectiveness threshold.
     """
     e = np.asarray(effectiveness, dtype=float)
     return _out(p.effectiveness_bonus * e if tests_effectiveness else np.full(e.shape, p.success_bonus))
@@ -348,9 +341,8 @@ def terminal_bonus(
     ``-distance_penalty * distance`` (paper: 1.5 x the distance). Herding part: ``herded_all_bonus`` when
     every cow is enclosed, ``herded_none_penalty`` when none is, ``fraction * herded_all_bonus`` between.
 
-    Args:
-        centroid_distance: ``(k,)`` drone-centroid to herd-centroid distance, m.
-        enclosed_fraction: ``(k,)`` fraction of cows inside the drones' polygon, in [0, 1].
+    :param centroid_distance: ``(k,)`` drone-centroid to herd-centroid distance, m.
+    :param enclosed_fraction: ``(k,)`` fraction of cows inside the drones' polygon, in [0, 1].
     """
     d = np.asarray(centroid_distance, dtype=float)
     f = np.asarray(enclosed_fraction, dtype=float)
@@ -368,11 +360,10 @@ def ring_radius(drone_xy: np.ndarray, cattle_xy: np.ndarray, herd_centroid: np.n
     The ring's radius is the herd's radius, its farthest cow from its centroid, plus ``standoff``: the
     standoff is measured from the herd's edge, so the ring grows when the herd spreads.
 
-    Args:
-        drone_xy: ``(W, D, 2)`` drone positions, m.
-        cattle_xy: ``(W, n, 2)`` cow positions, m.
-        herd_centroid: ``(W, 2)`` the herd's centroid, m.
-        standoff: m beyond the herd's edge.
+    :param drone_xy: ``(W, D, 2)`` drone positions, m.
+    :param cattle_xy: ``(W, n, 2)`` cow positions, m.
+    :param herd_centroid: ``(W, 2)`` the herd's centroid, m.
+    :param standoff: m beyond the herd's edge.
     """
     c = herd_centroid[:, None, :]
     cows = cattle_xy - c
@@ -401,12 +392,11 @@ def ring_spacing_term(
 ) -> np.ndarray:
     """Mean over the ``neighbours`` nearest valid drones of ``exp(-((r - d*) / (sigma d*))^2 / 2)``.
 
-    Args:
-        distance: ``(W, D, K)`` distances to the nearest other drones, nearest first, m.
-        valid: ``(W, D, K)`` bool, which of those exist.
-        d_star: ``(W,)`` desired spacing per world, m.
-        sigma: width as a fraction of ``d*``.
-        neighbours: how many nearest drones count.
+    :param distance: ``(W, D, K)`` distances to the nearest other drones, nearest first, m.
+    :param valid: ``(W, D, K)`` bool, which of those exist.
+    :param d_star: ``(W,)`` desired spacing per world, m.
+    :param sigma: width as a fraction of ``d*``.
+    :param neighbours: how many nearest drones count.
     """
     r = np.where(valid[..., :neighbours], distance[..., :neighbours], 0.0)
     ok = valid[..., :neighbours]

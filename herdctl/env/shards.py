@@ -41,14 +41,13 @@ class EnvWorkerError(HerdctlError):
 class TerminalSnapshot(NamedTuple):
     """The last state of the episodes that ended in a step, taken before their worlds reset.
 
-    Attributes:
-        worlds: ``(k,)`` indices of the worlds whose episode ended.
-        reasons: ``(k,)`` how each ended (a name of :data:`herdctl.env.terminations.ENDINGS`).
-        failed: ``(k,)`` True where a failure (not the time limit or a success) ended it.
-        drone_xy: ``(k, D, 2)`` final drone positions, m.
-        cattle_xy: ``(k, n, 2)`` final cow positions, m.
-        drone_mask: ``(k, D)`` the drones that flew.
-        effectiveness: ``(k,)`` final effectiveness, % (0 where a collision ended the episode).
+    :param worlds: ``(k,)`` indices of the worlds whose episode ended.
+    :param reasons: ``(k,)`` how each ended (a name of :data:`herdctl.env.terminations.ENDINGS`).
+    :param failed: ``(k,)`` True where a failure (not the time limit or a success) ended it.
+    :param drone_xy: ``(k, D, 2)`` final drone positions, m.
+    :param cattle_xy: ``(k, n, 2)`` final cow positions, m.
+    :param drone_mask: ``(k, D)`` the drones that flew.
+    :param effectiveness: ``(k,)`` final effectiveness, % (0 where a collision ended the episode).
     """
 
     worlds: np.ndarray
@@ -72,15 +71,14 @@ class TerminalSnapshot(NamedTuple):
 class ShardStep(NamedTuple):
     """What one shard's step hands back (its slot observations are already in the shared array).
 
-    Attributes:
-        reward: ``(k, D)`` float32, weighted rewards.
-        ended: ``(k,)`` bool, the episode ended (termination or time limit); those worlds are reset.
-        truncated: ``(k,)`` bool, ended by the time limit.
-        terms: name -> ``(k, D)`` every unweighted reward term.
-        endings: name -> ``(k,)`` bool, how each world's episode ended.
-        terminal: the ended episodes' last states (world indices global), or None.
-        terminal_obs: ``(j, D, slot_size)`` float32, their last slot observations.
-        terminal_state: ``(j, state_size)`` float32, their last global states.
+    :param reward: ``(k, D)`` float32, weighted rewards.
+    :param ended: ``(k,)`` bool, the episode ended (termination or time limit); those worlds are reset.
+    :param truncated: ``(k,)`` bool, ended by the time limit.
+    :param terms: name -> ``(k, D)`` every unweighted reward term.
+    :param endings: name -> ``(k,)`` bool, how each world's episode ended.
+    :param terminal: the ended episodes' last states (world indices global), or None.
+    :param terminal_obs: ``(j, D, slot_size)`` float32, their last slot observations.
+    :param terminal_state: ``(j, state_size)`` float32, their last global states.
     """
 
     reward: np.ndarray
@@ -96,15 +94,15 @@ class ShardStep(NamedTuple):
 class EnvShard:
     """The worlds ``first .. first + k - 1`` of a ``total``-world environment, stepped in this process.
 
-    Args:
-        config: the environment config.
-        first: global index of the shard's first world.
-        count: worlds in the shard, ``k``.
-        total: worlds of the whole environment, ``W`` (scenario ids are ``e * W + w``).
-        seed: experiment seed.
-        slot_obs: ``(k, D, slot_size)`` float32, where the shard writes its slot observations (a view of the
-            whole environment's array).
-        global_state_in_obs: each slot's observation is ``[actor observation | global state]``.
+    :param config: the environment config.
+    :param first: global index of the shard's first world.
+    :param count: worlds in the shard, ``k``.
+    :param total: worlds of the whole environment, ``W`` (scenario ids are ``e * W + w``).
+    :param seed: experiment seed.
+    :param slot_obs: ``(k, D, slot_size)`` float32, where the shard writes its slot observations (a view of
+        the
+        whole environment's array).
+    :param global_state_in_obs: each slot's observation is ``[actor observation | global state]``.
     """
 
     def __init__(
@@ -261,11 +259,10 @@ def _serve(conn: Any, shared: Any, shape: tuple[int, int, int], shard_args: dict
 class RemoteShard:
     """An :class:`EnvShard` in a worker process; :meth:`call` runs one of its methods there.
 
-    Args:
-        shared: the shared array of all slot observations (a ``multiprocessing`` raw array).
-        shape: its shape ``(W, D, slot_size)``.
-        **shard_args: :class:`EnvShard`'s arguments but ``slot_obs`` (the worker takes its slice of
-            ``shared``).
+    :param shared: the shared array of all slot observations (a ``multiprocessing`` raw array).
+    :param shape: its shape ``(W, D, slot_size)``.
+    :param **shard_args: :class:`EnvShard`'s arguments but ``slot_obs`` (the worker takes its slice of
+        ``shared``).
     """
 
     # Fork on Linux: the worker starts at once, and it runs NumPy only (never torch or OpenMP, whose thread

@@ -37,12 +37,12 @@ def failure_conditions(
     - ``altitude``: an active drone off its target altitude by more than ``altitude_error`` (a fraction,
       authors' code: 60 %).
 
-    Args:
-        nearest_distance: ``(W, D)`` each drone's distance to its nearest other active drone, m (inf if none).
-        drone_mask: ``(W, D)`` bool, the drones that fly.
-        centroid_distance: ``(W,)`` m.
-        altitude: ``(W, D)`` m.
-        target_altitude: m.
+    :param nearest_distance: ``(W, D)`` each drone's distance to its nearest other active drone, m (inf if
+        none).
+    :param drone_mask: ``(W, D)`` bool, the drones that fly.
+    :param centroid_distance: ``(W,)`` m.
+    :param altitude: ``(W, D)`` m.
+    :param target_altitude: m.
     """
     active_nearest = np.where(drone_mask, nearest_distance, np.inf)
     lost = drone_mask & (nearest_distance > config.isolation_distance)
@@ -70,9 +70,8 @@ def spacing_within(closest: np.ndarray, d_star: np.ndarray | float, config: Term
     (strictly inside with ``success_strict``). Like the authors' formation test
     (``CattleAviary._computeTerminated``) it judges only the smallest distance between any two drones.
 
-    Args:
-        closest: ``(W,)`` the smallest distance between two flying drones, m (inf with one drone).
-        d_star: desired spacing, m, one value or ``(W,)``.
+    :param closest: ``(W,)`` the smallest distance between two flying drones, m (inf with one drone).
+    :param d_star: desired spacing, m, one value or ``(W,)``.
     """
     tol = config.success_spacing_tolerance
     if tol is None:
@@ -98,14 +97,13 @@ def success_condition(
       ``success_spacing_hold`` seconds, as counted by the caller in ``spacing_held``.
     - ``success_goal_fraction`` (task=drive): at least this share of the herd inside the goal paddock.
 
-    Args:
-        effectiveness: ``(W,)`` percentage of cows enclosed (may be None when not configured).
-        centroid_distance: ``(W,)`` m.
-        config: the thresholds.
-        spacing_held: ``(W,)`` s the spacing test has held without a break, including this step (0 where it
-            fails); needed only when the spacing test is configured.
-        goal_fraction: ``(W,)`` share of the herd inside the goal paddock; needed only when
-            ``success_goal_fraction`` is configured.
+    :param effectiveness: ``(W,)`` percentage of cows enclosed (may be None when not configured).
+    :param centroid_distance: ``(W,)`` m.
+    :param config: the thresholds.
+    :param spacing_held: ``(W,)`` s the spacing test has held without a break, including this step (0 where it
+        fails); needed only when the spacing test is configured.
+    :param goal_fraction: ``(W,)`` share of the herd inside the goal paddock; needed only when
+        ``success_goal_fraction`` is configured.
     """
     ok = np.full(centroid_distance.shape, success_enabled(config))
     strict = config.success_strict

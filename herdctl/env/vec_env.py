@@ -55,16 +55,15 @@ __all__ = ["HerdingVecEnv", "TerminalSnapshot"]
 class HerdingVecEnv(VecEnv):
     """SB3 ``VecEnv`` over ``n_worlds`` herding worlds (:class:`HerdingEnvCore`), optionally in shards.
 
-    Args:
-        config: the environment config.
-        n_worlds: worlds ``W``; ``num_envs = W * drones.max``.
-        seed: experiment seed (``seed(s)`` then ``reset()`` restarts the scenario sequence from ``s``).
-        global_state_in_obs: append each slot's world's global state to its observation (for a policy
-            whose actor reads only the first :attr:`actor_obs_dim` values).
-        processes: step the worlds in this many shards at once, all but the first in worker processes
-            (:mod:`herdctl.env.shards`; the same episodes bit for bit). Call :meth:`close` to end them.
-        local_share: the share of the worlds this process steps itself when ``processes > 1`` (default an
-            even share; less when this process has other work, such as a policy's forward pass, per step).
+    :param config: the environment config.
+    :param n_worlds: worlds ``W``; ``num_envs = W * drones.max``.
+    :param seed: experiment seed (``seed(s)`` then ``reset()`` restarts the scenario sequence from ``s``).
+    :param global_state_in_obs: append each slot's world's global state to its observation (for a policy
+        whose actor reads only the first :attr:`actor_obs_dim` values).
+    :param processes: step the worlds in this many shards at once, all but the first in worker processes
+        (:mod:`herdctl.env.shards`; the same episodes bit for bit). Call :meth:`close` to end them.
+    :param local_share: the share of the worlds this process steps itself when ``processes > 1`` (default an
+        even share; less when this process has other work, such as a policy's forward pass, per step).
     """
 
     render_mode = None

@@ -25,16 +25,15 @@ from herdctl.protocol.play import BatchProgress
 class EvalProgress:
     """Progress of one controller's evaluation over its drone counts.
 
-    Args:
-        controller: the controller's name.
-        drone_counts: the counts, in the order they are played.
-        episodes: episodes per count.
-        horizon: control steps of an episode's time limit.
-        mode: ``auto`` (live on a terminal), ``live`` or ``plain``.
-        interval_s: seconds between plain lines.
-        stream: where plain lines go (default: stderr).
-        console: where live bars draw (default: stderr).
-        clock: seconds, monotonic (tests pass their own).
+    :param controller: the controller's name.
+    :param drone_counts: the counts, in the order they are played.
+    :param episodes: episodes per count.
+    :param horizon: control steps of an episode's time limit.
+    :param mode: ``auto`` (live on a terminal), ``live`` or ``plain``.
+    :param interval_s: seconds between plain lines.
+    :param stream: where plain lines go (default: stderr).
+    :param console: where live bars draw (default: stderr).
+    :param clock: seconds, monotonic (tests pass their own).
     """
 
     def __init__(

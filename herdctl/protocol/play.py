@@ -51,23 +51,22 @@ SERIES: tuple[str, ...] = (
 class BatchResult:
     """The episodes of one batch at one drone count.
 
-    Attributes:
-        drone_count: drones flying in every episode of the batch.
-        scenario_ids: ``(k,)``.
-        series: name -> ``(T, k)`` per-step values (NaN after an episode ended).
-        fragmentation: ``(T_f, k)`` groups of cows, sampled every ``fragmentation_stride`` steps.
-        steps: ``(k,)`` steps each episode lasted.
-        ending: ``(k,)`` the name of how each episode ended.
-        dt: seconds per step.
-        n_slots: drone slots ``D``.
-        trajectories: ``(T, k, D + n, 2)`` positions of drones (NaN where absent) then cows (only if
-            recorded).
-        shield: the safety shield's name (``off``, ``drones``, ``full``; :attr:`ShieldConfig.label`).
-        goal_centre: ``(k, 2)`` each episode's goal paddock centre, m (task=drive; None without one).
-        goal_radius: the paddock's radius, m (0 without one).
-        stray_cows: ``(k,)`` cows lost at each episode's end (:func:`herdctl.metrics.stray_cows`; outside
-            the largest group and, with a paddock, outside it).
-        herd_size: cows in every episode of the batch.
+    :param drone_count: drones flying in every episode of the batch.
+    :param scenario_ids: ``(k,)``.
+    :param series: name -> ``(T, k)`` per-step values (NaN after an episode ended).
+    :param fragmentation: ``(T_f, k)`` groups of cows, sampled every ``fragmentation_stride`` steps.
+    :param steps: ``(k,)`` steps each episode lasted.
+    :param ending: ``(k,)`` the name of how each episode ended.
+    :param dt: seconds per step.
+    :param n_slots: drone slots ``D``.
+    :param trajectories: ``(T, k, D + n, 2)`` positions of drones (NaN where absent) then cows (only if
+        recorded).
+    :param shield: the safety shield's name (``off``, ``drones``, ``full``; :attr:`ShieldConfig.label`).
+    :param goal_centre: ``(k, 2)`` each episode's goal paddock centre, m (task=drive; None without one).
+    :param goal_radius: the paddock's radius, m (0 without one).
+    :param stray_cows: ``(k,)`` cows lost at each episode's end (:func:`herdctl.metrics.stray_cows`; outside
+        the largest group and, with a paddock, outside it).
+    :param herd_size: cows in every episode of the batch.
     """
 
     drone_count: int
@@ -95,13 +94,12 @@ ControllerFactory = Callable[[HerdingEnvCore], Controller]
 class BatchProgress:
     """Where a batch stands after a step (what a progress display shows).
 
-    Attributes:
-        drone_count: drones of the batch.
-        first: index of its first episode among the drone count's (0-based).
-        size: episodes in the batch.
-        step: control steps played.
-        horizon: the time limit, control steps (episodes that end sooner leave the batch shorter).
-        ended: episodes of the batch that have ended.
+    :param drone_count: drones of the batch.
+    :param first: index of its first episode among the drone count's (0-based).
+    :param size: episodes in the batch.
+    :param step: control steps played.
+    :param horizon: the time limit, control steps (episodes that end sooner leave the batch shorter).
+    :param ended: episodes of the batch that have ended.
     """
 
     drone_count: int

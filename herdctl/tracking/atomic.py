@@ -27,10 +27,9 @@ def partial_path(path: Path) -> Path:
 def atomic_file(path: str | Path, mode: str = "w", **open_kwargs: Any) -> Iterator[IO[Any]]:
     """Open a temporary file that replaces ``path`` when the block ends without an exception.
 
-    Args:
-        path: the file to write; its folder is made if missing.
-        mode: ``"w"`` (text, UTF-8 unless ``encoding`` says otherwise) or ``"wb"``.
-        open_kwargs: passed to :func:`open` (e.g. ``newline=""`` for :mod:`csv`).
+    :param path: the file to write; its folder is made if missing.
+    :param mode: ``"w"`` (text, UTF-8 unless ``encoding`` says otherwise) or ``"wb"``.
+    :param open_kwargs: passed to :func:`open` (e.g. ``newline=""`` for :mod:`csv`).
     """
     if mode not in ("w", "wb"):
         raise ValueError(f"atomic_file mode {mode!r}: allowed 'w' or 'wb'")

@@ -57,8 +57,7 @@ def save_checkpoint(
 ) -> Path:
     """Write ``model`` (an SB3 algorithm), ``state`` and ``arrays`` to ``path`` atomically; returns ``path``.
 
-    Args:
-        overwrite: replace an existing file; False refuses to (a finished level's checkpoint is kept).
+    :param overwrite: replace an existing file; False refuses to (a finished level's checkpoint is kept).
     """
     if not overwrite and path.exists():
         raise CheckpointError(f"{path} exists and is never rewritten (a finished level's checkpoint)")

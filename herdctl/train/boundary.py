@@ -62,12 +62,11 @@ def capture(
 ) -> Boundary:
     """The state now (call it at a rollout boundary), copied.
 
-    Args:
-        model: the PPO model being trained.
-        vec: the environment the model steps (``herding``, or the return normaliser around it).
-        herding: the batched environment (its worlds' episodes in progress).
-        state: the trainer's run state (level, agent-steps, promotion tally, ...).
-        counters: the trainer's checkpointed counters.
+    :param model: the PPO model being trained.
+    :param vec: the environment the model steps (``herding``, or the return normaliser around it).
+    :param herding: the batched environment (its worlds' episodes in progress).
+    :param state: the trainer's run state (level, agent-steps, promotion tally, ...).
+    :param counters: the trainer's checkpointed counters.
     """
     attrs = {}
     for name in MODEL_ATTRS:

@@ -21,9 +21,8 @@ from stable_baselines3.common.type_aliases import RolloutBufferSamples
 class MaskedRolloutBuffer(RolloutBuffer):
     """SB3 ``RolloutBuffer`` that yields samples of active slots only.
 
-    Args:
-        active_flag_index: index in the (flat) observation of the slot's active flag (1 active, 0 padded).
-        *args, **kwargs: as for ``RolloutBuffer`` (``buffer_size``, spaces, ``n_envs``, ...).
+    :param active_flag_index: index in the (flat) observation of the slot's active flag (1 active, 0 padded).
+    :param *args, **kwargs: as for ``RolloutBuffer`` (``buffer_size``, spaces, ``n_envs``, ...).
     """
 
     active: np.ndarray
@@ -104,12 +103,11 @@ class MaskedRolloutBuffer(RolloutBuffer):
 class WorldStepSamples(NamedTuple):
     """A minibatch of drone-steps with each world-step's global state once.
 
-    Attributes:
-        local: ``(B, local_dim)`` each drone's local observation (the actor's input).
-        state: ``(M, state_dim)`` the global state of each world-step in the minibatch, once.
-        index: ``(B,)`` int64, the row of ``state`` of each drone-step.
-        actions: ``(B, action_dim)``.
-        old_values, old_log_prob, advantages, returns: ``(B,)``.
+    :param local: ``(B, local_dim)`` each drone's local observation (the actor's input).
+    :param state: ``(M, state_dim)`` the global state of each world-step in the minibatch, once.
+    :param index: ``(B,)`` int64, the row of ``state`` of each drone-step.
+    :param actions: ``(B, action_dim)``.
+    :param old_values, old_log_prob, advantages, returns: ``(B,)``.
     """
 
     local: th.Tensor
@@ -144,11 +142,10 @@ class WorldStepRolloutBuffer(MaskedRolloutBuffer):
     so SB3's own ``PPO.train`` runs on it; :meth:`world_step_batches` serves :class:`WorldStepSamples` for
     a critic that computes its global-state layer once per world-step (``HerdingPPO.train``).
 
-    Args:
-        active_flag_index: index in the slot observation of the active flag (1 flies, 0 padded).
-        local_dim: length of the local part at the front of each slot observation.
-        slots_per_world: drone slots per world, ``D``.
-        *args, **kwargs: as for ``RolloutBuffer`` (``buffer_size``, spaces, ``n_envs``, ...).
+    :param active_flag_index: index in the slot observation of the active flag (1 flies, 0 padded).
+    :param local_dim: length of the local part at the front of each slot observation.
+    :param slots_per_world: drone slots per world, ``D``.
+    :param *args, **kwargs: as for ``RolloutBuffer`` (``buffer_size``, spaces, ``n_envs``, ...).
     """
 
     local_obs: np.ndarray
@@ -255,15 +252,14 @@ class WorldStepRolloutBuffer(MaskedRolloutBuffer):
     ) -> Generator[WorldStepSamples, None, None]:
         """One epoch of minibatches of the active rows, every row once.
 
-        Args:
-            batch_size: rows per minibatch (None: one minibatch of every row).
-            minibatch: ``"rows"``, SB3's draw: a random permutation of the rows, cut every ``batch_size``
-                rows (a minibatch holds about 0.66 of its rows' world-steps at 8 of 12 slots flying, so the
-                global-state layer is computed for that many); ``"world_steps"``: a random permutation of the
-                world-steps, each minibatch whole world-steps until it holds ``batch_size`` rows (at most
-                ``batch_size + D - 1``), so that each world-step's drones are in one minibatch (its global
-                state computed once for all of them).
-                Both draw from NumPy's global stream, as SB3 does (``PPO(seed=...)`` seeds it).
+        :param batch_size: rows per minibatch (None: one minibatch of every row).
+        :param minibatch: ``"rows"``, SB3's draw: a random permutation of the rows, cut every ``batch_size``
+            rows (a minibatch holds about 0.66 of its rows' world-steps at 8 of 12 slots flying, so the
+            global-state layer is computed for that many); ``"world_steps"``: a random permutation of the
+            world-steps, each minibatch whole world-steps until it holds ``batch_size`` rows (at most
+            ``batch_size + D - 1``), so that each world-step's drones are in one minibatch (its global
+            state computed once for all of them).
+            Both draw from NumPy's global stream, as SB3 does (``PPO(seed=...)`` seeds it).
         """
         if minibatch not in MINIBATCHES:
             raise ValueError(f"minibatch={minibatch!r} is unknown: allowed {', '.join(MINIBATCHES)}")

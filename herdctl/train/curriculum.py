@@ -193,16 +193,15 @@ def episode_success(
 ) -> np.ndarray:
     """Which finished episodes count as successes of a level, ``(k,)`` bool.
 
-    Args:
-        success: the level's test.
-        failed: ``(k,)`` True where a failure (collision, isolation, lost herd, ...) ended the episode.
-        drones_xy: final drone positions ``(k, D, 2)``, m.
-        cattle_xy: final cow positions ``(k, n, 2)``, m.
-        drone_mask: ``(k, D)`` bool, the drones that flew.
-        d_star: the desired drone spacing of the level, m: one value, or ``(k,)`` one per episode (the
-            ring preset's spacing follows each herd).
-        succeeded: ``(k,)`` True where the level's success test ended the episode (its ending "success");
-            needed with ``success.success_ending``.
+    :param success: the level's test.
+    :param failed: ``(k,)`` True where a failure (collision, isolation, lost herd, ...) ended the episode.
+    :param drones_xy: final drone positions ``(k, D, 2)``, m.
+    :param cattle_xy: final cow positions ``(k, n, 2)``, m.
+    :param drone_mask: ``(k, D)`` bool, the drones that flew.
+    :param d_star: the desired drone spacing of the level, m: one value, or ``(k,)`` one per episode (the
+        ring preset's spacing follows each herd).
+    :param succeeded: ``(k,)`` True where the level's success test ended the episode (its ending "success");
+        needed with ``success.success_ending``.
     """
     ok = np.ones(len(failed), dtype=bool)
     if success.success_ending:

@@ -36,13 +36,12 @@ ETA_ASSUMES = "every level left runs to its budget; promotion ends levels sooner
 class Snapshot:
     """Where a run stands, at a PPO update or a level's end.
 
-    Args:
-        level: the level being trained (0-based index; shown 1-based).
-        level_steps: agent-steps trained in that level so far.
-        agent_steps: agent-steps trained in the run so far (all attempts).
-        wall_s: training wall seconds so far, all attempts (evaluations included).
-        evals_wall_s: of which spent in periodic evaluations.
-        evals: periodic evaluations so far.
+    :param level: the level being trained (0-based index; shown 1-based).
+    :param level_steps: agent-steps trained in that level so far.
+    :param agent_steps: agent-steps trained in the run so far (all attempts).
+    :param wall_s: training wall seconds so far, all attempts (evaluations included).
+    :param evals_wall_s: of which spent in periodic evaluations.
+    :param evals: periodic evaluations so far.
     """
 
     level: int
@@ -57,12 +56,11 @@ class Snapshot:
 class Eta:
     """The time left if every level runs to its budget (an upper bound; see the module's card).
 
-    Args:
-        seconds: the estimate, s; None until this attempt has trained a first update.
-        remaining_steps: agent-steps left on the budgets.
-        rate: agent-steps per training second this attempt (evaluations excluded), or None.
-        evaluations: periodic evaluations those agent-steps reach (the run's final one included).
-        eval_s: mean seconds of one evaluation in this run, or None before the first.
+    :param seconds: the estimate, s; None until this attempt has trained a first update.
+    :param remaining_steps: agent-steps left on the budgets.
+    :param rate: agent-steps per training second this attempt (evaluations excluded), or None.
+    :param evaluations: periodic evaluations those agent-steps reach (the run's final one included).
+    :param eval_s: mean seconds of one evaluation in this run, or None before the first.
     """
 
     seconds: float | None
@@ -84,11 +82,10 @@ class Eta:
 class CurriculumClock:
     """Counts a run's way through its levels' budgets and estimates the time left (:class:`Eta`).
 
-    Args:
-        budgets: every level's agent-step budget (``promotion.max_timesteps``), in curriculum order.
-        end: one past the last level trained (``curriculum.end``).
-        eval_every: agent-steps between periodic evaluations (0: none).
-        start: where this attempt started (the rate is this attempt's own).
+    :param budgets: every level's agent-step budget (``promotion.max_timesteps``), in curriculum order.
+    :param end: one past the last level trained (``curriculum.end``).
+    :param eval_every: agent-steps between periodic evaluations (0: none).
+    :param start: where this attempt started (the rate is this attempt's own).
     """
 
     def __init__(self, budgets: Sequence[int], end: int, eval_every: int, start: Snapshot) -> None:
@@ -133,14 +130,13 @@ class CurriculumClock:
 class TrainingDisplay:
     """The run's progress, live or as log lines (see the module's card).
 
-    Args:
-        plan: the training plan (levels, budgets, the evaluation's period).
-        run_path: the run folder, shown first.
-        start: where this attempt starts.
-        mode: ``auto`` (live on a terminal, else plain), ``live`` or ``plain``.
-        interval_s: seconds between plain lines.
-        console: where the live display draws (default: stdout).
-        clock: seconds, monotonic (tests pass their own).
+    :param plan: the training plan (levels, budgets, the evaluation's period).
+    :param run_path: the run folder, shown first.
+    :param start: where this attempt starts.
+    :param mode: ``auto`` (live on a terminal, else plain), ``live`` or ``plain``.
+    :param interval_s: seconds between plain lines.
+    :param console: where the live display draws (default: stdout).
+    :param clock: seconds, monotonic (tests pass their own).
     """
 
     def __init__(

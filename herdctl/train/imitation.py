@@ -105,8 +105,7 @@ def clone_actor(
 ) -> list[float]:
     """Fit ``actor`` (local observation -> action mean) to the demonstrations by mean squared error.
 
-    Returns:
-        The mean loss of each epoch.
+    :return: The mean loss of each epoch.
     """
     x = th.as_tensor(demos.obs)
     y = th.as_tensor(demos.actions)
@@ -151,11 +150,10 @@ def warm_start(
     :func:`collect_demonstrations` and :func:`clone_actor`), then set its log std. Logs the fit, also to
     ``/train/pretrain`` of ``mcap``. Returns the per-epoch losses.
 
-    Args:
-        plan: the run's plan (its ``train.pretrain``, environment and seed).
-        policy: the policy whose actor learns.
-        actor_obs_dim: the size of the local part of a slot's observation.
-        mcap: the run's MCAP log.
+    :param plan: the run's plan (its ``train.pretrain``, environment and seed).
+    :param policy: the policy whose actor learns.
+    :param actor_obs_dim: the size of the local part of a slot's observation.
+    :param mcap: the run's MCAP log.
     """
     from herdctl.control import CBFController
 

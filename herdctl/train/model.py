@@ -19,10 +19,9 @@ from herdctl.train.ppo import HerdingPPO
 def build_model(plan: TrainingPlan, vec: VecEnv, herding: HerdingVecEnv) -> PPO:
     """A new model of ``plan``'s ``algo`` on ``vec`` (``herding``, or the return normaliser around it).
 
-    Args:
-        plan: the validated configuration.
-        vec: the environment the model steps.
-        herding: the batched environment: its slots, the observation's active flag and the actor's part.
+    :param plan: the validated configuration.
+    :param vec: the environment the model steps.
+    :param herding: the batched environment: its slots, the observation's active flag and the actor's part.
     """
     a = plan.algo
     rows = a.n_steps * vec.num_envs

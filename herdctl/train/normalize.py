@@ -18,14 +18,12 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 class ReturnNormalizer(VecEnvWrapper):
     """Scale rewards by the running std of the discounted return (value normalisation for PPO).
 
-    Args:
-        venv: the vectorised environment.
-        gamma: discount of the return whose std scales the rewards.
-        clip_reward: bound of the scaled reward.
-        epsilon: added to the variance.
+    :param venv: the vectorised environment.
+    :param gamma: discount of the return whose std scales the rewards.
+    :param clip_reward: bound of the scaled reward.
+    :param epsilon: added to the variance.
 
-    Attributes:
-        ret_rms: the running mean and variance of the return (saved in checkpoints to resume).
+    :ivar ret_rms: the running mean and variance of the return (saved in checkpoints to resume).
     """
 
     def __init__(self, venv: VecEnv, gamma: float, clip_reward: float = 10.0, epsilon: float = 1e-8) -> None:

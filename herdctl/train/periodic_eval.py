@@ -42,13 +42,12 @@ SPLIT = "dev"  # training never selects on held-out scenarios
 class EvalPoint:
     """One evaluation during training.
 
-    Attributes:
-        effectiveness: drone count -> mean final effectiveness (%) over the episodes (0 for a collision).
-        collisions: drone count -> episodes ended by a drone-drone collision.
-        centroid_distance: drone count -> mean final distance between the drones' and the herd's
-            centroids, m.
-        endings: drone count -> how many episodes ended by each reason.
-        eval_s: wall seconds the evaluation took.
+    :param effectiveness: drone count -> mean final effectiveness (%) over the episodes (0 for a collision).
+    :param collisions: drone count -> episodes ended by a drone-drone collision.
+    :param centroid_distance: drone count -> mean final distance between the drones' and the herd's
+        centroids, m.
+    :param endings: drone count -> how many episodes ended by each reason.
+    :param eval_s: wall seconds the evaluation took.
     """
 
     effectiveness: dict[int, float]
@@ -69,9 +68,8 @@ def eval_env(env: HerdingEnvConfig, cfg: PeriodicEvalConfig) -> HerdingEnvConfig
 class PeriodicEvaluator:
     """Plays the fixed evaluation scenarios with a policy's actor.
 
-    Args:
-        env: the run's environment (world, cattle, shield, observation).
-        cfg: ``train.eval``.
+    :param env: the run's environment (world, cattle, shield, observation).
+    :param cfg: ``train.eval``.
     """
 
     def __init__(self, env: HerdingEnvConfig, cfg: PeriodicEvalConfig) -> None:

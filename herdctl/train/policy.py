@@ -37,11 +37,10 @@ def _mlp(in_dim: int, sizes: list[int], activation: type[nn.Module]) -> tuple[nn
 class CentralisedMlpExtractor(nn.Module):
     """SB3's ``MlpExtractor`` contract with an actor that sees only the local slice of the features.
 
-    Args:
-        feature_dim: length of ``[local | global]``.
-        actor_obs_dim: length of the local slice, the actor's whole input.
-        net_arch: ``dict(pi=[...], vf=[...])`` or one list for both.
-        activation_fn: hidden-layer activation.
+    :param feature_dim: length of ``[local | global]``.
+    :param actor_obs_dim: length of the local slice, the actor's whole input.
+    :param net_arch: ``dict(pi=[...], vf=[...])`` or one list for both.
+    :param activation_fn: hidden-layer activation.
     """
 
     def __init__(
@@ -73,13 +72,11 @@ class CentralisedMlpExtractor(nn.Module):
         """The critic's latent of ``[local[i] | state[index[i]]]`` for every row ``i``, its first layer's
         global part computed once per row of ``state``.
 
-        Args:
-            local: ``(B, actor_obs_dim)`` each drone's local observation.
-            state: ``(M, feature_dim - actor_obs_dim)`` each world-step's global state, once.
-            index: ``(B,)`` int64, the row of ``state`` of each drone.
+        :param local: ``(B, actor_obs_dim)`` each drone's local observation.
+        :param state: ``(M, feature_dim - actor_obs_dim)`` each world-step's global state, once.
+        :param index: ``(B,)`` int64, the row of ``state`` of each drone.
 
-        Returns:
-            ``(B, latent_dim_vf)``, as ``forward_critic`` of the concatenated rows (to float rounding).
+        :return: ``(B, latent_dim_vf)``, as ``forward_critic`` of the concatenated rows (to float rounding).
         """
         if len(self.value_net) == 0:  # no hidden layer: the value head reads the features themselves
             return th.cat([local, state.index_select(0, index)], dim=1)
@@ -95,9 +92,8 @@ class CentralisedMlpExtractor(nn.Module):
 class SharedActorCentralCriticPolicy(ActorCriticPolicy):
     """An ``ActorCriticPolicy`` whose actor reads the first ``actor_obs_dim`` observation values only.
 
-    Args:
-        actor_obs_dim: length of the local observation at the front of each slot's observation.
-        *args, **kwargs: as for SB3's ``ActorCriticPolicy`` (``net_arch``, ``activation_fn``, ...).
+    :param actor_obs_dim: length of the local observation at the front of each slot's observation.
+    :param *args, **kwargs: as for SB3's ``ActorCriticPolicy`` (``net_arch``, ``activation_fn``, ...).
     """
 
     def __init__(

@@ -49,11 +49,10 @@ from herdctl.train.buffer import WorldStepRolloutBuffer
 class HerdingPPO(PPO):
     """PPO over a :class:`herdctl.env.HerdingVecEnv` (possibly wrapped), every slot one drone.
 
-    Attributes:
-        active_flag_index: index of the slot observation's active flag (1 a flying drone, 0 padded).
-        rollout_threads: torch threads while collecting rollouts (None: those set for the updates).
-        minibatch: how :meth:`train` draws minibatches from a ``WorldStepRolloutBuffer``: ``"world_steps"``
-            or ``"rows"`` (SB3's draw).
+    :ivar active_flag_index: index of the slot observation's active flag (1 a flying drone, 0 padded).
+    :ivar rollout_threads: torch threads while collecting rollouts (None: those set for the updates).
+    :ivar minibatch: how :meth:`train` draws minibatches from a ``WorldStepRolloutBuffer``: ``"world_steps"``
+        or ``"rows"`` (SB3's draw).
     """
 
     active_flag_index: int = -1

@@ -116,12 +116,11 @@ class Trainer(EvalBookkeepingMixin):
     progress cannot be captured (the engine's bodies): a resumed run starts new episodes at the saved
     scenario counters, its weights otherwise restored.
 
-    Args:
-        plan: the validated configuration.
-        run: the run folder (manifest, checkpoints, logs).
-        resume_from: a checkpoint of this run to continue from.
-        init_from: a checkpoint (of any run) whose weights start this one.
-        mcap: the attempt's MCAP log (default: opened by :meth:`run`).
+    :param plan: the validated configuration.
+    :param run: the run folder (manifest, checkpoints, logs).
+    :param resume_from: a checkpoint of this run to continue from.
+    :param init_from: a checkpoint (of any run) whose weights start this one.
+    :param mcap: the attempt's MCAP log (default: opened by :meth:`run`).
     """
 
     def __init__(

@@ -35,13 +35,12 @@ def min_distance_barrier(
     ``L_f h = (|v_ij|^2 - s^2) / r + A s / sqrt(2 A (r - D_s))``, ``u_i, u_j`` the two
     accelerations (Wang et al. 2017).
 
-    Args:
-        r: distances ``||x_i - x_j||``, m (any shape; finite).
-        closing: ``s = x_hat^T v_ij``, m/s, with ``x_hat`` the unit vector from ``j`` to ``i`` and
-            ``v_ij = v_i - v_j`` (negative while the two close in).
-        speed_sq: ``|v_ij|^2``, m^2/s^2.
-        distance: ``D_s``, m; inside it the root is floored at :data:`ROOT_FLOOR`.
-        accel: ``A``, the braking acceleration budgeted for the pair, m/s^2.
+    :param r: distances ``||x_i - x_j||``, m (any shape; finite).
+    :param closing: ``s = x_hat^T v_ij``, m/s, with ``x_hat`` the unit vector from ``j`` to ``i`` and
+        ``v_ij = v_i - v_j`` (negative while the two close in).
+    :param speed_sq: ``|v_ij|^2``, m^2/s^2.
+    :param distance: ``D_s``, m; inside it the root is floored at :data:`ROOT_FLOOR`.
+    :param accel: ``A``, the braking acceleration budgeted for the pair, m/s^2.
     """
     root = np.sqrt(2.0 * accel * np.maximum(r - distance, ROOT_FLOOR))
     h = root + closing

@@ -51,11 +51,10 @@ def counter_normals(keys: np.ndarray, steps: np.ndarray, stream: int, count: int
     the Box-Muller transform turns into two independent standard normals. No generator state is kept, so
     a world's noise does not depend on which other worlds are stepped with it.
 
-    Args:
-        keys: ``(W,)`` uint64, one key per world (drawn at reset from its scenario).
-        steps: ``(W,)`` int, the world's step count since reset.
-        stream: which of the per-step streams (``0 <= stream < 4``).
-        count: pairs per world (``< 2**31``).
+    :param keys: ``(W,)`` uint64, one key per world (drawn at reset from its scenario).
+    :param steps: ``(W,)`` int, the world's step count since reset.
+    :param stream: which of the per-step streams (``0 <= stream < 4``).
+    :param count: pairs per world (``< 2**31``).
     """
     block = (np.asarray(steps).astype(np.uint64) * np.uint64(_STREAMS) + np.uint64(stream)) << np.uint64(32)
     start = np.asarray(keys, dtype=np.uint64) + block * np.uint64(_GAMMA)  # (W,)
@@ -142,11 +141,10 @@ class FlockingModel:
         objective towards its configured target taken in the world frame (no drift: :class:`Herd` keeps the
         per-world, drifting consensus points) and the drones' push, times ``acceleration_scale``.
 
-        Args:
-            pos: cow positions ``(W, n, 2)``, m.
-            vel: cow velocities ``(W, n, 2)``, m/s.
-            drone_pos: drone positions ``(W, D, 2)``, m, or None for no drones.
-            drone_mask: ``(W, D)`` bool, True for drones that fly this episode.
+        :param pos: cow positions ``(W, n, 2)``, m.
+        :param vel: cow velocities ``(W, n, 2)``, m/s.
+        :param drone_pos: drone positions ``(W, D, 2)``, m, or None for no drones.
+        :param drone_mask: ``(W, D)`` bool, True for drones that fly this episode.
         """
         cfg = self.config
         acc = self.alpha_term(pos, vel)
@@ -307,20 +305,18 @@ class Herd:
     ``acceleration_scale`` multiplies the flocking law's terms (lattice, group objective, drones' push), not
     the grazing noise, whose size is set by its own keys.
 
-    Args:
-        config: the cattle config.
-        n_worlds: ``W``.
-        dt: control period, s.
+    :param config: the cattle config.
+    :param n_worlds: ``W``.
+    :param dt: control period, s.
 
-    Attributes:
-        target: ``(W, 2)`` each world's consensus point, m.
-        heading: ``(W,)`` the consensus point's heading, rad.
-        laggard: ``(W, n)`` bool, the cows that react late.
-        lagged_push: ``(W, n, 2)`` the push the laggards feel, m/s^2.
-        push_history: ``(W, L, n, 2)`` the pushes of the last ``L = round(delay / dt)`` steps, newest at
-            ``history_head`` (laggards only; ``L = 0`` without a delay), m/s^2.
-        steps: ``(W,)`` steps since each world's reset (the noise counter).
-        keys: ``(W,)`` uint64, each world's noise key.
+    :ivar target: ``(W, 2)`` each world's consensus point, m.
+    :ivar heading: ``(W,)`` the consensus point's heading, rad.
+    :ivar laggard: ``(W, n)`` bool, the cows that react late.
+    :ivar lagged_push: ``(W, n, 2)`` the push the laggards feel, m/s^2.
+    :ivar push_history: ``(W, L, n, 2)`` the pushes of the last ``L = round(delay / dt)`` steps, newest at
+        ``history_head`` (laggards only; ``L = 0`` without a delay), m/s^2.
+    :ivar steps: ``(W,)`` steps since each world's reset (the noise counter).
+    :ivar keys: ``(W,)`` uint64, each world's noise key.
     """
 
     def __init__(self, config: CattleConfig, n_worlds: int, dt: float) -> None:
@@ -378,11 +374,10 @@ class Herd:
     ) -> tuple[FloatArray, FloatArray]:
         """One control period: the cows' new ``(pos, vel)``, each ``(W, n, 2)``.
 
-        Args:
-            pos: cow positions ``(W, n, 2)``, m.
-            vel: cow velocities ``(W, n, 2)``, m/s.
-            drone_pos: drone positions ``(W, D, 2)``, m, or None for no drones.
-            drone_mask: ``(W, D)`` bool, the drones that fly.
+        :param pos: cow positions ``(W, n, 2)``, m.
+        :param vel: cow velocities ``(W, n, 2)``, m/s.
+        :param drone_pos: drone positions ``(W, D, 2)``, m, or None for no drones.
+        :param drone_mask: ``(W, D)`` bool, the drones that fly.
         """
         cfg = self.config
         model = self.model

@@ -53,10 +53,9 @@ class DroneBackend(abc.ABC):
     def reset(self, worlds: np.ndarray, positions: np.ndarray, mask: np.ndarray) -> None:
         """Place the drones of the given worlds.
 
-        Args:
-            worlds: indices of the worlds to reset, ``(k,)``.
-            positions: planar spawn positions ``(k, D, 2)``, m.
-            mask: ``(k, D)`` bool, True for the drones that fly.
+        :param worlds: indices of the worlds to reset, ``(k,)``.
+        :param positions: planar spawn positions ``(k, D, 2)``, m.
+        :param mask: ``(k, D)`` bool, True for the drones that fly.
         """
 
     @abc.abstractmethod

@@ -41,14 +41,12 @@ def solve_batch(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Solve ``P`` QPs that share the Hessian, with DAQP.
 
-    Args:
-        hessian: ``(n, n)`` symmetric positive definite.
-        linear: ``(P, n)`` linear cost terms ``f``.
-        rows: ``(P, m, n)`` constraint matrices ``A``.
-        upper: ``(P, m)`` right-hand sides ``b``.
+    :param hessian: ``(n, n)`` symmetric positive definite.
+    :param linear: ``(P, n)`` linear cost terms ``f``.
+    :param rows: ``(P, m, n)`` constraint matrices ``A``.
+    :param upper: ``(P, m)`` right-hand sides ``b``.
 
-    Returns:
-        ``(x, ok)``: solutions ``(P, n)`` (zeros where not solved) and ``(P,)`` bool, True where the
+    :return: ``(x, ok)``: solutions ``(P, n)`` (zeros where not solved) and ``(P,)`` bool, True where the
         problem was solved to optimality (False: infeasible, or the solver gave up).
     """
     count, m, n = rows.shape
@@ -86,18 +84,16 @@ def project_planar(
     set lies inside that constraint's set); then, for the problems still open, every crossing of two
     constraint boundaries (the nearest feasible one is the solution).
 
-    Args:
-        point: ``(P, 2)`` the points to project.
-        normals: ``(P, m, 2)`` half-plane normals ``n_k`` (any non-zero length where valid).
-        offsets: ``(P, m)`` right-hand sides ``c_k`` of ``n_k^T u <= c_k``.
-        valid: ``(P, m)`` bool, the rows that count (the others are ignored).
-        centres: ``(P, q, 2)`` disc centres ``o_l``.
-        radii: ``(P, q)`` disc radii ``R_l`` (> 0).
-        tolerance: a candidate counts as feasible when it breaks no constraint by more than this (in the
-            units of ``u``, the rows taken with unit normals).
+    :param point: ``(P, 2)`` the points to project.
+    :param normals: ``(P, m, 2)`` half-plane normals ``n_k`` (any non-zero length where valid).
+    :param offsets: ``(P, m)`` right-hand sides ``c_k`` of ``n_k^T u <= c_k``.
+    :param valid: ``(P, m)`` bool, the rows that count (the others are ignored).
+    :param centres: ``(P, q, 2)`` disc centres ``o_l``.
+    :param radii: ``(P, q)`` disc radii ``R_l`` (> 0).
+    :param tolerance: a candidate counts as feasible when it breaks no constraint by more than this (in the
+        units of ``u``, the rows taken with unit normals).
 
-    Returns:
-        ``(u, feasible)``: ``(P, 2)`` the projections (``point`` where infeasible) and ``(P,)`` bool.
+    :return: ``(u, feasible)``: ``(P, 2)`` the projections (``point`` where infeasible) and ``(P,)`` bool.
     """
     point = np.asarray(point, dtype=float)
     nx, ny = normals[..., 0], normals[..., 1]

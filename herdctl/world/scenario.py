@@ -84,8 +84,7 @@ _check_disjoint(SPLITS)
 def split_ids(split: str, count: int, first: int = 0) -> np.ndarray:
     """Scenario ids ``(count,)`` of episodes ``first .. first + count - 1`` of ``split`` (from its start).
 
-    Raises:
-        ConfigError: for an unknown split, or when the ids asked for run past the split's range.
+    :raises ConfigError: for an unknown split, or when the ids asked for run past the split's range.
     """
     if split not in SPLITS:
         raise ConfigError(f"split={split!r} is unknown: allowed {', '.join(SPLITS)}")
@@ -124,11 +123,10 @@ _COLUMN_CHUNKS = ((0, 1), (1, 4), (4, 16), (16, _CANDIDATES))  # candidates judg
 class Scenario:
     """Initial conditions of ``k`` episodes.
 
-    Attributes:
-        cattle_xy: cow positions ``(k, n, 2)``, m.
-        drone_xy: spawn positions of every drone slot ``(k, D, 2)``, m; slots past ``drone_count`` unused.
-        drone_count: drones that fly ``(k,)``.
-        herd_centre: ``(k, 2)``, m.
+    :param cattle_xy: cow positions ``(k, n, 2)``, m.
+    :param drone_xy: spawn positions of every drone slot ``(k, D, 2)``, m; slots past ``drone_count`` unused.
+    :param drone_count: drones that fly ``(k,)``.
+    :param herd_centre: ``(k, 2)``, m.
     """
 
     cattle_xy: np.ndarray
@@ -287,10 +285,9 @@ class _SpawnGrid:
     point, a candidate in a filled cell is within the separation of its point, and any point within the
     separation of a candidate lies in the 5 x 5 cells around the candidate's, corners excepted.
 
-    Args:
-        half_width: points lie in ``[-half_width, half_width]^2``.
-        separation: the minimum distance between points.
-        capacity: the points to place; index ``capacity`` marks an empty cell.
+    :param half_width: points lie in ``[-half_width, half_width]^2``.
+    :param separation: the minimum distance between points.
+    :param capacity: the points to place; index ``capacity`` marks an empty cell.
     """
 
     _RING = 2  # cells of margin around the square, so that every cell has its 5 x 5 neighbourhood
@@ -365,12 +362,11 @@ def sample_scenarios(
 ) -> Scenario:
     """Sample the scenarios ``scenario_ids`` of ``seed``.
 
-    Args:
-        config: the world configuration (spawn distribution, herd size, drone count range).
-        seed: the experiment seed (a non-negative integer).
-        scenario_ids: ``(k,)`` non-negative integers; each id is one reproducible episode start.
-        drone_counts: force the drone count (an int or ``(k,)``), e.g. for evaluation at 4, 6, ... drones;
-            None draws it uniformly from ``[drones.min, drones.max]``.
+    :param config: the world configuration (spawn distribution, herd size, drone count range).
+    :param seed: the experiment seed (a non-negative integer).
+    :param scenario_ids: ``(k,)`` non-negative integers; each id is one reproducible episode start.
+    :param drone_counts: force the drone count (an int or ``(k,)``), e.g. for evaluation at 4, 6, ... drones;
+        None draws it uniformly from ``[drones.min, drones.max]``.
     """
     if seed < 0:
         raise ConfigError(f"seed={seed} is out of range: allowed a non-negative integer")

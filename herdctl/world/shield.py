@@ -78,10 +78,9 @@ def _kernel() -> ModuleType:
 class ShieldReport(NamedTuple):
     """What the shield did in one step, per drone slot ``(W, D)`` (False / 0 in padded slots).
 
-    Attributes:
-        changed: bool, the drone's command was changed.
-        change: ``|v_out - u_ref|``, m/s: how far the command was moved (0 where unchanged).
-        infeasible: bool, no command met every barrier within the bounds: the fallback flew instead.
+    :param changed: bool, the drone's command was changed.
+    :param change: ``|v_out - u_ref|``, m/s: how far the command was moved (0 where unchanged).
+    :param infeasible: bool, no command met every barrier within the bounds: the fallback flew instead.
     """
 
     changed: np.ndarray
@@ -98,11 +97,10 @@ class ShieldReport(NamedTuple):
 class BarrierRows(NamedTuple):
     """The half-planes ``normal^T u <= offset`` of ``F`` drones' barriers (``m`` rows each).
 
-    Attributes:
-        nx, ny: ``(F, m)`` the components of ``-x_hat`` of each barrier (a unit vector; 0 where invalid).
-        offset: ``(F, m)`` m/s (inf where invalid).
-        valid: ``(F, m)`` bool, a neighbour is sensed in that row.
-        cow: ``(F, m)`` bool, the row is a drone-cow barrier (else drone-drone).
+    :param nx, ny: ``(F, m)`` the components of ``-x_hat`` of each barrier (a unit vector; 0 where invalid).
+    :param offset: ``(F, m)`` m/s (inf where invalid).
+    :param valid: ``(F, m)`` bool, a neighbour is sensed in that row.
+    :param cow: ``(F, m)`` bool, the row is a drone-cow barrier (else drone-drone).
     """
 
     nx: np.ndarray
@@ -149,16 +147,14 @@ def _scatter(
 class Shield:
     """The safety shield of a world's drones (see the module docstring).
 
-    Args:
-        config: the shield's parameters (``shield``); validated by the world's config.
-        drone: the drones' limits and response (``env.drone``).
-        cow_top_speed: the cows' top speed, m/s (``env.cattle.max_speed``), used unless
-            ``config.cow_speed`` is set.
+    :param config: the shield's parameters (``shield``); validated by the world's config.
+    :param drone: the drones' limits and response (``env.drone``).
+    :param cow_top_speed: the cows' top speed, m/s (``env.cattle.max_speed``), used unless
+        ``config.cow_speed`` is set.
 
-    Attributes:
-        problems: drone-steps checked since construction.
-        solved: those whose command broke a barrier and went to the QP.
-        infeasible: those whose QP was infeasible (the fallback flew).
+    :ivar problems: drone-steps checked since construction.
+    :ivar solved: those whose command broke a barrier and went to the QP.
+    :ivar infeasible: those whose QP was infeasible (the fallback flew).
     """
 
     def __init__(self, config: ShieldConfig, drone: DroneConfig, cow_top_speed: float) -> None:
@@ -193,12 +189,11 @@ class Shield:
         rush in the herd they differ by at most 5e-11 m/s, on crowded random geometries 1e-6); with
         ``daqp``, :meth:`filter_batched` solves them with DAQP.
 
-        Args:
-            command: ``(W, D, 2)`` the controller's velocity commands, m/s.
-            position: ``(W, D, 2)`` drone positions, m.
-            velocity: ``(W, D, 2)`` drone velocities, m/s.
-            mask: ``(W, D)`` bool, the drones that fly (the others are neither shielded nor obstacles).
-            cattle: ``(W, n, 2)`` cow positions, m.
+        :param command: ``(W, D, 2)`` the controller's velocity commands, m/s.
+        :param position: ``(W, D, 2)`` drone positions, m.
+        :param velocity: ``(W, D, 2)`` drone velocities, m/s.
+        :param mask: ``(W, D)`` bool, the drones that fly (the others are neither shielded nor obstacles).
+        :param cattle: ``(W, n, 2)`` cow positions, m.
         """
         if self.config.solver != "exact":
             return self.filter_batched(command, position, velocity, mask, cattle)

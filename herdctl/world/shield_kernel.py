@@ -504,23 +504,21 @@ def shield_step(  # type: ignore[no-untyped-def]
 ):
     """The shield's step over every drone of every world, the infeasible drones' fallback included.
 
-    Args:
-        command: ``(W, D, 2)`` float64 velocity commands, m/s, zero in the slots that do not fly.
-        position, velocity: ``(W, D, 2)`` float64 drone state, m and m/s.
-        mask: ``(W, D)`` bool, the drones that fly.
-        cattle: ``(W, n, 2)`` float64 cow positions, m.
-        drones, cows: whether drone-drone and drone-cow barriers are on.
-        max_speed: ``v_max``, m/s; reach: ``tau a_max``, m/s.
-        sensing_range: m. drone_distance, cow_distance: the distances kept plus the margin, m.
-        drone_accel, cow_accel: the braking acceleration ``A`` budgeted per pair, m/s^2.
-        drone_scale, cow_scale: ``tau share``, s. cow_speed: m/s. decay: ``alpha``, 1/s.
-        tolerance: m/s, a command that breaks no barrier by more passes unchanged.
-        polygon: ``(S, 2)`` the unit vertices of the inscribed polygon of the least-relaxation QP;
-            inner: its inner radius over its radius. relax_weight: the weight of ``|u - u_ref|^2`` in that
-            QP; relax_slack: m/s, added to its relaxation (:func:`_relax`).
+    :param command: ``(W, D, 2)`` float64 velocity commands, m/s, zero in the slots that do not fly.
+    :param position, velocity: ``(W, D, 2)`` float64 drone state, m and m/s.
+    :param mask: ``(W, D)`` bool, the drones that fly.
+    :param cattle: ``(W, n, 2)`` float64 cow positions, m.
+    :param drones, cows: whether drone-drone and drone-cow barriers are on.
+    :param max_speed: ``v_max``, m/s; reach: ``tau a_max``, m/s.
+    :param sensing_range: m. drone_distance, cow_distance: the distances kept plus the margin, m.
+    :param drone_accel, cow_accel: the braking acceleration ``A`` budgeted per pair, m/s^2.
+    :param drone_scale, cow_scale: ``tau share``, s. cow_speed: m/s. decay: ``alpha``, 1/s.
+    :param tolerance: m/s, a command that breaks no barrier by more passes unchanged.
+    :param polygon: ``(S, 2)`` the unit vertices of the inscribed polygon of the least-relaxation QP;
+        inner: its inner radius over its radius. relax_weight: the weight of ``|u - u_ref|^2`` in that
+        QP; relax_slack: m/s, added to its relaxation (:func:`_relax`).
 
-    Returns:
-        ``(out, status, change)``: ``(W, D, 2)`` the filtered commands (as sent where unchanged; the
+    :return: ``(out, status, change)``: ``(W, D, 2)`` the filtered commands (as sent where unchanged; the
         fallback's where infeasible), ``(W, D)`` int8 :data:`UNCHANGED` / :data:`CHANGED` /
         :data:`INFEASIBLE`, and ``(W, D)`` ``|out - u_ref|``.
     """

@@ -26,16 +26,14 @@ _SCENE_STREAM = 0x7363656E
 class HerdingWorld:
     """``n_worlds`` herding episodes stepped as NumPy arrays.
 
-    Args:
-        config: validated on construction.
-        n_worlds: number of worlds ``W``.
-        seed: experiment seed; with the scenario ids it fixes every episode's start.
+    :param config: validated on construction.
+    :param n_worlds: number of worlds ``W``.
+    :param seed: experiment seed; with the scenario ids it fixes every episode's start.
 
-    Attributes:
-        shield: the safety shield (``None`` with ``shield=off``).
-        shield_report: :class:`ShieldReport` of the last step (all False / 0 with the shield off).
-        goal_centre: ``(W, 2)`` the centre of each world's goal paddock, m (``task=drive``; zeros without
-            one, :attr:`has_goal`); its radius is ``config.env.goal.radius`` (:mod:`herdctl.world.goal`).
+    :ivar shield: the safety shield (``None`` with ``shield=off``).
+    :ivar shield_report: :class:`ShieldReport` of the last step (all False / 0 with the shield off).
+    :ivar goal_centre: ``(W, 2)`` the centre of each world's goal paddock, m (``task=drive``; zeros without
+        one, :attr:`has_goal`); its radius is ``config.env.goal.radius`` (:mod:`herdctl.world.goal`).
     """
 
     def __init__(self, config: WorldConfig, n_worlds: int, seed: int = 0) -> None:
@@ -149,10 +147,9 @@ class HerdingWorld:
     def step(self, velocity_command: np.ndarray) -> None:
         """Advance all worlds one control period.
 
-        Args:
-            velocity_command: planar drone velocity commands ``(W, D, 2)``, m/s (clipped to the top speed),
-                filtered by the safety shield first unless ``shield=off``; :attr:`shield_report` says what
-                it did.
+        :param velocity_command: planar drone velocity commands ``(W, D, 2)``, m/s (clipped to the top speed),
+            filtered by the safety shield first unless ``shield=off``; :attr:`shield_report` says what
+            it did.
         """
         if self.shield is not None:
             velocity_command, self.shield_report = self.shield.filter(

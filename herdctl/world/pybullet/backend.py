@@ -52,11 +52,10 @@ _URDF_FLAGS = pybullet.URDF_USE_INERTIA_FROM_FILE | pybullet.URDF_USE_IMPLICIT_C
 class DroneCollisions(NamedTuple):
     """Drone-drone collisions of ``W`` worlds with ``D`` slots, seen two ways.
 
-    Attributes:
-        contact: ``(W, D, D)`` bool, symmetric: pybullet reported a contact point between the two bodies
-            in any physics step of the last control step.
-        proximity: ``(W, D, D)`` bool, symmetric: the centres are closer than ``min_distance`` now.
-        min_distance: the threshold of ``proximity``, m.
+    :param contact: ``(W, D, D)`` bool, symmetric: pybullet reported a contact point between the two bodies
+        in any physics step of the last control step.
+    :param proximity: ``(W, D, D)`` bool, symmetric: the centres are closer than ``min_distance`` now.
+    :param min_distance: the threshold of ``proximity``, m.
     """
 
     contact: np.ndarray
@@ -89,17 +88,15 @@ class PybulletDrones(DroneBackend):
     the bodies' current attitude; the rotors' resultant thrust and torque are applied to each body; each
     world is stepped and its drone-drone contacts recorded.
 
-    Args:
-        config: drone limits (top speed, target altitude).
-        n_worlds: ``W``, one pybullet client each.
-        n_slots: ``D`` drone slots per world.
-        dt: control period, s.
-        physics_hz: rigid-body step rate; ``physics_hz * dt`` must be whole.
-        pybullet_config: gains, motor constants, attitude-loop rate and the GUI flag.
-        urdf: the quadrotor model file.
+    :param config: drone limits (top speed, target altitude).
+    :param n_worlds: ``W``, one pybullet client each.
+    :param n_slots: ``D`` drone slots per world.
+    :param dt: control period, s.
+    :param physics_hz: rigid-body step rate; ``physics_hz * dt`` must be whole.
+    :param pybullet_config: gains, motor constants, attitude-loop rate and the GUI flag.
+    :param urdf: the quadrotor model file.
 
-    Raises:
-        ConfigError: the rates are not whole multiples of each other, or ``gui`` is set without a display.
+    :raises ConfigError: the rates are not whole multiples of each other, or ``gui`` is set without a display.
     """
 
     def __init__(
@@ -215,11 +212,10 @@ class PybulletDrones(DroneBackend):
     ) -> None:
         """Place the drones of the given worlds at rest, level, yaw 0; their integrators start at zero.
 
-        Args:
-            worlds: indices of the worlds to reset, ``(k,)``.
-            positions: planar spawn positions ``(k, D, 2)``, m.
-            mask: ``(k, D)`` bool, True for the drones that fly.
-            altitude: spawn altitude, a scalar or ``(k, D)``, m; default the target ``config.altitude``.
+        :param worlds: indices of the worlds to reset, ``(k,)``.
+        :param positions: planar spawn positions ``(k, D, 2)``, m.
+        :param mask: ``(k, D)`` bool, True for the drones that fly.
+        :param altitude: spawn altitude, a scalar or ``(k, D)``, m; default the target ``config.altitude``.
         """
         worlds = np.asarray(worlds, dtype=np.int64).reshape(-1)
         positions = np.asarray(positions, dtype=float)

@@ -34,13 +34,11 @@ def fly(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Reset every world of ``backend`` with all slots flying and follow ``commands`` ``(T, W, D, 2)``.
 
-    Args:
-        backend: any drone backend.
-        commands: planar velocity commands per control step, m/s.
-        start: spawn positions ``(W, D, 2)``, m; default all at the origin.
+    :param backend: any drone backend.
+    :param commands: planar velocity commands per control step, m/s.
+    :param start: spawn positions ``(W, D, 2)``, m; default all at the origin.
 
-    Returns:
-        Planar positions and velocities after each step, both ``(T, W, D, 2)``.
+    :return: Planar positions and velocities after each step, both ``(T, W, D, 2)``.
     """
     steps, n_worlds, n_slots, _ = commands.shape
     start = np.zeros((n_worlds, n_slots, 2)) if start is None else start

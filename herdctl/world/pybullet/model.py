@@ -21,13 +21,12 @@ _ROTOR_NAME = re.compile(r"rotor_(\d+)_(ccw|cw)$")
 class QuadrotorModel:
     """Rigid-body constants of one quadrotor, read from its URDF.
 
-    Attributes:
-        mass: kg.
-        inertia: principal moments ``(3,)`` (Ixx, Iyy, Izz), kg m^2.
-        rotor_xy: rotor positions in the body frame ``(4, 2)``, m.
-        rotor_spin: ``(4,)``, +1 for a rotor turning counter-clockwise seen from above (its drag torque on
-            the body points along -z), -1 for clockwise.
-        collision_radius: radius of the collision cylinder, m.
+    :param mass: kg.
+    :param inertia: principal moments ``(3,)`` (Ixx, Iyy, Izz), kg m^2.
+    :param rotor_xy: rotor positions in the body frame ``(4, 2)``, m.
+    :param rotor_spin: ``(4,)``, +1 for a rotor turning counter-clockwise seen from above (its drag torque on
+        the body points along -z), -1 for clockwise.
+    :param collision_radius: radius of the collision cylinder, m.
     """
 
     mass: float

@@ -16,12 +16,11 @@ from herdctl.world.pybullet.model import QuadrotorModel
 class AttitudeTarget(NamedTuple):
     """What the attitude loop tracks over one control period, for ``N`` drones.
 
-    Attributes:
-        thrust_vector: world-frame force ``(N, 3)`` the rotors should produce, N.
-        desired: desired body-to-world rotation ``(N, 3, 3)``: body z along the thrust vector, yaw 0.
-        error_and_collective: ``(N, 4, 9)`` linear map from a flattened current rotation ``R`` to the
-            attitude error ``vee(R_d^T R - R^T R_d)`` (3 rows) and the thrust projected on the current body
-            z (1 row), both linear in ``R`` while ``R_d`` and the thrust vector are held.
+    :param thrust_vector: world-frame force ``(N, 3)`` the rotors should produce, N.
+    :param desired: desired body-to-world rotation ``(N, 3, 3)``: body z along the thrust vector, yaw 0.
+    :param error_and_collective: ``(N, 4, 9)`` linear map from a flattened current rotation ``R`` to the
+        attitude error ``vee(R_d^T R - R^T R_d)`` (3 rows) and the thrust projected on the current body
+        z (1 row), both linear in ``R`` while ``R_d`` and the thrust vector are held.
     """
 
     thrust_vector: np.ndarray
@@ -41,10 +40,9 @@ class CascadedPID:
     The PWM stage is computed in rpm: ``rpm = scale * clip(pwm_thrust + mixer @ torque, pwm_min, pwm_max)
     + offset`` equals ``clip(rpm_thrust + scale * mixer @ torque, rpm(pwm_min), rpm(pwm_max))``.
 
-    Args:
-        config: gains and motor constants.
-        model: the quadrotor's mass and rotor layout.
-        n_slots: number of slots the integrators are kept for (worlds x drone slots).
+    :param config: gains and motor constants.
+    :param model: the quadrotor's mass and rotor layout.
+    :param n_slots: number of slots the integrators are kept for (worlds x drone slots).
     """
 
     def __init__(self, config: PybulletConfig, model: QuadrotorModel, n_slots: int) -> None:
@@ -86,10 +84,9 @@ class CascadedPID:
         leans at most ``max_tilt`` from vertical: a large command change must neither tip the drone over
         nor spend the thrust that holds it up.
 
-        Args:
-            slots: flat slot indices ``(N,)``.
-            altitude: ``(N,)`` m. velocity: world-frame ``(N, 3)`` m/s. velocity_command: ``(N, 2)`` m/s.
-            altitude_target: m. dt: control period, s.
+        :param slots: flat slot indices ``(N,)``.
+        :param altitude: ``(N,)`` m. velocity: world-frame ``(N, 3)`` m/s. velocity_command: ``(N, 2)`` m/s.
+        :param altitude_target: m. dt: control period, s.
         """
         cfg = self.config
         error_z = altitude_target - altitude
@@ -141,12 +138,11 @@ class CascadedPID:
         axis clipped to ``max_torque_pwm``; collective thrust from the thrust vector projected on the
         current body z; both mixed onto the rotors and clipped to the PWM range.
 
-        Args:
-            slots: flat slot indices ``(N,)``.
-            target: from :meth:`attitude_target`.
-            rotation: current body-to-world rotation ``(N, 3, 3)``.
-            body_rates: body-frame angular velocity ``(N, 3)``, rad/s.
-            dt: period over which the result is held, s.
+        :param slots: flat slot indices ``(N,)``.
+        :param target: from :meth:`attitude_target`.
+        :param rotation: current body-to-world rotation ``(N, 3, 3)``.
+        :param body_rates: body-frame angular velocity ``(N, 3)``, rad/s.
+        :param dt: period over which the result is held, s.
         """
         cfg = self.config
         error_and_collective = np.matmul(target.error_and_collective, rotation.reshape(-1, 9, 1))[:, :, 0]
