@@ -25,12 +25,17 @@ _PLACES = ("run=", "out=", "eval.trajectory_episodes=", "eval.live")
 
 def _distinct_overrides(folders: list[Path]) -> list[list[str]]:
     """Per folder, the overrides of its evaluation (``manifest.json``) that not every folder shares, so that
-    two columns of one controller say what sets them apart (a folder without a manifest has none)."""
+    two columns of one controller say what sets them apart (a folder without a manifest has none); where the
+    folders evaluated different training runs, also ``run <its folder>``."""
     given = []
     for folder in folders:
         manifest = folder / "manifest.json"
-        overrides = json.loads(manifest.read_text()).get("overrides", []) if manifest.is_file() else []
-        given.append([o for o in overrides if not o.startswith(_PLACES)])
+        record = json.loads(manifest.read_text()) if manifest.is_file() else {}
+        evaluates = record.get("extra", {}).get("evaluates")
+        given.append(
+            [o for o in record.get("overrides", []) if not o.startswith(_PLACES)]
+            + ([f"run {evaluates}"] if evaluates else [])
+        )
     common = set.intersection(*(set(g) for g in given)) if given else set()
     return [
         [o for o in g if o not in common and not o.startswith(("controller=", "eval.split=", "shield="))]

@@ -120,3 +120,25 @@ def test_the_eval_table_names_the_overrides_that_set_two_folders_apart(tiny_eval
     shared = [o for o in manifest["overrides"] if o.startswith("eval.episodes=")]
     assert shared and shared[0] not in header  # what both folders share is not repeated
     assert header.count("herd_origin=drones") == 3 and "out=" not in header  # its 3 columns, not the path
+
+
+def test_the_eval_table_names_the_training_run_when_two_folders_evaluated_different_ones(
+    tiny_evals, tmp_path, capsys
+) -> None:
+    import shutil
+
+    import eval_table
+
+    rl = Path(tiny_evals["rl"])
+    evaluated = json.loads((rl / "manifest.json").read_text())["extra"]["evaluates"]
+    other = tmp_path / "rl-seed-1"
+    shutil.copytree(rl, other)
+    manifest = json.loads((other / "manifest.json").read_text())
+    manifest["extra"]["evaluates"] = "runs/elsewhere/seed-1"
+    (other / "manifest.json").write_text(json.dumps(manifest))
+    assert eval_table.main([str(rl), str(other)]) == 0
+    header = capsys.readouterr().out.splitlines()[2]
+    assert header.count("run runs/elsewhere/seed-1") == 3 and header.count(f"run {evaluated}") == 3
+    # one run evaluated twice: its folder is what both share, so no column names it
+    assert eval_table.main([str(rl), str(rl)]) == 0
+    assert "run " not in capsys.readouterr().out.splitlines()[2]
