@@ -388,6 +388,7 @@ def _flat_config(overrides: tuple[str, ...]) -> dict[str, object]:
         ("no_entropy", {"algo.ent_coef"}),
         ("success_pays", {"reward.terminal.success_bonus"}),
         ("long_horizon", {"algo.gamma"}),
+        ("critic_clocks", {"env.obs.critic_clocks"}),
     ],
 )
 def test_each_ablation_switches_its_suspect_and_nothing_else(ablation, changed):

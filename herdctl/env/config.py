@@ -40,8 +40,15 @@ class ObservationConfig:
     drone_range: float
     cattle_range: float
     state_range: float
+    critic_clocks: bool
 
     def validate(self, world: WorldConfig, prefix: str = "obs") -> None:
+        require(
+            isinstance(self.critic_clocks, bool),
+            f"{prefix}.critic_clocks",
+            self.critic_clocks,
+            "true or false (the success hold's progress in the critic's global state)",
+        )
         require(
             0 <= self.neighbour_drones <= MAX_DRONES,
             f"{prefix}.neighbour_drones",

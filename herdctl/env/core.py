@@ -35,6 +35,7 @@ from herdctl.env.terminations import (
     ENDINGS,
     FAILURES,
     failure_conditions,
+    hold_progress,
     spacing_within,
     success_condition,
     success_enabled,
@@ -451,6 +452,11 @@ class HerdingEnvCore:
             cattle_pos=w.cattle_pos[idx],
             cattle_vel=w.cattle_vel[idx],
             time_left=np.clip(1.0 - steps / self.max_steps, 0.0, 1.0),
+            success_hold=(
+                hold_progress(self._spacing_held[idx], self._task.termination)
+                if self.config.obs.critic_clocks
+                else None
+            ),
         )
         return out
 
@@ -459,9 +465,9 @@ class HerdingEnvCore:
 
     def get_state(self) -> dict[str, np.ndarray] | None:
         """Everything that decides how the episodes in progress go on, each array ``(W, ...)`` (copies): the
-        cattle, the drone backend's state (``drones/...``), step and scenario counters, the action buffers
-        and the previous centroid distances. None before the first reset. Observations are not kept: every
-        step writes them anew from this state.
+        cattle, the drone backend's state (``drones/...``), step and scenario counters, the action buffers,
+        the previous centroid distances and the spacing success test's hold timers. None before the first
+        reset. Observations are not kept: every step writes them anew from this state.
 
         :raises herdctl.world.drones.StateNotRestorable: the drone backend's state cannot be captured.
         """
@@ -472,6 +478,7 @@ class HerdingEnvCore:
         state.update({f"drones/{k}": v for k, v in w.drones.get_state().items()})
         state["action_buffer"] = self._action_buffer.copy()
         state["previous_centroid_distance"] = self._previous_centroid_distance.copy()
+        state["spacing_held"] = self._spacing_held.copy()  # the success test's hold timer, s
         if w.has_goal:  # task=drive: where each world's paddock is, and the goal term's last distance
             state["goal_centre"] = w.goal_centre.copy()
             state["previous_goal_distance"] = self._previous_goal_distance.copy()
@@ -504,6 +511,13 @@ class HerdingEnvCore:
                     f"environment state {name} has shape {value.shape}: expected {current.shape}"
                 )
             current[...] = value
+        # A state saved before the hold timer was kept (older checkpoints) restarts every hold.
+        held = np.asarray(state.get("spacing_held", np.zeros(self.n_worlds)), dtype=float)
+        if held.shape != self._spacing_held.shape:
+            raise ValueError(
+                f"environment state spacing_held has shape {held.shape}: expected {self._spacing_held.shape}"
+            )
+        self._spacing_held[...] = held
         if w.has_goal:
             if "goal_centre" not in state:
                 raise ValueError("environment state lacks goal_centre (saved without task=drive)")

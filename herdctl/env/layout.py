@@ -154,7 +154,9 @@ def observation_layout(obs: ObservationConfig, world: WorldConfig) -> Layout:
 
 
 def state_layout(world: WorldConfig, obs: ObservationConfig) -> Layout:
-    """The global state of one world for a centralised critic: every drone slot and cow."""
+    """The global state of one world for a centralised critic: every drone slot and cow, the drones'
+    centroid, the fraction of the episode's time left and, with ``obs.critic_clocks``, the spacing success
+    test's hold progress (:func:`herdctl.env.terminations.hold_progress`), last."""
     d = world.drones.max
     n = world.env.cattle.count
     rng = obs.state_range
@@ -193,6 +195,12 @@ def state_layout(world: WorldConfig, obs: ObservationConfig) -> Layout:
                 "the drones' centroid relative to the herd centroid",
             ),
             ("time_left", 1, "1 at reset, 0 at the time limit", "fraction of the episode's time left"),
+            (
+                "success_hold" if obs.critic_clocks else "",
+                1 if obs.critic_clocks else 0,
+                "s held / termination.success_spacing_hold, clipped to [0, 1]; 0 without a spacing test",
+                "the spacing success test's hold so far (herdctl departure, issue 13: obs.critic_clocks)",
+            ),
         ],
     )
 

@@ -267,6 +267,7 @@ def write_global_state(
     cattle_pos: np.ndarray,
     cattle_vel: np.ndarray,
     time_left: np.ndarray,
+    success_hold: np.ndarray | None = None,
 ) -> None:
     """Fill ``out`` ``(W, state_size)`` with the global state of every world (for a centralised critic).
 
@@ -275,6 +276,9 @@ def write_global_state(
         drone_mask: ``(W, D)`` bool.
         cattle_pos, cattle_vel: ``(W, n, 2)`` m, m/s.
         time_left: ``(W,)`` fraction of the episode's time left, in [0, 1].
+        success_hold: ``(W,)`` the spacing success test's hold progress in [0, 1]
+            (:func:`herdctl.env.terminations.hold_progress`); needed only when ``layout`` has its slice
+            (``obs.critic_clocks``).
     """
     worlds, slots = drone_mask.shape
     n = cattle_pos.shape[1]
@@ -298,3 +302,7 @@ def write_global_state(
     gy = ry.sum(1) / count
     _write_disc(out[:, layout["drone_centroid"].index], gx, gy, np.sqrt(gx * gx + gy * gy), scale)
     out[:, layout["time_left"].index][:, 0] = time_left
+    if "success_hold" in layout:
+        if success_hold is None:
+            raise ValueError("the global state's success_hold slice (obs.critic_clocks) needs success_hold")
+        out[:, layout["success_hold"].index][:, 0] = success_hold

@@ -127,6 +127,30 @@ def success_condition(
     return ok
 
 
+def hold_progress(spacing_held: np.ndarray, config: TerminationConfig) -> np.ndarray:
+    """``(W,)`` how far each world's spacing success test has run towards its hold, in [0, 1].
+
+    The critic's clock of the success test (``obs.critic_clocks``, a herdctl departure, issue 13): the
+    authors' formation test (``CattleAviary._computeTerminated``) ends an episode once its hold timer reaches
+    the hold, and neither their networks nor the paper's eq. (8) observe that timer. 1 is the step
+    :func:`success_condition` sees the hold complete; a break in the spacing brings it back to 0.
+
+    :param spacing_held: ``(W,)`` s the spacing test has held without a break, including this step, as
+        :func:`success_condition` reads it.
+    :param config: the level's thresholds; without a spacing test (``success_spacing_tolerance`` None) the
+        progress is 0 everywhere, and with a hold of 0 s it is 1 where the test passes this step.
+    :return: ``(W,)`` float64, ``spacing_held / success_spacing_hold`` clipped to [0, 1].
+    """
+    held = np.asarray(spacing_held, dtype=float)
+    if config.success_spacing_tolerance is None:
+        return np.zeros(held.shape)
+    if config.success_spacing_hold <= 0.0:
+        return (held > 0.0).astype(float)
+    # The success test allows 1e-9 s of rounding in the summed dt: so does the clock, which reads 1 then.
+    progress = held / config.success_spacing_hold
+    return np.where(held >= config.success_spacing_hold - 1e-9, 1.0, np.clip(progress, 0.0, 1.0))
+
+
 def end_reason(endings: dict[str, np.ndarray], world: int) -> str | None:
     """The first ending (in :data:`ENDINGS` order) that fired in ``world``, or None."""
     for name in ENDINGS:

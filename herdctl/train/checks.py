@@ -32,9 +32,10 @@ def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
     slot = slot_size(plan.env)
     shape = getattr(data.get("observation_space") if data else None, "shape", None)
     if shape != (slot,):
+        clocks = _critic_clocks_clash(state, plan)
         raise CheckpointError(
             f"checkpoint {path} expects observations of shape {shape}, this config makes ({slot},): "
-            "the global state's layout differs (env or obs group)"
+            + (clocks or "the global state's layout differs (env or obs group)")
         )
     policy = SharedActorCentralCriticPolicy(
         spaces.Box(-1.0, 1.0, (slot,), dtype=np.float32),
@@ -53,6 +54,22 @@ def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
             f"algo.activation={plan.algo.activation}: {first}"
         ) from exc
     return state
+
+
+def _critic_clocks_clash(state: dict[str, Any], plan: TrainingPlan) -> str | None:
+    """What to tell a user whose checkpoint and config differ in ``obs.critic_clocks`` (the critic's global
+    state holds the success hold's progress or not), or None where they agree. A checkpoint made before the
+    key existed was trained without it."""
+    saved = state.get("config", {})
+    saved_obs = saved.get("obs", {}) if isinstance(saved, dict) else {}
+    trained = bool(saved_obs.get("critic_clocks", False)) if isinstance(saved_obs, dict) else False
+    if trained == plan.env.obs.critic_clocks:
+        return None
+    word = "true" if trained else "false"
+    return (
+        f"it was trained with obs.critic_clocks={word}, this config has "
+        f"obs.critic_clocks={'true' if plan.env.obs.critic_clocks else 'false'}: add obs.critic_clocks={word}"
+    )
 
 
 def validate_training(cfg: DictConfig | dict[str, Any]) -> TrainingPlan:
