@@ -218,3 +218,40 @@ def test_a_smoke_run_with_clocks_trains_and_its_checkpoint_plays_and_refuses_a_c
         train_from_args([*args, f"init_from={final}"])
     assert "\n" not in str(caught.value)
     assert sorted((tmp_path / "runs").rglob("*-smoke")) == runs  # no folder made for it
+
+
+def _initial_policy(*extra: str):
+    from herdctl.train.trainer import Trainer
+
+    plan = plan_training(compose(["+experiment=paper", "algo.n_worlds=2", "seed=3", *extra]))
+    trainer = Trainer(plan, None, init_from=None)  # type: ignore[arg-type]  # no run folder is written
+    try:
+        import torch as th
+
+        return trainer.model.policy, th.get_rng_state(), trainer.herding.actor_obs_dim
+    finally:
+        trainer.herding.close()
+
+
+def test_with_clocks_a_run_starts_from_the_same_networks_and_random_streams() -> None:
+    import torch as th
+
+    plain, plain_rng, local = _initial_policy()
+    clocked, clocked_rng, _ = _initial_policy("+ablation=critic_clocks")
+    a, b = plain.state_dict(), clocked.state_dict()
+    assert a.keys() == b.keys()
+    first = "mlp_extractor.value_net.0.weight"
+    for name in a:
+        if name == first:
+            assert b[name].shape[1] == a[name].shape[1] + 1
+            assert th.equal(b[name][:, :-1], a[name]) and not b[name][:, -1].any()
+        else:
+            assert th.equal(a[name], b[name]), name
+    assert th.equal(plain_rng, clocked_rng)  # SB3's sampling goes on from the same torch stream
+    # So the initial critic values a state alike, whatever the hold: the hold's weights are learnt.
+    obs = th.rand(5, a[first].shape[1])
+    held = th.cat([obs, th.ones(5, 1)], dim=1)
+    with th.no_grad():
+        assert th.equal(plain.predict_values(obs), clocked.predict_values(held))
+        assert th.equal(plain.mlp_extractor.forward_actor(obs), clocked.mlp_extractor.forward_actor(held))
+    assert local < a[first].shape[1]

@@ -16,7 +16,14 @@ from herdctl.env.memory import slot_size
 from herdctl.errors import ConfigError
 from herdctl.memory import require_memory
 from herdctl.tracking.checkpoint import CheckpointError, check_layout, load_zip, read_state
-from herdctl.train.plan import SIZE_KEYS, TrainingPlan, plan_training, policy_kwargs, training_memory
+from herdctl.train.plan import (
+    SIZE_KEYS,
+    TrainingPlan,
+    critic_added,
+    plan_training,
+    policy_kwargs,
+    training_memory,
+)
 from herdctl.train.policy import SharedActorCentralCriticPolicy
 
 
@@ -41,7 +48,7 @@ def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
         spaces.Box(-1.0, 1.0, (slot,), dtype=np.float32),
         spaces.Box(-1.0, 1.0, (2,), dtype=np.float32),
         lambda _: plan.algo.learning_rate,
-        **policy_kwargs(plan.algo, actor.size),
+        **policy_kwargs(plan.algo, actor.size, critic_added(plan.env)),
     )
     try:
         policy.load_state_dict(params["policy"])

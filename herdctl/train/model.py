@@ -11,7 +11,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from herdctl.env import HerdingVecEnv
 from herdctl.train.buffer import WorldStepRolloutBuffer
-from herdctl.train.plan import TrainingPlan, policy_kwargs
+from herdctl.train.plan import TrainingPlan, critic_added, policy_kwargs
 from herdctl.train.policy import SharedActorCentralCriticPolicy
 from herdctl.train.ppo import HerdingPPO
 
@@ -52,7 +52,7 @@ def build_model(plan: TrainingPlan, vec: VecEnv, herding: HerdingVecEnv) -> PPO:
                 "local_dim": herding.actor_obs_dim,
                 "slots_per_world": herding.n_slots,
             },
-            policy_kwargs=policy_kwargs(a, herding.actor_obs_dim),
+            policy_kwargs=policy_kwargs(a, herding.actor_obs_dim, critic_added(plan.env)),
             verbose=0,
         )
         model.rollout_threads = a.rollout_threads

@@ -98,15 +98,24 @@ def level_task(
     return task
 
 
-def policy_kwargs(algo: AlgoConfig, actor_obs_dim: int) -> dict[str, Any]:
-    """The policy's constructor arguments for a run of ``algo`` (also what a checkpoint must fit)."""
+def policy_kwargs(algo: AlgoConfig, actor_obs_dim: int, critic_zero_inputs: int = 0) -> dict[str, Any]:
+    """The policy's constructor arguments for a run of ``algo`` (also what a checkpoint must fit);
+    ``critic_zero_inputs``: the global state's last values that an option added (:func:`critic_added`),
+    which start with zero weights so the run starts from the networks of a run without them."""
     return {
         "actor_obs_dim": actor_obs_dim,
+        "critic_zero_inputs": critic_zero_inputs,
         "net_arch": {"pi": list(algo.actor_net), "vf": list(algo.critic_net)},
         "activation_fn": th.nn.Tanh if algo.activation == "tanh" else th.nn.ReLU,
         "log_std_init": algo.log_std_init,
         "ortho_init": algo.ortho_init,
     }
+
+
+def critic_added(env: HerdingEnvConfig) -> int:
+    """Values at the end of the global state that an option adds to the critic's input: the success hold
+    with ``obs.critic_clocks`` (herdctl/env/layout.py), else none."""
+    return 1 if env.obs.critic_clocks else 0
 
 
 def training_memory(plan: TrainingPlan) -> MemoryEstimate:

@@ -42,6 +42,10 @@ class CentralisedMlpExtractor(nn.Module):
         actor_obs_dim: length of the local slice, the actor's whole input.
         net_arch: ``dict(pi=[...], vf=[...])`` or one list for both.
         activation_fn: hidden-layer activation.
+        critic_zero_inputs: the last this many features start with zero weights in the critic's first
+            layer, and the networks are drawn as for ``feature_dim - critic_zero_inputs`` features (no
+            random draw for them): a critic input added by an option (``obs.critic_clocks``) leaves the
+            initial networks, the initial values and the random streams after them as without it.
     """
 
     def __init__(
@@ -50,15 +54,26 @@ class CentralisedMlpExtractor(nn.Module):
         actor_obs_dim: int,
         net_arch: list[int] | dict[str, list[int]],
         activation_fn: type[nn.Module],
+        critic_zero_inputs: int = 0,
     ) -> None:
         super().__init__()
-        if not 0 < actor_obs_dim <= feature_dim:
-            raise ValueError(f"actor_obs_dim={actor_obs_dim} must be in (0, {feature_dim}]")
+        if not 0 < actor_obs_dim <= feature_dim - critic_zero_inputs:
+            raise ValueError(
+                f"actor_obs_dim={actor_obs_dim} must be in (0, {feature_dim - critic_zero_inputs}] "
+                f"({feature_dim} features, {critic_zero_inputs} of them zero-initialised critic inputs)"
+            )
         pi_sizes = net_arch.get("pi", []) if isinstance(net_arch, dict) else list(net_arch)
         vf_sizes = net_arch.get("vf", []) if isinstance(net_arch, dict) else list(net_arch)
         self.actor_obs_dim = actor_obs_dim
         self.policy_net, self.latent_dim_pi = _mlp(actor_obs_dim, pi_sizes, activation_fn)
-        self.value_net, self.latent_dim_vf = _mlp(feature_dim, vf_sizes, activation_fn)
+        self.value_net, self.latent_dim_vf = _mlp(feature_dim - critic_zero_inputs, vf_sizes, activation_fn)
+        if critic_zero_inputs and vf_sizes:
+            first: nn.Linear = self.value_net[0]  # type: ignore[assignment]
+            zeros = th.zeros(first.out_features, critic_zero_inputs, dtype=first.weight.dtype)
+            first.weight = nn.Parameter(th.cat([first.weight.data, zeros], dim=1))
+            first.in_features = feature_dim
+        elif critic_zero_inputs:  # no hidden layer: the value head reads every feature, drawn as SB3 draws it
+            self.value_net, self.latent_dim_vf = _mlp(feature_dim, vf_sizes, activation_fn)
 
     def forward(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         return self.forward_actor(features), self.forward_critic(features)
@@ -97,6 +112,9 @@ class SharedActorCentralCriticPolicy(ActorCriticPolicy):
 
     Args:
         actor_obs_dim: length of the local observation at the front of each slot's observation.
+        critic_zero_inputs: the last this many observation values start with zero weights in the critic
+            (:class:`CentralisedMlpExtractor`); with ``ortho_init`` SB3 redraws every layer afterwards, so
+            the initial networks then differ from a policy without them.
         *args, **kwargs: as for SB3's ``ActorCriticPolicy`` (``net_arch``, ``activation_fn``, ...).
     """
 
@@ -107,9 +125,11 @@ class SharedActorCentralCriticPolicy(ActorCriticPolicy):
         lr_schedule: Any,
         *args: Any,
         actor_obs_dim: int,
+        critic_zero_inputs: int = 0,
         **kwargs: Any,
     ) -> None:
         self.actor_obs_dim = actor_obs_dim
+        self.critic_zero_inputs = critic_zero_inputs
         super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
 
     # Whether the *_shared methods compute the critic's global-state layer once per world-step (True) or, the
@@ -151,10 +171,15 @@ class SharedActorCentralCriticPolicy(ActorCriticPolicy):
 
     def _build_mlp_extractor(self) -> None:
         self.mlp_extractor = CentralisedMlpExtractor(
-            self.features_dim, self.actor_obs_dim, self.net_arch, self.activation_fn
+            self.features_dim,
+            self.actor_obs_dim,
+            self.net_arch,
+            self.activation_fn,
+            critic_zero_inputs=self.critic_zero_inputs,
         ).to(self.device)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data["actor_obs_dim"] = self.actor_obs_dim
+        data["critic_zero_inputs"] = self.critic_zero_inputs
         return data
