@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch as th
 from conftest import TINY_TRAIN
 
 from herdctl.config.defaults import preset_config
@@ -206,7 +207,7 @@ def test_a_smoke_run_with_clocks_trains_and_its_checkpoint_plays_and_refuses_a_c
     plan = plan_training(compose(args))
     data, _ = load_zip(final)
     assert data["observation_space"].shape == (slot_size(plan.env) + 1,)  # one more value: the hold
-    # Evaluation plays the actor alone, which reads the same observation as a run without clocks.
+    # Evaluation plays the actor alone, on the drones' own observations (no global state).
     folder = evaluate([f"run={run}", "eval.drone_counts=[4]", "eval.episodes=2", "eval.episode_seconds=3"])
     with open(folder / "episodes.csv") as fh:
         assert len(list(csv.DictReader(fh))) == 2
@@ -226,16 +227,12 @@ def _initial_policy(*extra: str):
     plan = plan_training(compose(["+experiment=paper", "algo.n_worlds=2", "seed=3", *extra]))
     trainer = Trainer(plan, None, init_from=None)  # type: ignore[arg-type]  # no run folder is written
     try:
-        import torch as th
-
         return trainer.model.policy, th.get_rng_state(), trainer.herding.actor_obs_dim
     finally:
         trainer.herding.close()
 
 
 def test_with_clocks_a_run_starts_from_the_same_networks_and_random_streams() -> None:
-    import torch as th
-
     plain, plain_rng, local = _initial_policy()
     clocked, clocked_rng, _ = _initial_policy("+ablation=critic_clocks")
     a, b = plain.state_dict(), clocked.state_dict()
