@@ -101,10 +101,11 @@ def level_task(
 def policy_kwargs(algo: AlgoConfig, actor_obs_dim: int, critic_zero_inputs: int = 0) -> dict[str, Any]:
     """The policy's constructor arguments for a run of ``algo`` (also what a checkpoint must fit);
     ``critic_zero_inputs``: the global state's last values that an option added (:func:`critic_added`),
-    which start with zero weights so the run starts from the networks of a run without them."""
+    which start with zero weights so the run starts from the networks of a run without them (named only
+    when there are some, so that a checkpoint without them still loads in a herdctl that predates them)."""
     return {
         "actor_obs_dim": actor_obs_dim,
-        "critic_zero_inputs": critic_zero_inputs,
+        **({"critic_zero_inputs": critic_zero_inputs} if critic_zero_inputs else {}),
         "net_arch": {"pi": list(algo.actor_net), "vf": list(algo.critic_net)},
         "activation_fn": th.nn.Tanh if algo.activation == "tanh" else th.nn.ReLU,
         "log_std_init": algo.log_std_init,

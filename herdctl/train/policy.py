@@ -181,5 +181,6 @@ class SharedActorCentralCriticPolicy(ActorCriticPolicy):
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data["actor_obs_dim"] = self.actor_obs_dim
-        data["critic_zero_inputs"] = self.critic_zero_inputs
+        if self.critic_zero_inputs:
+            data["critic_zero_inputs"] = self.critic_zero_inputs
         return data
