@@ -36,6 +36,7 @@ from herdctl.env.terminations import (
     ENDINGS,
     FAILURES,
     failure_conditions,
+    hold_progress,
     spacing_within,
     success_condition,
     success_enabled,
@@ -444,6 +445,11 @@ class HerdingEnvCore(EpisodeStateMixin):
             cattle_pos=w.cattle_pos[idx],
             cattle_vel=w.cattle_vel[idx],
             time_left=np.clip(1.0 - steps / self.max_steps, 0.0, 1.0),
+            success_hold=(
+                hold_progress(self._spacing_held[idx], self._task.termination)
+                if self.config.obs.critic_clocks
+                else None
+            ),
         )
         return out
 

@@ -21,15 +21,17 @@ class EpisodeStateMixin:
     _action_buffer: np.ndarray
     _previous_centroid_distance: np.ndarray
     _previous_goal_distance: np.ndarray
+    _spacing_held: np.ndarray
     _started: bool
+    n_worlds: int
 
     _WORLD_STATE = ("cattle_pos", "cattle_vel", "steps", "scenario_id", "episodes_started")
 
     def get_state(self) -> dict[str, np.ndarray] | None:
         """Everything that decides how the episodes in progress go on, each array ``(W, ...)`` (copies): the
-        cattle, the drone backend's state (``drones/...``), step and scenario counters, the action buffers
-        and the previous centroid distances. None before the first reset. Observations are not kept: every
-        step writes them anew from this state.
+        cattle, the drone backend's state (``drones/...``), step and scenario counters, the action buffers,
+        the previous centroid distances and the spacing success test's hold timers. None before the first
+        reset. Observations are not kept: every step writes them anew from this state.
 
         :raises herdctl.world.drones.StateNotRestorable: the drone backend's state cannot be captured.
         """
@@ -40,6 +42,7 @@ class EpisodeStateMixin:
         state.update({f"drones/{k}": v for k, v in w.drones.get_state().items()})
         state["action_buffer"] = self._action_buffer.copy()
         state["previous_centroid_distance"] = self._previous_centroid_distance.copy()
+        state["spacing_held"] = self._spacing_held.copy()  # the success test's hold timer, s
         if w.has_goal:  # task=drive: where each world's paddock is, and the goal term's last distance
             state["goal_centre"] = w.goal_centre.copy()
             state["previous_goal_distance"] = self._previous_goal_distance.copy()
@@ -72,6 +75,13 @@ class EpisodeStateMixin:
                     f"environment state {name} has shape {value.shape}: expected {current.shape}"
                 )
             current[...] = value
+        # A state saved before the hold timer was kept (older checkpoints) restarts every hold.
+        held = np.asarray(state.get("spacing_held", np.zeros(self.n_worlds)), dtype=float)
+        if held.shape != self._spacing_held.shape:
+            raise ValueError(
+                f"environment state spacing_held has shape {held.shape}: expected {self._spacing_held.shape}"
+            )
+        self._spacing_held[...] = held
         if w.has_goal:
             if "goal_centre" not in state:
                 raise ValueError("environment state lacks goal_centre (saved without task=drive)")

@@ -16,7 +16,14 @@ from herdctl.env.memory import slot_size
 from herdctl.errors import ConfigError
 from herdctl.memory import require_memory
 from herdctl.tracking.checkpoint import CheckpointError, check_layout, load_zip, read_state
-from herdctl.train.plan import SIZE_KEYS, TrainingPlan, plan_training, policy_kwargs, training_memory
+from herdctl.train.plan import (
+    SIZE_KEYS,
+    TrainingPlan,
+    critic_added,
+    plan_training,
+    policy_kwargs,
+    training_memory,
+)
 from herdctl.train.policy import SharedActorCentralCriticPolicy
 
 
@@ -32,15 +39,16 @@ def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
     slot = slot_size(plan.env)
     shape = getattr(data.get("observation_space") if data else None, "shape", None)
     if shape != (slot,):
+        clocks = _critic_clocks_clash(state, plan)
         raise CheckpointError(
             f"checkpoint {path} expects observations of shape {shape}, this config makes ({slot},): "
-            "the global state's layout differs (env or obs group)"
+            + (clocks or "the global state's layout differs (env or obs group)")
         )
     policy = SharedActorCentralCriticPolicy(
         spaces.Box(-1.0, 1.0, (slot,), dtype=np.float32),
         spaces.Box(-1.0, 1.0, (2,), dtype=np.float32),
         lambda _: plan.algo.learning_rate,
-        **policy_kwargs(plan.algo, actor.size),
+        **policy_kwargs(plan.algo, actor.size, critic_added(plan.env)),
     )
     try:
         policy.load_state_dict(params["policy"])
@@ -53,6 +61,22 @@ def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
             f"algo.activation={plan.algo.activation}: {first}"
         ) from exc
     return state
+
+
+def _critic_clocks_clash(state: dict[str, Any], plan: TrainingPlan) -> str | None:
+    """What to tell a user whose checkpoint and config differ in ``obs.critic_clocks`` (the critic's global
+    state holds the success hold's progress or not), or None where they agree. A checkpoint made before the
+    key existed was trained without it."""
+    saved = state.get("config", {})
+    saved_obs = saved.get("obs", {}) if isinstance(saved, dict) else {}
+    trained = bool(saved_obs.get("critic_clocks", False)) if isinstance(saved_obs, dict) else False
+    if trained == plan.env.obs.critic_clocks:
+        return None
+    word = "true" if trained else "false"
+    return (
+        f"it was trained with obs.critic_clocks={word}, this config has "
+        f"obs.critic_clocks={'true' if plan.env.obs.critic_clocks else 'false'}: add obs.critic_clocks={word}"
+    )
 
 
 def validate_training(cfg: DictConfig | dict[str, Any]) -> TrainingPlan:
