@@ -6,6 +6,9 @@ optional bool mask ``(W, D)`` of the drones that fly, and returns a scalar or ``
 
 from __future__ import annotations
 
+import functools
+import math
+
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
@@ -74,44 +77,59 @@ def enclosed(
     drones, _ = _batch(drones_xy)
     cows, _ = _batch(cattle_xy)
     m = _mask(drone_mask, drones.shape[:2])
-    worlds, slots = m.shape
     order = angular_order(drones, m)
-    poly = np.take_along_axis(drones, order[..., None], axis=1)  # (W, D, 2), active first
-    count = m.sum(1)  # (W,)
-    k = np.arange(slots)[None, :]
-    nxt = np.where(k + 1 < count[:, None], k + 1, 0)
-    edge_valid = k < count[:, None]  # (W, D)
-    a = poly[:, None, :, :]  # (W, 1, D, 2) edge start
-    b = np.take_along_axis(poly, nxt[..., None], axis=1)[:, None, :, :]  # edge end
-    p = cows[:, :, None, :]  # (W, n, 1, 2)
-    ab = b - a
-    ap = p - a
-    cross = ab[..., 0] * ap[..., 1] - ab[..., 1] * ap[..., 0]  # > 0: p left of a->b
-    ay, by, py = a[..., 1], b[..., 1], p[..., 1]
-    valid = edge_valid[:, None, :]
-    up = (ay <= py) & (by > py) & (cross > 0) & valid
-    down = (ay > py) & (by <= py) & (cross < 0) & valid
-    winding = up.sum(-1) - down.sum(-1)
-    # A cow on an edge counts as inside. |cross| <= tol max(|ab|, 1) implies
-    # |cross| <= tol (|ab_x| + |ab_y| + 1):
-    # the cheap bound picks the few candidates, the exact test runs on those alone.
-    abs_ab = np.abs(ab[..., 0]) + np.abs(ab[..., 1]) + 1.0
-    candidate = (np.abs(cross) <= EDGE_TOLERANCE * abs_ab) & valid
-    on_edge = np.zeros(winding.shape, dtype=bool)
-    if candidate.any():
-        w, c, e = np.nonzero(candidate)
-        abw = ab[w, 0, e]
-        apw = ap[w, c, e]
-        length = np.hypot(abw[:, 0], abw[:, 1])
-        dot = (apw * abw).sum(-1)
-        hit = (
-            (np.abs(cross[w, c, e]) <= EDGE_TOLERANCE * np.maximum(length, 1.0))
-            & (dot >= -EDGE_TOLERANCE)
-            & (dot <= length * length + EDGE_TOLERANCE)
-        )
-        on_edge[w[hit], c[hit]] = True
-    inside = (winding != 0) | on_edge
-    return inside & (count >= 3)[:, None]
+    poly = np.ascontiguousarray(np.take_along_axis(drones, order[..., None], axis=1))  # (W, D, 2)
+    out = np.empty(cows.shape[:2], dtype=bool)
+    _compiled_winding()(poly, m.sum(1), np.ascontiguousarray(cows), EDGE_TOLERANCE, out)
+    return out
+
+
+def _winding(poly, count, cows, tol, out):  # type: ignore[no-untyped-def]
+    """The loop of :func:`enclosed`, compiled by :func:`_compiled_winding`: ``out (W, n)`` True for the cows
+    ``(W, n, 2)`` inside the polygon of each world's first ``count (W,)`` vertices ``poly (W, D, 2)`` (in
+    angular order) by the winding number (Sunday's crossing rule), or on one of its edges within ``tol``.
+
+    A cow on an edge counts as inside: ``|cross| <= tol max(|ab|, 1)`` with the foot of the cow on the edge
+    between its ends (``-tol <= ap . ab <= |ab|^2 + tol``). ``|cross| <= tol (|ab_x| + |ab_y| + 1)`` (which
+    it implies) screens the edges first, so that the exact test runs on the few candidates.
+    """
+    worlds, n, _ = cows.shape
+    for w in range(worlds):
+        m = count[w]
+        for c in range(n):
+            px, py = cows[w, c, 0], cows[w, c, 1]
+            winding = 0
+            on_edge = False
+            for e in range(m if m >= 3 else 0):
+                f = e + 1 if e + 1 < m else 0
+                ax, ay = poly[w, e, 0], poly[w, e, 1]
+                abx, aby = poly[w, f, 0] - ax, poly[w, f, 1] - ay
+                apx, apy = px - ax, py - ay
+                cross = abx * apy - aby * apx  # > 0: the cow left of a -> b
+                by = poly[w, f, 1]
+                if ay <= py and by > py and cross > 0:
+                    winding += 1
+                elif ay > py and by <= py and cross < 0:
+                    winding -= 1
+                if abs(cross) <= tol * (abs(abx) + abs(aby) + 1.0):
+                    length = math.hypot(abx, aby)
+                    dot = apx * abx + apy * aby
+                    if abs(cross) <= tol * max(length, 1.0) and dot >= -tol and dot <= length * length + tol:
+                        on_edge = True
+            out[w, c] = m >= 3 and (winding != 0 or on_edge)
+
+
+@functools.cache
+def _compiled_winding():  # type: ignore[no-untyped-def]
+    """:func:`_winding` compiled by numba, on first use (importing numba takes about 0.8 s, which commands
+    that score no episode should not pay) and cached on disk as the shield's loop
+    (:mod:`herdctl.world.shield_kernel`)."""
+    from numba import njit
+
+    try:
+        return njit(cache=True, nogil=True, error_model="numpy")(_winding)
+    except RuntimeError:  # no writable cache folder: compiled in memory, once per process
+        return njit(cache=False, nogil=True, error_model="numpy")(_winding)
 
 
 def effectiveness(

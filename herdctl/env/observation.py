@@ -8,6 +8,7 @@ observation and the rewards read it. Layouts (offsets, lengths, normalisation) a
 
 from __future__ import annotations
 
+from types import ModuleType
 from typing import NamedTuple
 
 import numpy as np
@@ -56,26 +57,11 @@ class Geometry(NamedTuple):
         return np.stack((self.cow_dx, self.cow_dy), axis=-1)
 
 
-def nearest_first(d2: np.ndarray, k: int) -> np.ndarray:
-    """Column indices ``(..., k)`` of the ``k`` smallest entries of each row of ``d2``, smallest first.
+def _kernel() -> ModuleType:
+    """:mod:`herdctl.world.step_kernel`, imported on first use (importing numba takes about 0.8 s)."""
+    from herdctl.world import step_kernel
 
-    ``d2`` holds non-negative floats (squared distances, inf allowed), whose IEEE bit patterns sort as
-    integers in the same order as the values. The row's column index is packed into the low mantissa bits
-    (``ceil(log2(cols))`` of them, a relative change below 1e-14) and one integer sort orders both at
-    once, ties by column: about twice as fast as ``argsort`` on these short rows, and the same order on
-    every machine.
-    """
-    cols = d2.shape[-1]
-    bits = max(1, (cols - 1).bit_length())
-    low = np.int64((1 << bits) - 1)
-    key = (np.ascontiguousarray(d2, dtype=np.float64).view(np.int64) & ~low) | np.arange(cols, dtype=np.int64)
-    key.sort(axis=-1)
-    return key[..., :k] & low
-
-
-def _flat_rows(worlds: int, rows: int, cols: int) -> np.ndarray:
-    """``(W, rows, 1)`` offsets of each row in a flattened ``(W, rows, cols)`` array."""
-    return (np.arange(worlds * rows) * cols).reshape(worlds, rows, 1)
+    return step_kernel
 
 
 def geometry(
@@ -98,31 +84,23 @@ def geometry(
     n = cattle_pos.shape[1]
     x = drone_pos[..., 0]
     y = drone_pos[..., 1]
-    dx = (x[:, None, :] - x[:, :, None]).reshape(-1)  # (W, D, D) flat: [w, i, j] = x_j - x_i
-    dy = (y[:, None, :] - y[:, :, None]).reshape(-1)
-    d2 = dx * dx + dy * dy
-    other = (drone_mask[:, None, :] & ~np.eye(slots, dtype=bool)[None]).reshape(-1)
-    d2[~other] = np.inf
-    cols = slots
-    if k_drones >= slots:  # more neighbour slots than other drones: pad with absent columns
-        extra = k_drones - slots + 1
-        pad = ((0, 0), (0, 0), (0, extra))
-        d2 = np.pad(d2.reshape(worlds, slots, slots), pad, constant_values=np.inf).reshape(-1)
-        dx = np.pad(dx.reshape(worlds, slots, slots), pad).reshape(-1)
-        dy = np.pad(dy.reshape(worlds, slots, slots), pad).reshape(-1)
-        cols = slots + extra
-    d2 = d2.reshape(worlds, slots, cols)
-    columns = nearest_first(d2, k_drones)
-    flat = columns + _flat_rows(worlds, slots, cols)
-    nd2 = d2.reshape(-1)[flat]
-    valid = nd2 < np.inf
-    ndx = np.where(valid, dx[flat], 0.0)
-    ndy = np.where(valid, dy[flat], 0.0)
-
-    cdx = (cattle_pos[:, None, :, 0] - x[:, :, None]).reshape(-1)  # (W, D, n) flat: cow - drone
-    cdy = (cattle_pos[:, None, :, 1] - y[:, :, None]).reshape(-1)
-    cd2 = (cdx * cdx + cdy * cdy).reshape(worlds, slots, n)
-    cflat = nearest_first(cd2, k_cows) + _flat_rows(worlds, slots, n)
+    # More neighbour slots than other drones: absent columns pad each row (inf, never valid).
+    cols = slots if k_drones < slots else k_drones + 1
+    drone_bits = max(1, (cols - 1).bit_length())
+    cow_bits = max(1, (n - 1).bit_length())
+    pos = np.ascontiguousarray(drone_pos, dtype=float)
+    mask = np.ascontiguousarray(drone_mask, dtype=bool)
+    cows = np.ascontiguousarray(cattle_pos, dtype=float)
+    # Each squared distance's IEEE bits sort as integers in the order of the values (non-negative floats,
+    # inf included); the column packed into the low mantissa bits (a relative change below 1e-14) makes one
+    # integer sort order both, ties by column: twice as fast as argsort on these short rows, and the same
+    # order on every machine. The keys come from one compiled pass, NumPy's sort orders them.
+    drone_keys, cow_keys = _kernel().nearest_keys(pos, mask, cows, cols, drone_bits, cow_bits)
+    drone_keys.sort(axis=-1)
+    cow_keys.sort(axis=-1)
+    ndx, ndy, nd, valid, index, cdx, cdy, cd = _kernel().nearest_vectors(
+        pos, mask, cows, drone_keys, cow_keys, drone_bits, cow_bits, k_drones, k_cows
+    )
 
     count = np.maximum(drone_mask.sum(1), 1)
     drone_centroid = np.stack(((x * drone_mask).sum(1) / count, (y * drone_mask).sum(1) / count), axis=-1)
@@ -131,12 +109,12 @@ def geometry(
     return Geometry(
         neighbour_dx=ndx,
         neighbour_dy=ndy,
-        neighbour_distance=np.sqrt(nd2),
+        neighbour_distance=nd,
         neighbour_valid=valid,
-        neighbour_index=np.where(valid, columns, 0),
-        cow_dx=cdx[cflat],
-        cow_dy=cdy[cflat],
-        cow_distance=np.sqrt(cd2.reshape(-1)[cflat]),
+        neighbour_index=index,
+        cow_dx=cdx,
+        cow_dy=cdy,
+        cow_distance=cd,
         drone_centroid=drone_centroid,
         herd_centroid=herd_centroid,
         centroid_distance=np.sqrt(diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1]),

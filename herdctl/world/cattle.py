@@ -18,11 +18,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from herdctl.config.cattle import CattleConfig
+
+if TYPE_CHECKING:
+    from types import ModuleType
 
 FloatArray = np.ndarray
 
@@ -70,6 +74,14 @@ def counter_normals(keys: np.ndarray, steps: np.ndarray, stream: int, count: int
     return out
 
 
+def _kernel() -> ModuleType:
+    """:mod:`herdctl.world.step_kernel`, imported on first use (importing numba takes about 0.8 s, which a
+    command that never steps a herd should not pay)."""
+    from herdctl.world import step_kernel
+
+    return step_kernel
+
+
 def sigma_norm(squared_norm: FloatArray | float, eps: float) -> FloatArray | float:
     """Olfati-Saber's sigma-norm ``(sqrt(1 + eps ||z||^2) - 1) / eps``, from the squared norm."""
     return (np.sqrt(1.0 + eps * squared_norm) - 1.0) / eps
@@ -98,6 +110,22 @@ class FlockingModel:
             r_alpha=float(sigma_norm(config.interaction_range**2, eps)),
             d_alpha=float(sigma_norm(config.lattice_distance**2, eps)),
             phi_c=abs(config.phi_a - config.phi_b) / math.sqrt(4.0 * config.phi_a * config.phi_b),
+        )
+
+    @property
+    def _lattice_constants(self) -> tuple[float, ...]:
+        """The constants of :func:`herdctl.world.step_kernel.lattice_pairs`, in its order."""
+        cfg = self.config
+        return (
+            cfg.sigma_epsilon,
+            self.r_alpha,
+            cfg.bump_h,
+            self.d_alpha,
+            self.phi_c,
+            cfg.phi_a + cfg.phi_b,
+            cfg.phi_a - cfg.phi_b,
+            cfg.gradient_gain,
+            cfg.consensus_gain,
         )
 
     # -- pairwise functions of the squared distance ---------------------------------------------------
@@ -170,12 +198,8 @@ class FlockingModel:
         """
         worlds, n, _ = pos.shape
         r = self.config.interaction_range
-        if n <= self.config.dense_max_cows:
-            upper_i, upper_j = np.triu_indices(n, k=1)
-            dx = pos[:, upper_j, 0] - pos[:, upper_i, 0]  # (W, n(n-1)/2), each unordered pair once
-            dy = pos[:, upper_j, 1] - pos[:, upper_i, 1]
-            world, pair = np.nonzero(dx * dx + dy * dy < r * r)
-            return world * n + upper_i[pair], world * n + upper_j[pair]
+        if n <= self.config.dense_max_cows:  # every pair tested, in world, i, j order
+            return _kernel().near_pairs(np.ascontiguousarray(pos, dtype=float), r * r)
         flat = pos.reshape(-1, 2)
         # Shift each world far from the others so that one tree finds the pairs of all worlds at once.
         extent = float(np.abs(flat).max())
@@ -187,30 +211,21 @@ class FlockingModel:
 
     def alpha_term(self, pos: FloatArray, vel: FloatArray) -> FloatArray:
         """Paper eq. (1), (W, n, 2): c1a sum_j phi_alpha(||q_ij||_s) n_ij + c2a sum_j a_ij (p_j - p_i)."""
-        worlds, n, _ = pos.shape
+        pos = np.ascontiguousarray(pos, dtype=float)
         i, j = self.neighbour_pairs(pos)
-        flat_pos = pos.reshape(-1, 2)
-        flat_vel = vel.reshape(-1, 2)
-        dq = flat_pos[j] - flat_pos[i]
-        d2 = (dq * dq).sum(-1)
-        w, a = self.pair_weights(d2)
-        # Two cows exactly on top of each other have no direction to repel along: use -x for the lower
-        # index and +x for the higher, so that they separate deterministically instead of staying merged.
-        coincident = d2 == 0.0
-        if coincident.any():
-            dq[coincident, 0] = 1.0
-        dp = flat_vel[j] - flat_vel[i]
-        # Both terms are antisymmetric in (i, j): cow j receives the negation of what cow i receives.
-        contribution = (self.config.gradient_gain * w)[:, None] * dq + (self.config.consensus_gain * a)[
-            :, None
-        ] * dp
-        receivers = np.concatenate([i, j])
-        total = worlds * n
-        acc = np.empty((total, 2))
-        for axis in range(2):
-            c = contribution[:, axis]
-            acc[:, axis] = np.bincount(receivers, weights=np.concatenate([c, -c]), minlength=total)
-        return acc.reshape(worlds, n, 2)
+        acc = np.empty(pos.shape)
+        # Per pair, pair_weights and c1a w q_ij + c2a a p_ij; antisymmetric in (i, j), so cow j receives the
+        # negation of what cow i receives. Two cows exactly on top of each other have no direction to repel
+        # along: -x for the lower index, +x for the higher, so that they separate deterministically.
+        _kernel().lattice_pairs(
+            pos.reshape(-1, 2),
+            np.ascontiguousarray(vel, dtype=float).reshape(-1, 2),
+            np.ascontiguousarray(i, dtype=np.int64),
+            np.ascontiguousarray(j, dtype=np.int64),
+            tuple(map(float, self._lattice_constants)),
+            acc.reshape(-1, 2),
+        )
+        return acc
 
     def drone_repulsion(
         self, pos: FloatArray, drone_pos: FloatArray, drone_mask: np.ndarray | None
@@ -235,11 +250,13 @@ class FlockingModel:
         ``d < R``, 0 beyond (``R`` the radius, ``s`` the softening, ``p`` the power).
         """
         cfg = self.config
+        soft = cfg.drone_repulsion_softening
+        power = cfg.drone_repulsion_power
+        if power == 1.0:  # the compiled loop (the same bits), sums over drones by NumPy as below
+            return self._inverse_distance_push(pos, drone_pos, drone_mask, nearest)
         dx = pos[:, :, None, 0] - drone_pos[:, None, :, 0]  # (W, n, D): cow - drone
         dy = pos[:, :, None, 1] - drone_pos[:, None, :, 1]
         dist = np.sqrt(dx * dx + dy * dy)
-        soft = cfg.drone_repulsion_softening
-        power = cfg.drone_repulsion_power
         # Positive exactly inside the radius, so clipping at 0 applies the cutoff.
         if power == 1.0:
             magnitude = cfg.drone_repulsion_gain * (
@@ -268,6 +285,38 @@ class FlockingModel:
         out[..., 0] = (magnitude * dx).sum(-1)
         out[..., 1] = (magnitude * dy).sum(-1)
         return out, closest, away
+
+    def _inverse_distance_push(
+        self, pos: FloatArray, drone_pos: FloatArray, drone_mask: np.ndarray | None, nearest: bool
+    ) -> tuple[FloatArray, FloatArray | None, FloatArray | None]:
+        """:meth:`drone_push` for ``drone_repulsion_power = 1`` by
+        :func:`herdctl.world.step_kernel.drone_push_terms`: the per-drone terms compiled, their sums over
+        the drones NumPy's, as in :meth:`drone_push`."""
+        cfg = self.config
+        worlds, n, _ = pos.shape
+        slots = drone_pos.shape[1]
+        mask = np.ones((worlds, slots), dtype=bool) if drone_mask is None else drone_mask
+        px = np.empty((worlds, n, slots))
+        py = np.empty((worlds, n, slots))
+        closest = np.empty((worlds, n)) if nearest else np.empty((0, 0))
+        away = np.empty((worlds, n, 2)) if nearest else np.empty((0, 0, 0))
+        _kernel().drone_push_terms(
+            np.ascontiguousarray(pos, dtype=float),
+            np.ascontiguousarray(drone_pos, dtype=float),
+            np.ascontiguousarray(mask, dtype=bool),
+            float(cfg.drone_repulsion_gain),
+            float(cfg.drone_repulsion_softening),
+            1.0 / (cfg.drone_repulsion_radius + cfg.drone_repulsion_softening),
+            nearest,
+            px,
+            py,
+            closest,
+            away,
+        )
+        out = np.empty(pos.shape)
+        out[..., 0] = px.sum(-1)
+        out[..., 1] = py.sum(-1)
+        return out, (closest if nearest else None), (away if nearest else None)
 
 
 def integrate(

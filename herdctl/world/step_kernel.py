@@ -1,0 +1,256 @@
+"""The world step's per-pair loops, compiled: the cows' alpha lattice, the drones' push on the cows, and each
+drone's distances to the other drones and to the cows (issue 16: one world of 200 cows x 24 drones).
+
+At farm scale a step's NumPy code spends its time on temporaries and on the hundreds of small calls around
+them, not on arithmetic: the lattice's pair terms alone were a dozen array expressions over every pair. The
+loops here compute the same quantities pair by pair, compiled by numba (``@njit``), with the same
+floating-point operations in the same order as the NumPy code they replace, so that a trajectory keeps its
+bits (``tests/test_rollout_reference.py`` pins seeded rollouts recorded before them):
+
+- only ``+ - * /``, ``sqrt`` (correctly rounded in both) and ``cos`` (NumPy's float64 ``cos`` is the C
+  library's, as numba's). ``exp``, ``arctan2`` and ``log`` stay in NumPy: on this CPU NumPy takes SIMD
+  versions of them whose last bit differs from the C library's in a few per cent of arguments;
+- no sums over an axis: NumPy's ``sum`` adds in an order of its own (pairwise, SIMD), so the loops write the
+  per-pair products and the caller sums them with NumPy, as before; the lattice's per-cow sums are
+  :func:`numpy.bincount`'s, which adds in the order of its input, and the loop adds in that order.
+
+Compiled on first use and cached on disk as :mod:`herdctl.world.shield_kernel`'s loop is.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from herdctl.world.shield_kernel import _jit
+
+
+@_jit
+def lattice_pairs(pos, vel, i, j, constants, out):  # type: ignore[no-untyped-def]
+    """Paper eq. (1)'s alpha term of the cow pairs ``(i[p], j[p])`` (flat indices into ``pos.reshape(-1,
+    2)``), summed per cow into ``out`` ``(W * n, 2)`` (overwritten), m/s^2.
+
+    Per pair, :meth:`herdctl.world.cattle.FlockingModel.pair_weights` and the contribution
+    ``c = c1a w q_ij + c2a a p_ij`` to cow ``i`` (``-c`` to cow ``j``); a pair at distance 0 repels along x.
+    The sums follow :func:`numpy.bincount` over ``concatenate([i, j])`` with weights ``[c, -c]``: every
+    ``+c`` in pair order, then every ``-c``.
+
+    Args:
+        pos, vel: ``(W * n, 2)`` cow positions (m) and velocities (m/s).
+        i, j: ``(P,)`` int64 pair indices.
+        constants: floats ``(eps, r_alpha, h, d_alpha, phi_c, a + b, a - b, c1a, c2a)``: the sigma-norm's
+            epsilon, the sigma-norms of the range and of the lattice distance, the bump's ``h``, ``phi``'s
+            ``c``, ``a + b`` and ``a - b`` of ``phi``, and the gains ``c1a`` (1/s^2) and ``c2a`` (1/s)
+            (:class:`herdctl.world.cattle.FlockingModel`).
+    """
+    eps, r_alpha, bump_h, d_alpha, phi_c, phi_sum, phi_diff, gradient_gain, consensus_gain = constants
+    count = i.size
+    cx = np.empty(count)
+    cy = np.empty(count)
+    fall = 1.0 - bump_h
+    for p in range(count):
+        a_, b_ = i[p], j[p]
+        qx = pos[b_, 0] - pos[a_, 0]
+        qy = pos[b_, 1] - pos[a_, 1]
+        d2 = qx * qx + qy * qy
+        root = np.sqrt(1.0 + eps * d2)
+        z = (root - 1.0) / eps
+        x = z / r_alpha
+        if x < bump_h:
+            bump = 1.0
+        else:
+            bump = 0.5 * (1.0 + math.cos(math.pi * (min(x, 1.0) - bump_h) / fall))
+        s = z - d_alpha + phi_c
+        phi = 0.5 * (phi_sum * s / np.sqrt(1.0 + s * s) + phi_diff)
+        weight = bump * phi / root
+        if d2 == 0.0:
+            qx = 1.0
+        px = vel[b_, 0] - vel[a_, 0]
+        py = vel[b_, 1] - vel[a_, 1]
+        gw = gradient_gain * weight
+        ca = consensus_gain * bump
+        cx[p] = gw * qx + ca * px
+        cy[p] = gw * qy + ca * py
+    out[:] = 0.0
+    for p in range(count):
+        out[i[p], 0] += cx[p]
+        out[i[p], 1] += cy[p]
+    for p in range(count):
+        out[j[p], 0] += -cx[p]
+        out[j[p], 1] += -cy[p]
+
+
+@_jit
+def near_pairs(pos, r2):  # type: ignore[no-untyped-def]
+    """The pairs of cows closer than ``sqrt(r2)`` m, ``(i, j)`` flat indices into ``pos.reshape(-1, 2)``, in
+    world, then ``i``, then ``j`` order, ``i < j``: what :meth:`FlockingModel.neighbour_pairs`'s vectorised
+    test gives, from ``pos`` ``(W, n, 2)``."""
+    worlds, n, _ = pos.shape
+    count = 0
+    for w in range(worlds):  # one pass to count, one to fill: no array grown in the loop
+        for a in range(n):
+            ax, ay = pos[w, a, 0], pos[w, a, 1]
+            for b in range(a + 1, n):
+                dx = pos[w, b, 0] - ax
+                dy = pos[w, b, 1] - ay
+                if dx * dx + dy * dy < r2:
+                    count += 1
+    ii = np.empty(count, dtype=np.int64)
+    jj = np.empty(count, dtype=np.int64)
+    k = 0
+    for w in range(worlds):
+        for a in range(n):
+            ax, ay = pos[w, a, 0], pos[w, a, 1]
+            for b in range(a + 1, n):
+                dx = pos[w, b, 0] - ax
+                dy = pos[w, b, 1] - ay
+                if dx * dx + dy * dy < r2:
+                    ii[k] = w * n + a
+                    jj[k] = w * n + b
+                    k += 1
+    return ii, jj
+
+
+@_jit
+def drone_push_terms(  # type: ignore[no-untyped-def]
+    pos, drone_pos, drone_mask, gain, softening, cutoff, nearest, px, py, closest, away
+):
+    """The drones' push on every cow, per cow and drone, for an inverse-distance law
+    (``drone_repulsion_power = 1``): writes ``px``, ``py`` ``(W, n, D)``, the push's components of each
+    drone (the caller sums them over drones with NumPy, as :meth:`FlockingModel.drone_push` did), and with
+    ``nearest`` each cow's distance to its nearest flying drone ``closest`` ``(W, n)`` (inf without one)
+    and the unit vector from it ``away`` ``(W, n, 2)`` (0 without one).
+
+    ``push = gain (1 / (d + s) - cutoff)`` along the unit vector away from the drone, clipped at 0 (it is
+    positive exactly inside the radius ``R``; ``cutoff = 1 / (R + s)``), 0 for a drone that does not fly.
+
+    Args:
+        pos: ``(W, n, 2)`` cow positions, m.
+        drone_pos: ``(W, D, 2)`` drone positions, m.
+        drone_mask: ``(W, D)`` bool, the drones that fly.
+        gain: m^2/s^2; softening: ``s``, m.
+    """
+    worlds, n, _ = pos.shape
+    slots = drone_pos.shape[1]
+    for w in range(worlds):
+        for c in range(n):
+            cx, cy = pos[w, c, 0], pos[w, c, 1]
+            best = np.inf
+            # Without a flying drone NumPy's argmin picks slot 0 (all inf): its vector, times 0, as there.
+            bx = cx - drone_pos[w, 0, 0]
+            by = cy - drone_pos[w, 0, 1]
+            for d in range(slots):
+                dx = cx - drone_pos[w, d, 0]
+                dy = cy - drone_pos[w, d, 1]
+                dist = np.sqrt(dx * dx + dy * dy)
+                magnitude = gain * (1.0 / (dist + softening) - cutoff)
+                if not magnitude > 0.0:  # np.maximum(magnitude, 0.0); NaN stays NaN
+                    magnitude = magnitude if magnitude != magnitude else 0.0
+                if drone_mask[w, d]:
+                    if nearest and dist < best:
+                        best, bx, by = dist, dx, dy
+                else:
+                    magnitude *= 0.0
+                magnitude /= max(dist, 1e-12)
+                px[w, c, d] = magnitude * dx
+                py[w, c, d] = magnitude * dy
+            if nearest:
+                closest[w, c] = best
+                scale = 1.0 / max(best, 1e-12) if best < np.inf else 0.0
+                away[w, c, 0] = bx * scale
+                away[w, c, 1] = by * scale
+
+
+@_jit
+def nearest_keys(drone_pos, drone_mask, cattle_pos, drone_cols, drone_bits, cow_bits):  # type: ignore[no-untyped-def]
+    """The sort keys of each drone's distances to the other drones ``(W, D, drone_cols)`` and to the cows
+    ``(W, D, n)``, int64: the squared distance's IEEE bits with the column in the low ``*_bits`` mantissa
+    bits (inf for itself, for a drone that does not fly and for the padding columns past ``D``). Sorted as
+    integers, a row lists its columns nearest first, ties by column
+    (:func:`herdctl.env.observation.geometry`).
+
+    Args:
+        drone_pos: ``(W, D, 2)`` m; drone_mask: ``(W, D)`` bool; cattle_pos: ``(W, n, 2)`` m.
+    """
+    worlds, slots, _ = drone_pos.shape
+    n = cattle_pos.shape[1]
+    drones = np.empty((worlds, slots, drone_cols))
+    cows = np.empty((worlds, slots, n))
+    for w in range(worlds):
+        for i in range(slots):
+            x, y = drone_pos[w, i, 0], drone_pos[w, i, 1]
+            for j in range(drone_cols):
+                if j < slots and j != i and drone_mask[w, j]:
+                    dx = drone_pos[w, j, 0] - x
+                    dy = drone_pos[w, j, 1] - y
+                    drones[w, i, j] = dx * dx + dy * dy
+                else:
+                    drones[w, i, j] = np.inf
+            for c in range(n):
+                dx = cattle_pos[w, c, 0] - x
+                dy = cattle_pos[w, c, 1] - y
+                cows[w, i, c] = dx * dx + dy * dy
+    drone_keys = drones.view(np.int64)
+    cow_keys = cows.view(np.int64)
+    low = (1 << drone_bits) - 1
+    for w in range(worlds):
+        for i in range(slots):
+            for j in range(drone_cols):
+                drone_keys[w, i, j] = (drone_keys[w, i, j] & ~low) | j
+    low = (1 << cow_bits) - 1
+    for w in range(worlds):
+        for i in range(slots):
+            for c in range(n):
+                cow_keys[w, i, c] = (cow_keys[w, i, c] & ~low) | c
+    return drone_keys, cow_keys
+
+
+@_jit
+def nearest_vectors(  # type: ignore[no-untyped-def]
+    drone_pos, drone_mask, cattle_pos, drone_keys, cow_keys, drone_bits, cow_bits, k_drones, k_cows
+):
+    """From the sorted keys of :func:`nearest_keys`: the ``k_drones`` nearest other flying drones of each
+    drone (``dx``, ``dy`` ``p_j - p_i`` in m, 0 where absent; distance, inf where absent; valid; slot, 0
+    where absent) and its ``k_cows`` nearest cows (``dx``, ``dy`` cow minus drone, m; distance, m), each
+    ``(W, D, k)``, as :func:`herdctl.env.observation.geometry` gathers them."""
+    worlds, slots, _ = drone_pos.shape
+    shape = (worlds, slots, k_drones)
+    ndx = np.empty(shape)
+    ndy = np.empty(shape)
+    nd = np.empty(shape)
+    valid = np.empty(shape, dtype=np.bool_)
+    index = np.empty(shape, dtype=np.int64)
+    cshape = (worlds, slots, k_cows)
+    cdx = np.empty(cshape)
+    cdy = np.empty(cshape)
+    cd = np.empty(cshape)
+    low = (1 << drone_bits) - 1
+    cow_low = (1 << cow_bits) - 1
+    for w in range(worlds):
+        for i in range(slots):
+            x, y = drone_pos[w, i, 0], drone_pos[w, i, 1]
+            for k in range(k_drones):
+                j = drone_keys[w, i, k] & low
+                dx = dy = 0.0
+                if j < slots and j != i and drone_mask[w, j]:
+                    dx = drone_pos[w, j, 0] - x
+                    dy = drone_pos[w, j, 1] - y
+                    d2 = dx * dx + dy * dy
+                    ok = d2 < np.inf
+                else:
+                    d2 = np.inf
+                    ok = False
+                valid[w, i, k] = ok
+                ndx[w, i, k] = dx if ok else 0.0
+                ndy[w, i, k] = dy if ok else 0.0
+                nd[w, i, k] = np.sqrt(d2)
+                index[w, i, k] = j if ok else 0
+            for k in range(k_cows):
+                c = cow_keys[w, i, k] & cow_low
+                dx = cattle_pos[w, c, 0] - x
+                dy = cattle_pos[w, c, 1] - y
+                cdx[w, i, k] = dx
+                cdy[w, i, k] = dy
+                cd[w, i, k] = np.sqrt(dx * dx + dy * dy)
+    return ndx, ndy, nd, valid, index, cdx, cdy, cd
