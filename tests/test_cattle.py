@@ -113,7 +113,7 @@ def test_degenerate_inputs_stay_finite(dense_max_cows: int) -> None:
     assert np.linalg.norm(pos[0, 0] - pos[0, 1]) > 0.05
 
 
-def test_kd_tree_path_matches_the_dense_path() -> None:
+def test_grid_path_gives_the_dense_path_bits() -> None:
     rng = np.random.default_rng(7)
     pos = rng.uniform(-3, 3, size=(3, 40, 2))
     vel = rng.uniform(-0.2, 0.2, size=pos.shape)
@@ -123,10 +123,38 @@ def test_kd_tree_path_matches_the_dense_path() -> None:
     sparse = FlockingModel.from_config(dataclasses.replace(CattleConfig(count=40), dense_max_cows=10))
     i_d, j_d = dense.neighbour_pairs(pos)
     i_s, j_s = sparse.neighbour_pairs(pos)
-    assert sorted(zip(i_d, j_d, strict=True)) == sorted(zip(i_s, j_s, strict=True))
-    np.testing.assert_allclose(
-        dense.acceleration(pos, vel, drones, mask), sparse.acceleration(pos, vel, drones, mask), atol=1e-12
+    assert i_d.size > 50
+    # The same pairs in the same order (world, i, j), so the lattice's sums and the herd the same bits.
+    np.testing.assert_array_equal(i_d, i_s)
+    np.testing.assert_array_equal(j_d, j_s)
+    np.testing.assert_array_equal(
+        dense.acceleration(pos, vel, drones, mask), sparse.acceleration(pos, vel, drones, mask)
     )
+
+
+@pytest.mark.parametrize(
+    "layout", ["uniform", "clustered", "spread", "on_cell_edges", "coincident", "one_not_finite"]
+)
+def test_grid_finds_the_every_pair_test_pairs_in_its_order(layout: str) -> None:
+    from herdctl.world.step_kernel import grid_pairs, near_pairs
+
+    rng = np.random.default_rng(11)
+    pos = rng.uniform(-6, 6, size=(3, 150, 2))
+    if layout == "clustered":
+        pos *= 0.1  # every cow within range of most others: one cell
+    elif layout == "spread":
+        pos[:, :5] *= 1e4  # a few strays far out: the cells widen, the grid stays about n cells
+    elif layout == "on_cell_edges":
+        pos = np.round(pos / 1.2) * 1.2 + rng.choice([0.0, 1.2 - 1e-12, 1e-12], size=pos.shape)
+    elif layout == "coincident":
+        pos[:, 1::2] = pos[:, ::2]
+    elif layout == "one_not_finite":
+        pos[1, 7, 0] = np.inf  # that world is tested pair by pair, the others through the grid
+    every = near_pairs(pos, 1.2**2)
+    grid = grid_pairs(pos, 1.2**2, 1.2 * (1 + 1e-9))
+    assert every[0].size > 0
+    np.testing.assert_array_equal(every[0], grid[0])
+    np.testing.assert_array_equal(every[1], grid[1])
 
 
 def test_neighbour_pairs_are_exactly_those_within_range() -> None:

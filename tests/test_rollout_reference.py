@@ -1,16 +1,24 @@
 """Seeded rollouts of the world plus environment against stored reference values (issue 16).
 
-The compiled kernels of the cattle step, the drones' geometry and the enclosure test
-(:mod:`herdctl.world.step_kernel`) must leave every trajectory as the NumPy code before them left it. Each
-case below steps :class:`herdctl.env.HerdingEnvCore` from fixed scenarios under a fixed sequence of random
-actions and compares what it gave with ``tests/data/rollout_reference.npz``, recorded at revision 3c9fbd0
-(before the kernels) by running this file as a script against that revision's tree::
+The compiled loops of the cattle step, the drones' geometry and the enclosure test
+(:mod:`herdctl.world.step_kernel`, :func:`herdctl.metrics.enclosed`) must leave every trajectory as the
+NumPy code before them left it. Each case below steps :class:`herdctl.env.HerdingEnvCore` from fixed
+scenarios under a fixed sequence of random actions and compares what it gave with
+``tests/data/rollout_reference.npz``, recorded at revision 3c9fbd0 (before the loops) by running this file
+as a script against that revision's tree::
 
     git archive 3c9fbd0 | tar -x -C /tmp/base
     PYTHONPATH=/tmp/base python tests/test_rollout_reference.py --write
 
 Two sizes: the paper's 16 cows x 8 drones and the issue's 200 cows x 24 drones, shield on, and the 200-cow
 herd again as the panicking herd on the drive task (the push's nearest-drone pass and the goal terms).
+
+Past ``dense_max_cows`` (64) 3c9fbd0 found the cow pairs with a KD-tree, whose order (scipy's traversal)
+the lattice's sums followed; herdctl now orders them by cow index on both paths. So the 200-cow cases are
+compared bit for bit with 3c9fbd0 run with ``dense_max_cows=1000`` (its every-pair test, in index order),
+and within :data:`KD_TOLERANCE` with 3c9fbd0's default (over these 40 steps the cows differ by at most
+1.3e-15 m and m/s, every observation and reward the same bits).
+
 NumPy's transcendental functions (``exp``, ``arctan2``, ``log``) take SIMD paths chosen per CPU, so the bits
 are those of this machine's CPU family; on another the comparison may need the tolerance the test reports.
 """
@@ -31,18 +39,21 @@ from herdctl.env.config import env_config
 REFERENCE = Path(__file__).resolve().parent / "data" / "rollout_reference.npz"
 STEPS = 40
 SNAPSHOTS = (9, 19, 39)  # steps whose full state is kept
+KD_TOLERANCE = 1e-12  # against 3c9fbd0's KD-tree order: m, m/s, reward units
+BIG = ["env.cattle.count=200", "drones.min=24", "drones.max=24", "shield=full"]
 CASES: dict[str, list[str]] = {
     "paper_16x8": ["env.cattle.count=16", "drones.min=8", "drones.max=8", "shield=full"],
-    "big_200x24": ["env.cattle.count=200", "drones.min=24", "drones.max=24", "shield=full"],
-    "big_panic_drive": [
-        "env.cattle.count=200",
-        "drones.min=24",
-        "drones.max=24",
-        "shield=full",
-        "env/cattle=panic",
-        "task=drive",
-        "reward=drive",
-    ],
+    "big_200x24": BIG,
+    "big_panic_drive": [*BIG, "env/cattle=panic", "task=drive", "reward=drive"],
+}
+# What 3c9fbd0 ran to record each case (bit for bit): past 64 cows its every-pair test, in index order.
+RECORDED: dict[str, list[str]] = {
+    "paper_16x8": CASES["paper_16x8"],
+    "big_200x24": [*CASES["big_200x24"], "env.cattle.dense_max_cows=1000"],
+    "big_panic_drive": [*CASES["big_panic_drive"], "env.cattle.dense_max_cows=1000"],
+    # 3c9fbd0's default, its KD-tree's order (within KD_TOLERANCE)
+    "big_200x24_kd": CASES["big_200x24"],
+    "big_panic_drive_kd": CASES["big_panic_drive"],
 }
 
 
@@ -83,16 +94,31 @@ def rollout(overrides: list[str]) -> dict[str, np.ndarray]:
 def write(path: Path = REFERENCE) -> None:
     """Record every case (run against the reference revision's tree)."""
     data = {}
-    for case, overrides in CASES.items():
+    for case, overrides in RECORDED.items():
         data.update({f"{case}/{name}": value for name, value in rollout(overrides).items()})
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(path, **data)
 
 
+@pytest.fixture(scope="module")
+def stored() -> np.lib.npyio.NpzFile:
+    return np.load(REFERENCE)
+
+
+@pytest.fixture(scope="module")
+def rollouts() -> dict[str, dict[str, np.ndarray]]:
+    return {}
+
+
+def _rollout(case: str, cache: dict[str, dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    if case not in cache:
+        cache[case] = rollout(CASES[case])
+    return cache[case]
+
+
 @pytest.mark.parametrize("case", list(CASES))
-def test_rollout_matches_the_reference_bit_for_bit(case: str) -> None:
-    stored = np.load(REFERENCE)
-    got = rollout(CASES[case])
+def test_rollout_matches_the_reference_bit_for_bit(case: str, stored, rollouts) -> None:
+    got = _rollout(case, rollouts)
     for name, value in got.items():
         expected = stored[f"{case}/{name}"]
         assert value.shape == expected.shape, name
@@ -101,6 +127,18 @@ def test_rollout_matches_the_reference_bit_for_bit(case: str) -> None:
             pytest.fail(f"{case}: {name} differs from the reference by up to {gap:.3g}")
     # The kept arrays agree: the digest covers the rest (every cow, every observation, every term).
     assert np.array_equal(got["digest"], stored[f"{case}/digest"]), f"{case}: the full arrays differ"
+
+
+@pytest.mark.parametrize("case", ["big_200x24", "big_panic_drive"])
+def test_big_herd_is_within_rounding_of_the_kd_tree_order(case: str, stored, rollouts) -> None:
+    got = _rollout(case, rollouts)
+    for name, value in got.items():
+        if name != "digest":
+            np.testing.assert_allclose(
+                value, stored[f"{case}_kd/{name}"], rtol=0, atol=KD_TOLERANCE, err_msg=name
+            )
+    # The lattice's order does show: the cows are not the KD-tree order's bits.
+    assert not np.array_equal(got["cattle"], stored[f"{case}_kd/cattle"])
 
 
 if __name__ == "__main__":

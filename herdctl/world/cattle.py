@@ -2,8 +2,9 @@
 
 Every array carries the world dimension first: positions and velocities are ``(W, n, 2)`` in metres and
 metres per second. Cow-cow terms are evaluated only over the pairs inside the interaction range: found by
-one vectorised distance test up to ``dense_max_cows`` cows a world, by a KD-tree beyond, so that a 200-cow
-herd costs work in proportion to its neighbours, not to ``n^2``.
+testing every pair up to ``dense_max_cows`` cows a world, through a grid of cells beyond, so that a 200-cow
+herd costs work in proportion to its neighbours, not to ``n^2``; both in compiled loops
+(:mod:`herdctl.world.step_kernel`) that give the same pairs in the same order, so the same bits.
 
 :class:`FlockingModel` is the deterministic law: the alpha lattice, the group objective (gamma agent) and
 the drones' push. :class:`Herd` adds what the presets of ``conf/env/cattle/`` need on top, as per-world
@@ -21,7 +22,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from herdctl.config.cattle import CattleConfig
 
@@ -38,6 +38,9 @@ _MIX_1 = 0xBF58476D1CE4E5B9
 _MIX_2 = 0x94D049BB133111EB
 _STREAMS = 4  # noise streams per step: 0 grazing, 1 consensus-point heading (2, 3 spare)
 _U53 = 2.0**-53
+# The grid's cells are this much wider than the interaction range, so that two cows in range never lie two
+# cells apart whatever the rounding of their cell indices.
+_CELL_MARGIN = 1.0 + 1e-9
 
 
 def _mix64(z: np.ndarray) -> np.ndarray:
@@ -193,21 +196,16 @@ class FlockingModel:
         """Pairs ``(i, j)`` of cows closer than the interaction range, as flat indices into
         ``pos.reshape(-1, 2)``: each unordered pair once, ``i < j``, never across worlds.
 
-        Small herds test all pairs at once (a few vector operations over ``(W, n, n)``); past
-        ``dense_max_cows`` a KD-tree finds the pairs, so the cost follows the number of neighbours.
+        Ordered by world, then ``i``, then ``j``, the order the lattice's sums follow. Small herds test
+        every pair (:func:`herdctl.world.step_kernel.near_pairs`); past ``dense_max_cows`` a grid of cells
+        a little wider than the range finds the same pairs (:func:`herdctl.world.step_kernel.grid_pairs`),
+        so the cost follows the number of neighbours.
         """
-        worlds, n, _ = pos.shape
         r = self.config.interaction_range
-        if n <= self.config.dense_max_cows:  # every pair tested, in world, i, j order
-            return _kernel().near_pairs(np.ascontiguousarray(pos, dtype=float), r * r)
-        flat = pos.reshape(-1, 2)
-        # Shift each world far from the others so that one tree finds the pairs of all worlds at once.
-        extent = float(np.abs(flat).max())
-        stride = 4.0 * extent + 10.0 * r + 1.0
-        shifted = flat.copy()
-        shifted[:, 0] += np.repeat(np.arange(worlds) * stride, n)
-        pairs = cKDTree(shifted).query_pairs(r, output_type="ndarray")
-        return pairs[:, 0], pairs[:, 1]
+        pos = np.ascontiguousarray(pos, dtype=float)
+        if pos.shape[1] <= self.config.dense_max_cows:
+            return _kernel().near_pairs(pos, r * r)
+        return _kernel().grid_pairs(pos, r * r, r * _CELL_MARGIN)
 
     def alpha_term(self, pos: FloatArray, vel: FloatArray) -> FloatArray:
         """Paper eq. (1), (W, n, 2): c1a sum_j phi_alpha(||q_ij||_s) n_ij + c2a sum_j a_ij (p_j - p_i)."""

@@ -113,6 +113,111 @@ def near_pairs(pos, r2):  # type: ignore[no-untyped-def]
 
 
 @_jit
+def _cell_pairs(pos, w, r2, cell, start, members, order, fill, ii, jj, k):  # type: ignore[no-untyped-def]
+    """World ``w``'s pairs closer than ``sqrt(r2)``, found through a grid of square cells of side ``cell``
+    (at least the range) and written to ``ii``, ``jj`` from ``k`` on in ``i``, then ``j`` order (only
+    counted where ``fill`` is False); returns the new ``k``. ``start``, ``members``, ``order`` are
+    work arrays the caller sizes."""
+    n = pos.shape[1]
+    x0 = y0 = np.inf
+    for a in range(n):
+        x0 = min(x0, pos[w, a, 0])
+        y0 = min(y0, pos[w, a, 1])
+    cols = 0
+    rows = 0
+    for a in range(n):
+        cols = max(cols, int((pos[w, a, 0] - x0) / cell) + 1)
+        rows = max(rows, int((pos[w, a, 1] - y0) / cell) + 1)
+    cells = cols * rows
+    start[: cells + 1] = 0
+    for a in range(n):  # counting sort by cell, each cell's cows in index order
+        c = int((pos[w, a, 1] - y0) / cell) * cols + int((pos[w, a, 0] - x0) / cell)
+        members[a] = c
+        start[c + 1] += 1
+    for c in range(cells):
+        start[c + 1] += start[c]
+    for a in range(n):
+        c = members[a]
+        order[start[c]] = a
+        start[c] += 1
+    for c in range(cells, 0, -1):
+        start[c] = start[c - 1]
+    start[0] = 0
+    found = np.empty(n, dtype=np.int64)
+    base = w * n
+    for a in range(n):
+        ax, ay = pos[w, a, 0], pos[w, a, 1]
+        c = members[a]
+        row, col = c // cols, c % cols
+        m = 0
+        for r in range(max(row - 1, 0), min(row + 2, rows)):
+            for q in range(max(col - 1, 0), min(col + 2, cols)):
+                cc = r * cols + q
+                for t in range(start[cc], start[cc + 1]):
+                    b = order[t]
+                    if b > a:
+                        dx = pos[w, b, 0] - ax
+                        dy = pos[w, b, 1] - ay
+                        if dx * dx + dy * dy < r2:
+                            found[m] = b
+                            m += 1
+        if fill:
+            for u in range(1, m):  # insertion sort: a handful of neighbours
+                v = found[u]
+                t = u - 1
+                while t >= 0 and found[t] > v:
+                    found[t + 1] = found[t]
+                    t -= 1
+                found[t + 1] = v
+            for u in range(m):
+                ii[k + u] = base + a
+                jj[k + u] = base + found[u]
+        k += m
+    return k
+
+
+@_jit
+def grid_pairs(pos, r2, reach):  # type: ignore[no-untyped-def]
+    """:func:`near_pairs`'s pairs, in its order (the same arrays), found through a grid of cells of side
+    ``reach`` (a little over the range, so that rounding never puts two cows in range two cells apart), or
+    wider where the herd spreads over more than about ``n`` cells: work in proportion to the neighbours,
+    not to ``n^2``. A world whose cows are not all finite is tested pair by pair."""
+    worlds, n, _ = pos.shape
+    side = int(math.sqrt(n)) + 1
+    start = np.empty(side * side + 2 * side + 2, dtype=np.int64)
+    members = np.empty(n, dtype=np.int64)
+    order = np.empty(n, dtype=np.int64)
+    cells = np.empty(worlds)
+    none = np.empty(0, dtype=np.int64)
+    total = 0
+    for w in range(worlds):
+        lo_x = lo_y = np.inf
+        hi_x = hi_y = -np.inf
+        for a in range(n):
+            lo_x, hi_x = min(lo_x, pos[w, a, 0]), max(hi_x, pos[w, a, 0])
+            lo_y, hi_y = min(lo_y, pos[w, a, 1]), max(hi_y, pos[w, a, 1])
+        extent = max(hi_x - lo_x, hi_y - lo_y)
+        cells[w] = max(reach, extent / (side - 1)) if extent < np.inf else np.nan
+        if cells[w] == cells[w]:
+            total = _cell_pairs(pos, w, r2, cells[w], start, members, order, False, none, none, total)
+        else:
+            ii, _ = near_pairs(pos[w : w + 1], r2)
+            total += ii.size
+    ii = np.empty(total, dtype=np.int64)
+    jj = np.empty(total, dtype=np.int64)
+    k = 0
+    for w in range(worlds):
+        if cells[w] == cells[w]:
+            k = _cell_pairs(pos, w, r2, cells[w], start, members, order, True, ii, jj, k)
+        else:
+            pi, pj = near_pairs(pos[w : w + 1], r2)
+            ii[k : k + pi.size] = pi + w * n
+            jj[k : k + pj.size] = pj + w * n
+            k += pi.size
+    return ii, jj
+
+
+@_jit
 def drone_push_terms(  # type: ignore[no-untyped-def]
     pos, drone_pos, drone_mask, gain, softening, cutoff, nearest, px, py, closest, away
 ):

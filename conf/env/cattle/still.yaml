@@ -19,7 +19,7 @@ drone_repulsion_radius: 1.1     # [m] cows react to drones closer than this (aut
 drone_repulsion_gain: 2.0       # [m^2/s^2] push gain(1/(d+s) - 1/(R+s)); saturates cows at top speed (herdctl)
 drone_repulsion_power: 1.0      # [-] p of the push's 1/(d+s)^p: 1 inverse distance (herdctl), 2 inverse square
 drone_repulsion_softening: 0.1  # [m] s, added to the distance so the push is finite at 0 (herdctl)
-dense_max_cows: 64         # [cows] up to this herd size pairs are found by one vectorised test, beyond by KD-tree
+dense_max_cows: 64         # [cows] up to this herd size every pair is tested, beyond a grid of cells (same pairs)
 group_objective:           # Olfati-Saber's gamma agent: a consensus point the herd is drawn to (off here)
   enabled: false
   target: [0.0, 0.0]       # [m] where the point starts, in `frame`
