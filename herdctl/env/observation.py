@@ -126,8 +126,12 @@ def _write_disc(view: np.ndarray, dx: np.ndarray, dy: np.ndarray, distance: np.n
     ``view`` ``(..., 2)``; 0 where ``distance`` is inf. ``dx``, ``dy``, ``distance`` are ``(...)``.
 
     (Contiguous temporaries and one strided assignment each: several times faster than ufuncs writing
-    into the strided float32 view.)
+    into the strided float32 view.) A ``(W, D, k, 2)`` block (the cows' and the neighbours' vectors) goes
+    through one compiled loop instead (:func:`herdctl.world.step_kernel.write_disc`, the same bits).
     """
+    if view.ndim == 4 and dx.ndim == dy.ndim == distance.ndim == 3:
+        _kernel().write_disc(view, dx, dy, distance, float(scale))
+        return
     factor = 1.0 / np.maximum(distance, scale)
     view[..., 0] = dx * factor
     view[..., 1] = dy * factor

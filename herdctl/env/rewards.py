@@ -11,6 +11,7 @@ parameter by keyword; one left out is the paper preset's (``conf/reward/paper.ya
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import TypeVar
 
 import numpy as np
@@ -62,6 +63,7 @@ def drone_cattle_continuity(
     return _continuity(p)
 
 
+@functools.lru_cache(maxsize=64)  # a constant of the parameters, asked for every step
 def _continuity(p: DroneCattleSpacingConfig) -> float:
     near = p.a * np.exp(-((p.r0 - p.d) ** 2) / (2.0 * p.c * p.c)) - p.b * np.exp(
         -(p.r0 * p.r0) / (2.0 * p.k * p.k)

@@ -359,3 +359,19 @@ def nearest_vectors(  # type: ignore[no-untyped-def]
                 cdy[w, i, k] = dy
                 cd[w, i, k] = np.sqrt(dx * dx + dy * dy)
     return ndx, ndy, nd, valid, index, cdx, cdy, cd
+
+
+@_jit
+def write_disc(view, dx, dy, distance, scale):  # type: ignore[no-untyped-def]
+    """``view[w, i, k] = (dx, dy)[w, i, k] / max(distance[w, i, k], scale)``, rounded to ``view``'s float32:
+    a vector over ``scale`` scaled down onto the unit disc when longer, 0 where ``distance`` is inf
+    (:func:`herdctl.env.observation._write_disc`). ``view`` ``(W, D, k, 2)``, the others ``(W, D, k)``."""
+    worlds, slots, count, _ = view.shape
+    for w in range(worlds):
+        for i in range(slots):
+            for k in range(count):
+                d = distance[w, i, k]
+                # np.maximum: NaN propagates
+                factor = 1.0 / (d if d >= scale or d != d else scale)
+                view[w, i, k, 0] = dx[w, i, k] * factor
+                view[w, i, k, 1] = dy[w, i, k] * factor
