@@ -36,13 +36,15 @@ def lattice_pairs(pos, vel, i, j, constants, out):  # type: ignore[no-untyped-de
     The sums follow :func:`numpy.bincount` over ``concatenate([i, j])`` with weights ``[c, -c]``: every
     ``+c`` in pair order, then every ``-c``.
 
-    Args:
-        pos, vel: ``(W * n, 2)`` cow positions (m) and velocities (m/s).
-        i, j: ``(P,)`` int64 pair indices.
-        constants: floats ``(eps, r_alpha, h, d_alpha, phi_c, a + b, a - b, c1a, c2a)``: the sigma-norm's
-            epsilon, the sigma-norms of the range and of the lattice distance, the bump's ``h``, ``phi``'s
-            ``c``, ``a + b`` and ``a - b`` of ``phi``, and the gains ``c1a`` (1/s^2) and ``c2a`` (1/s)
-            (:class:`herdctl.world.cattle.FlockingModel`).
+    :param pos: ``(W * n, 2)`` cow positions, m.
+    :param vel: ``(W * n, 2)`` cow velocities, m/s.
+    :param i: ``(P,)`` int64, each pair's first cow.
+    :param j: ``(P,)`` int64, each pair's second cow.
+    :param constants: floats ``(eps, r_alpha, h, d_alpha, phi_c, a + b, a - b, c1a, c2a)``: the
+        sigma-norm's epsilon, the sigma-norms of the range and of the lattice distance, the bump's ``h``,
+        ``phi``'s ``c``, ``a + b`` and ``a - b`` of ``phi``, and the gains ``c1a`` (1/s^2) and ``c2a``
+        (1/s) (:class:`herdctl.world.cattle.FlockingModel`).
+    :param out: ``(W * n, 2)`` float64, overwritten with the sums, m/s^2.
     """
     eps, r_alpha, bump_h, d_alpha, phi_c, phi_sum, phi_diff, gradient_gain, consensus_gain = constants
     count = i.size
@@ -230,11 +232,13 @@ def drone_push_terms(  # type: ignore[no-untyped-def]
     ``push = gain (1 / (d + s) - cutoff)`` along the unit vector away from the drone, clipped at 0 (it is
     positive exactly inside the radius ``R``; ``cutoff = 1 / (R + s)``), 0 for a drone that does not fly.
 
-    Args:
-        pos: ``(W, n, 2)`` cow positions, m.
-        drone_pos: ``(W, D, 2)`` drone positions, m.
-        drone_mask: ``(W, D)`` bool, the drones that fly.
-        gain: m^2/s^2; softening: ``s``, m.
+    :param pos: ``(W, n, 2)`` cow positions, m.
+    :param drone_pos: ``(W, D, 2)`` drone positions, m.
+    :param drone_mask: ``(W, D)`` bool, the drones that fly.
+    :param gain: the push's gain, m^2/s^2.
+    :param softening: ``s``, m.
+    :param cutoff: ``1 / (R + s)``, 1/m.
+    :param nearest: whether to write ``closest`` and ``away`` (else they may be empty).
     """
     worlds, n, _ = pos.shape
     slots = drone_pos.shape[1]
@@ -275,8 +279,12 @@ def nearest_keys(drone_pos, drone_mask, cattle_pos, drone_cols, drone_bits, cow_
     integers, a row lists its columns nearest first, ties by column
     (:func:`herdctl.env.observation.geometry`).
 
-    Args:
-        drone_pos: ``(W, D, 2)`` m; drone_mask: ``(W, D)`` bool; cattle_pos: ``(W, n, 2)`` m.
+    :param drone_pos: ``(W, D, 2)`` drone positions, m.
+    :param drone_mask: ``(W, D)`` bool, the drones that fly.
+    :param cattle_pos: ``(W, n, 2)`` cow positions, m.
+    :param drone_cols: columns of the drone keys, ``D`` or more (padding).
+    :param drone_bits: low bits holding the drone column.
+    :param cow_bits: low bits holding the cow column.
     """
     worlds, slots, _ = drone_pos.shape
     n = cattle_pos.shape[1]
