@@ -3,7 +3,6 @@ checkpoint and evaluation due dates, sampled trajectories and the per-update met
 
 from __future__ import annotations
 
-import time
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
@@ -12,7 +11,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from herdctl.env.terminations import ENDINGS, FAILURES
 from herdctl.tracking import McapLogWriter, formats
 from herdctl.train.curriculum import PromotionTracker, episode_success
-from herdctl.train.display import TrainingDisplay
+from herdctl.train.display import TrainingDisplay, cycle_rate
 
 if TYPE_CHECKING:
     from herdctl.env.vec_env import HerdingVecEnv
@@ -58,6 +57,10 @@ class CurriculumCallback(BaseCallback):
         # Each slot's reward summed since its world's episode began (an episode under way when the run
         # resumed counts from the resume).
         self.returns = np.zeros(0)
+        # Rollout boundaries (where the run stood as a rollout began): the last one of the window logged
+        # before, and the latest; a window's rate is measured between them, over whole PPO cycles.
+        self.window_boundary: Snapshot | None = None
+        self.boundary: Snapshot | None = None
         self._reset_window()
 
     @property
@@ -81,7 +84,7 @@ class CurriculumCallback(BaseCallback):
         self.tracker = tracker
 
     def _reset_window(self) -> None:
-        self.window_started = time.perf_counter()
+        self.window_boundary = self.boundary
         self.window_steps = 0
         self.term_sums: dict[str, float] = {}
         self.episodes = 0
@@ -94,6 +97,9 @@ class CurriculumCallback(BaseCallback):
         assert self.tracker is not None
         self.trainer.state["tracker"] = self.tracker.state()
         self.trainer.at_rollout_boundary()
+        # After any evaluation or checkpoint made there: their seconds belong to the cycle before.
+        self.boundary = self.trainer.snapshot(self.tracker.timesteps)
+        self.ui.at_rollout_boundary(self.boundary)
 
     def _on_step(self) -> bool:
         trainer = self.trainer
@@ -210,7 +216,6 @@ class CurriculumCallback(BaseCallback):
         self.updates += 1
         if self.updates % self.trainer.plan.train.log_every:
             return
-        elapsed = max(time.perf_counter() - self.window_started, 1e-9)
         n = max(self.window_steps, 1)
         sb3 = self.model.logger.name_to_value  # the previous update's losses, not yet dumped
         tracker = self.tracker
@@ -219,7 +224,10 @@ class CurriculumCallback(BaseCallback):
             "level": self.level + 1,
             "level_name": self.trainer.plan.curriculum.levels[self.level].name,
             "agent_steps": self.trainer.state["agent_steps"],
-            "agent_steps_per_s": self.window_steps / elapsed,
+            # agent-steps per training second (evaluations excluded) over the window's whole PPO cycles:
+            # rollout boundaries to rollout boundary, each rollout with its update; null in an attempt's
+            # first window, which holds a rollout but no update yet (herdctl.train.display)
+            "agent_steps_per_s": self._window_rate(),
             "success_rate": tracker.success_rate,
             "level_episodes": tracker.episodes,
             "episodes": self.episodes,
@@ -230,6 +238,8 @@ class CurriculumCallback(BaseCallback):
             "collisions": self.endings.get("collision", 0),
             "failures": sum(self.endings.get(name, 0) for name in FAILURES),
         }
+        if metrics["agent_steps_per_s"] is not None:  # checkpointed: a resumed run's rate till it has its own
+            self.trainer.counters["agent_steps_per_s"] = metrics["agent_steps_per_s"]
         for name in ENDINGS:  # how the window's episodes ended, by reason
             metrics[f"endings/{name}"] = self.endings.get(name, 0)
         for name, total in self.term_sums.items():
@@ -248,7 +258,17 @@ class CurriculumCallback(BaseCallback):
         metrics.update(level_agent_steps=tracker.timesteps, wall_s=now.wall_s)
         eta = self.ui.update(now, metrics)
         metrics["eta_s"] = eta.seconds  # an upper bound (herdctl.train.display)
+        metrics["eta_agent_steps_per_s"] = eta.rate  # the rate it assumes
         self.mcap.write_metrics(formats.TRAIN_METRICS, metrics, self.mcap.elapsed_s())
         if trainer.outputs is not None:
             trainer.outputs.write("train", metrics, now.agent_steps)
         self._reset_window()
+
+    def _window_rate(self) -> float | None:
+        """Agent-steps per training second between the window's first rollout boundary and its latest.
+
+        :return: the rate in agent-steps/s, or None when the window holds no whole cycle.
+        """
+        if self.window_boundary is None or self.boundary is None:
+            return None
+        return cycle_rate(self.window_boundary, self.boundary)

@@ -7,6 +7,14 @@ The ETA is an upper bound: a level ends when its promotion rule is met or its bu
 (``promotion.max_timesteps``) is spent, and only the budget is known in advance. It assumes every level left
 runs to its budget at the agent-steps per second this attempt has trained at (evaluations excluded), plus
 the periodic evaluations (``train.eval``) that budget would reach, at the seconds this run's took.
+
+The rate is measured over whole PPO cycles, from one rollout boundary to another (:meth:`CurriculumClock.
+at_rollout_boundary`), so every rollout's agent-steps come with the update that trains on them. A progress
+line is drawn at a rollout's end, before its update: a rate taken from the attempt's start to there would
+count every rollout but one update fewer, and the first line of an attempt none at all (the paper preset's
+update takes several times its rollout, so a resumed run's first line read 40 k/s for 7 k/s). Until an
+attempt has run one whole cycle, the rate is the one the run last trained at (a resumed run's checkpoint
+holds its last logged cycles' rate); a new run has none, and its first line shows no rate or ETA.
 """
 
 from __future__ import annotations
@@ -58,9 +66,9 @@ class Eta:
     """The time left if every level runs to its budget (an upper bound; see the module's card).
 
     Args:
-        seconds: the estimate, s; None until this attempt has trained a first update.
+        seconds: the estimate, s; None while there is no rate.
         remaining_steps: agent-steps left on the budgets.
-        rate: agent-steps per training second this attempt (evaluations excluded), or None.
+        rate: agent-steps per training second (:meth:`CurriculumClock.rate`), or None.
         evaluations: periodic evaluations those agent-steps reach (the run's final one included).
         eval_s: mean seconds of one evaluation in this run, or None before the first.
     """
@@ -88,14 +96,35 @@ class CurriculumClock:
         budgets: every level's agent-step budget (``promotion.max_timesteps``), in curriculum order.
         end: one past the last level trained (``curriculum.end``).
         eval_every: agent-steps between periodic evaluations (0: none).
-        start: where this attempt started (the rate is this attempt's own).
+        start: where this attempt started (the rate is this attempt's own, see :meth:`rate`).
+        prior_rate: agent-steps/s the run trained at last, before this attempt (a resumed run's checkpoint
+            holds it), or None.
     """
 
-    def __init__(self, budgets: Sequence[int], end: int, eval_every: int, start: Snapshot) -> None:
+    def __init__(
+        self,
+        budgets: Sequence[int],
+        end: int,
+        eval_every: int,
+        start: Snapshot,
+        prior_rate: float | None = None,
+    ) -> None:
         self.budgets = [int(b) for b in budgets]
         self.end = int(end)
         self.eval_every = int(eval_every)
         self.start = start
+        self.prior_rate = prior_rate
+        self.first: Snapshot | None = None  # this attempt's first rollout boundary
+        self.last: Snapshot | None = None  # its latest
+
+    def at_rollout_boundary(self, now: Snapshot) -> None:
+        """Note a rollout boundary: the previous PPO update done, the next rollout not begun.
+
+        :param now: where the run stands there.
+        """
+        if self.first is None:
+            self.first = now
+        self.last = now
 
     def remaining_steps(self, level: int, level_steps: int) -> int:
         """Agent-steps left if ``level`` and every later level trained run to their budgets."""
@@ -104,15 +133,30 @@ class CurriculumClock:
         left = max(0, self.budgets[level] - int(level_steps))
         return left + sum(self.budgets[level + 1 : self.end])
 
-    def rate(self, now: Snapshot) -> float | None:
-        """Agent-steps per training second this attempt, evaluations excluded (None before any step)."""
-        steps = now.agent_steps - self.start.agent_steps
-        seconds = (now.wall_s - self.start.wall_s) - (now.evals_wall_s - self.start.evals_wall_s)
-        return steps / seconds if steps > 0 and seconds > 0 else None
+    def rate(self) -> float | None:
+        """Agent-steps per training second, evaluations excluded: over this attempt's whole PPO cycles (its
+        first rollout boundary to its latest). Before it has run one: ``prior_rate``, else the attempts
+        before it on average (the ``start`` snapshot's agent-steps over its training seconds, start-up
+        included); None in a new run's first cycle.
+
+        :return: the rate in agent-steps/s, or None.
+        """
+        if self.first is not None and self.last is not None:
+            rate = cycle_rate(self.first, self.last)
+            if rate is not None:
+                return rate
+        if self.prior_rate is not None and self.prior_rate > 0:
+            return float(self.prior_rate)
+        return cycle_rate(Snapshot(level=0, level_steps=0, agent_steps=0, wall_s=0.0), self.start)
 
     def estimate(self, now: Snapshot) -> Eta:
+        """The ETA from ``now`` (a rollout's end, or a level's) at :meth:`rate`.
+
+        :param now: where the run stands.
+        :return: the estimate and what it assumes.
+        """
         remaining = self.remaining_steps(now.level, now.level_steps)
-        rate = self.rate(now)
+        rate = self.rate()
         evaluations, eval_s = 0, None
         if self.eval_every > 0:
             a = now.agent_steps
@@ -141,6 +185,7 @@ class TrainingDisplay:
         interval_s: seconds between plain lines.
         console: where the live display draws (default: stdout).
         clock: seconds, monotonic (tests pass their own).
+        prior_rate: agent-steps/s the run trained at before this attempt (:class:`CurriculumClock`).
     """
 
     def __init__(
@@ -152,12 +197,13 @@ class TrainingDisplay:
         interval_s: float = 5.0,
         console: Console | None = None,
         clock: Any = time.monotonic,
+        prior_rate: float | None = None,
     ) -> None:
         self.levels = plan.curriculum.levels
         self.run_path = str(run_path)
         every = plan.train.eval.every if plan.train.eval.enabled else 0
         budgets = [level.promotion.max_timesteps for level in self.levels]
-        self.eta_clock = CurriculumClock(budgets, plan.curriculum.end, every, start)
+        self.eta_clock = CurriculumClock(budgets, plan.curriculum.end, every, start, prior_rate)
         self.console = console
         self.live_mode = live_display(mode, console.file if console is not None else None)
         self.ticker = Ticker(interval_s, clock)
@@ -191,6 +237,14 @@ class TrainingDisplay:
         if self._live is None and self.ticker.due():
             log.info(self.line(now, metrics, eta))
         return eta
+
+    def at_rollout_boundary(self, now: Snapshot) -> None:
+        """A rollout is about to start (the previous update is done): a point the rate is measured from
+        and to (:meth:`CurriculumClock.at_rollout_boundary`).
+
+        :param now: where the run stands there.
+        """
+        self.eta_clock.at_rollout_boundary(now)
 
     def set_status(self, text: str) -> None:
         """A note under the live bars (e.g. an evaluation in progress); empty to clear it."""
@@ -235,7 +289,7 @@ class TrainingDisplay:
             f"level {now.level + 1}/{len(self.levels)} {level.name} "
             f"{format_count(now.level_steps)}/{format_count(budget)} ({_share(now.level_steps, budget)})",
             f"run {format_count(now.agent_steps)}/{format_count(total)} ({_share(now.agent_steps, total)})",
-            f"{format_count(eta.rate or 0.0)}/s",
+            f"{_rate_text(eta.rate)}/s",
             f"success {format_percent(metrics.get('success_rate'))}",
             f"eff {'-' if eff is None else f'{eff:.1f} %'}",
             f"{metrics.get('collisions', 0)} coll",
@@ -268,7 +322,7 @@ class TrainingDisplay:
             ProgressBar(total=max(total, 1), completed=now.agent_steps, width=30),
             f"{now.agent_steps:,} / {total:,}",
             _share(now.agent_steps, total),
-            f"{format_count(eta.rate or 0.0)} agent-steps/s",
+            f"{_rate_text(eta.rate)} agent-steps/s",
         )
         eff = metrics.get("effectiveness")
         ends = ", ".join(
@@ -303,6 +357,23 @@ class TrainingDisplay:
         if self.status:
             lines.append(Text(self.status, style="italic"))
         return Group(*lines)
+
+
+def cycle_rate(a: Snapshot, b: Snapshot) -> float | None:
+    """Agent-steps per training second from ``a`` to ``b``, evaluations excluded; both should be rollout
+    boundaries, so that the agent-steps and the seconds span the same whole PPO cycles.
+
+    :param a: the earlier snapshot.
+    :param b: the later one.
+    :return: the rate in agent-steps/s, or None when no agent-step or no second lies between them.
+    """
+    steps = b.agent_steps - a.agent_steps
+    seconds = (b.wall_s - a.wall_s) - (b.evals_wall_s - a.evals_wall_s)
+    return steps / seconds if steps > 0 and seconds > 0 else None
+
+
+def _rate_text(rate: float | None) -> str:
+    return "-" if rate is None else format_count(rate)
 
 
 def _share(done: float, total: float) -> str:

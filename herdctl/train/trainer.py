@@ -181,6 +181,9 @@ class Trainer:
             "episode_count": 0,  # episodes world 0 finished (which ones the log samples)
             "updates": 0,  # PPO updates (which ones are logged)
             "wall_s": 0.0,  # training wall seconds at the boundary, summed over attempts
+            # agent-steps per training second over the last logged whole PPO cycles (None before any): the
+            # progress display's rate after a resume until the attempt has one of its own
+            "agent_steps_per_s": None,
         }
         # Evaluation during training (train.eval): its counters are checkpointed with the others, so a
         # resumed run evaluates at the same points and keeps the same best.
@@ -456,7 +459,12 @@ class Trainer:
             level=min(int(self.state["next_level"]), len(levels) - 1),
         )
         display = TrainingDisplay(
-            plan, run.path, start, mode=plan.train.display, interval_s=plan.train.display_every
+            plan,
+            run.path,
+            start,
+            mode=plan.train.display,
+            interval_s=plan.train.display_every,
+            prior_rate=self.counters.get("agent_steps_per_s"),
         )
         attempt = run.manifest.attempts
         outputs = SB3Outputs(plan.train.log.formats, run.logs_dir, "" if attempt == 1 else f"-{attempt}")
