@@ -28,7 +28,7 @@ from herdctl.errors import ConfigError
 from herdctl.evaluate.command import evaluate
 from herdctl.evaluate.plan import plan_evaluation
 from herdctl.tracking import McapLogWriter
-from herdctl.tracking.formats import LIVE_SCENE
+from herdctl.tracking.formats import EVAL_EPISODES, LIVE_SCENE, LIVE_STEPS
 from herdctl.tracking.foxglove import scene_schema
 from herdctl.tracking.live import LiveView, LiveViewError
 from herdctl.tracking.mcap_log import json_schema
@@ -83,6 +83,58 @@ async def _first_message(port: int, topic_prefix: str, timeout_s: float) -> dict
             channel = channels[sub_id]  # subscription ids are the channel ids (above)
             if opcode == 1 and channel["topic"].startswith(topic_prefix):
                 return {"channel": channel, "log_time": log_time, "payload": raw[13:]}
+
+
+async def _every_message(port: int, inbox: _Inbox, timeout_s: float) -> None:
+    """Connect (retrying until the server is up), subscribe to every advertised channel, and put each
+    message in ``inbox`` as it arrives, until the server closes the connection."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            ws = await websockets.connect(
+                f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL], open_timeout=2, close_timeout=0.5
+            )
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            await asyncio.sleep(0.05)
+    channels: dict[int, dict[str, Any]] = {}
+    async with ws:
+        try:
+            while True:
+                raw = await asyncio.wait_for(ws.recv(), max(0.0, deadline - time.monotonic()))
+                if isinstance(raw, str):
+                    msg = json.loads(raw)
+                    if msg["op"] == "advertise":
+                        fresh = [c for c in msg["channels"] if c["id"] not in channels]
+                        channels.update({c["id"]: c for c in fresh})
+                        subs = [{"id": c["id"], "channelId": c["id"]} for c in fresh]
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                    continue
+                opcode, sub_id, log_time = struct.unpack_from("<BIQ", raw)
+                if opcode == 1:
+                    inbox.put({"channel": channels[sub_id], "log_time": log_time, "payload": raw[13:]})
+        except websockets.ConnectionClosed:
+            return
+
+
+class _Inbox:
+    """The messages a client thread has received, in order, and a condition to wait on them."""
+
+    def __init__(self) -> None:
+        self.changed = threading.Condition()
+        self.messages: list[dict[str, Any]] = []
+        self.error: BaseException | None = None
+
+    def put(self, message: dict[str, Any]) -> None:
+        with self.changed:
+            self.messages.append(message)
+            self.changed.notify_all()
+
+    def on(self, topic: str) -> list[dict[str, Any]]:
+        with self.changed:
+            return [m for m in self.messages if m["channel"]["topic"] == topic]
 
 
 def _decode(channel: dict[str, Any], payload: bytes) -> Any:
@@ -148,6 +200,111 @@ def test_herdctl_eval_live_serves_its_scenes(tmp_path: Path) -> None:
     assert meta == {"controller": "cbf", "drones": "4", "episode": "0"}
 
 
+def test_herdctl_eval_live_streams_an_episodes_scenes_while_its_batch_plays(
+    tmp_path: Path, monkeypatch
+) -> None:
+    """Halfway through the batch (the evaluation's only one), the evaluation waits until the client holds
+    three scenes: streamed per step they are there; sent at the batch's end, as before, they could not be,
+    and the wait would end empty. The wait is on the client's inbox, not a sleep."""
+    from herdctl.evaluate.display import EvalProgress
+    from herdctl.protocol.play import BatchProgress
+
+    port = _free_port()
+    inbox = _Inbox()
+
+    def listen() -> None:
+        try:
+            asyncio.run(_every_message(port, inbox, 120.0))
+        except BaseException as exc:  # reported by the test, not lost in the thread
+            inbox.error = exc
+
+    client = threading.Thread(target=listen, daemon=True)
+    client.start()
+    halfway: dict[str, Any] = {}
+    step = EvalProgress.step
+
+    def wait_halfway(self: EvalProgress, progress: BatchProgress) -> None:
+        step(self, progress)
+        if progress.step == progress.horizon // 2:
+            with inbox.changed:
+                inbox.changed.wait_for(lambda: len(inbox.on(LIVE_SCENE)) >= 3, timeout=20.0)
+            halfway.update(step=progress.step, scenes=inbox.on(LIVE_SCENE), steps=inbox.on(LIVE_STEPS))
+            halfway["episodes"] = inbox.on(EVAL_EPISODES)
+
+    monkeypatch.setattr(EvalProgress, "step", wait_halfway)
+    args = [
+        *TINY,
+        "eval.trajectory_episodes=1",
+        "eval.live=true",
+        f"eval.live_port={port}",
+        "eval.live_hz=10",
+    ]
+    evaluate([*args, "eval.live_wait_s=20", f"out={tmp_path / 'eval'}"])
+    client.join(30.0)
+    assert not client.is_alive() and inbox.error is None, inbox.error
+    scenes = halfway["scenes"]  # eval.episode_seconds=2 at 60 Hz: 120 steps
+    assert halfway["step"] == 60 and len(scenes) >= 3 and not halfway["episodes"]  # the batch plays on
+    times = [m["log_time"] for m in scenes]
+    assert times == sorted(times) and len(set(times)) == len(times)  # in time order, one per step sent
+    assert times[:3] == pytest.approx([0, 100_000_000, 200_000_000], abs=2)  # every 6th step: 0.1 s
+    assert times[-1] <= 1_000_000_002  # all from steps already played (60 of 120: 1 s)
+    decoded = [_decode(m["channel"], m["payload"]) for m in scenes]
+    for scene in decoded:
+        by_id = {e.id: e for e in scene.entities}
+        meta = {kv.key: kv.value for kv in by_id["drones"].metadata}
+        assert (
+            meta == {"controller": "cbf", "drones": "4", "episode": "0"} and len(by_id["drones"].cubes) == 4
+        )
+    first, third = ({e.id: e for e in s.entities}["drones"].cubes for s in (decoded[0], decoded[2]))
+    assert [c.pose.position.x for c in first] != [c.pose.position.x for c in third]  # the drones moved
+    assert halfway["steps"] and json.loads(halfway["steps"][0]["payload"])["effectiveness"] is not None
+    # After the batch: the rest of the episode's scenes, then its /eval/episodes message, each step once.
+    every = inbox.on(LIVE_SCENE)
+    assert [m["log_time"] for m in every[: len(scenes)]] == times
+    assert len(every) == 21 and [m["log_time"] for m in every] == sorted(m["log_time"] for m in every)
+    (episode,) = inbox.on(EVAL_EPISODES)
+    assert json.loads(episode["payload"])["episode"] == 0
+
+
+def test_a_batch_observer_sees_every_step_as_the_batch_records_it() -> None:
+    """What the live stream is built on: run_batch shows its observer the start and every step, in order,
+    the positions and series it records for that step, and which episodes still play."""
+    from herdctl.control import CBFConfig, CBFController
+    from herdctl.protocol.play import BatchStep, run_batch
+
+    plan = plan_evaluation([*TINY, "eval.episode_seconds=1"])
+    cbf = CBFConfig.from_mapping(plan.config.get("controller", {}))
+    seen: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+
+    def observe(step: BatchStep) -> None:  # copies: the arrays are the world's own
+        values = step.values["effectiveness"].copy()
+        seen.append(
+            (
+                step.step,
+                step.drone_xy.copy(),
+                step.drone_mask.copy(),
+                step.cattle_xy.copy(),
+                values,
+                step.alive.copy(),
+            )
+        )
+
+    ids = np.array([0, 1])
+    batch = run_batch(
+        lambda core: CBFController(cbf), plan.env, 4, ids, 1000, record_trajectories=True, observe=observe
+    )
+    last = int(batch.steps.max())
+    assert [s[0] for s in seen] == list(range(last + 1))
+    for t, drones, mask, cows, effectiveness, alive in seen:
+        frame = batch.trajectories[t]
+        for j in np.flatnonzero(alive | (batch.steps == t)):  # playing, or ending at this step
+            assert mask[j].sum() == 4
+            assert np.array_equal(drones[j][mask[j]], frame[j, : batch.n_slots][mask[j]])
+            assert np.array_equal(cows[j], frame[j, batch.n_slots :])
+            assert effectiveness[j] == batch.series["effectiveness"][t, j]
+        assert list(alive) == [bool(t < n) for n in batch.steps]
+
+
 def test_live_view_errors_name_the_problem(tmp_path: Path) -> None:
     with LiveView("127.0.0.1", 0) as taken:
         with pytest.raises(LiveViewError, match=rf"cannot serve on 127.0.0.1:{taken.port} .*choose another"):
@@ -164,3 +321,5 @@ def test_live_view_errors_name_the_problem(tmp_path: Path) -> None:
         plan_evaluation([*TINY, "eval.live=true", "eval.trajectory_episodes=0"])
     with pytest.raises(ConfigError, match=r"eval.live_wait_s=-1.0 is out of range"):
         plan_evaluation([*TINY, "eval.live_wait_s=-1"])
+    with pytest.raises(ConfigError, match=r"eval.live_hz=0.0 is out of range: allowed > 0 Hz"):
+        plan_evaluation([*TINY, "eval.live_hz=0"])

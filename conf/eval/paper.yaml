@@ -14,10 +14,13 @@ display: auto           # progress on stderr: auto (live bars on a terminal, els
 display_every: 5.0      # [s] between plain progress lines (herdctl.evaluate.display)
 herd_sizes: null         # [cows] e.g. [8, 16, 32, 64]: the protocol once per herd size, env.cattle.count set to
                         #   each (issue 16's herd-size axis); null: env.cattle.count alone
-live: false             # serve the recorded episodes' scenes and step scalars (and /eval/episodes) to Foxglove
-                        #   over foxglove-sdk's WebSocket server as each batch is logged; open
-                        #   ws://<live_host>:<live_port> in Foxglove (herdctl.tracking.live)
+live: false             # serve the scenes and step scalars of each recorded batch's first episode to Foxglove
+                        #   as it plays (and /eval/episodes as each batch ends) over foxglove-sdk's WebSocket
+                        #   server; open ws://<live_host>:<live_port> in Foxglove (herdctl.evaluate.log)
 live_host: 127.0.0.1    # the live view's bind address (127.0.0.1: this machine only; 0.0.0.0: every interface)
 live_port: 8765         # [TCP port] the live view's port (8765: Foxglove's default; 0: any free port, printed)
 live_wait_s: 0.0        # [s] wait up to this long for a Foxglove client to subscribe before the first scene is
                         #   sent (0: do not wait)
+live_hz: 10.0           # [Hz] scenes per simulated second the live view streams while a batch plays: every
+                        #   round(control_hz / live_hz)-th control step (60 or more: every step; 10: the rate
+                        #   of the file's scenes, series_hz) (herdctl)

@@ -44,7 +44,7 @@ from herdctl.control import (
 from herdctl.env import HerdingEnvCore
 from herdctl.errors import HerdctlError
 from herdctl.evaluate.display import EvalProgress, print_summary
-from herdctl.evaluate.log import EPISODE_SCHEMA, LIVE_TOPICS, live_channels, log_batch
+from herdctl.evaluate.log import EPISODE_SCHEMA, LiveStream, live_channels, log_batch
 from herdctl.evaluate.plan import (
     EvalPlan,
     evaluation_memory,
@@ -141,7 +141,7 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
     with stop_signals(), contextlib.ExitStack() as stack:
         # The live view's port is bound before the folder is made: a port in use leaves no folder behind.
         live = (
-            stack.enter_context(LiveView(ev.live_host, ev.live_port, LIVE_TOPICS, channels=live_channels()))
+            stack.enter_context(LiveView(ev.live_host, ev.live_port, channels=live_channels()))
             if ev.live
             else None
         )
@@ -149,8 +149,11 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
             folder = stack.enter_context(_output_folder(plan, force, argv, split_eval_args(args)[2]))
             mcap = stack.enter_context(McapLogWriter(folder.log_path(formats.EVAL_LOG)))
         mcap.register_json_channel(formats.EVAL_EPISODES, EPISODE_SCHEMA, "herdctl.eval.Episode")
+        episode_s = task.episode_steps(plan.env.world) * plan.env.world.env.dt  # a time segment's length
+        stream = None  # the live view's per-step stream of the batch in play
         if live is not None:
-            mcap.mirror_to(live)
+            stream = LiveStream(live, plan.controller, ev, episode_s, plan.env.world.env.control_hz)
+            mcap.mirror_to(stream)
             console.print(
                 f"herdctl eval: live view at {live.url} (Foxglove: Open connection, Foxglove WebSocket)",
                 soft_wrap=True,  # one line, the address whole, however narrow the terminal
@@ -159,7 +162,6 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
                 console.print(
                     f"herdctl eval: no Foxglove client subscribed in {ev.live_wait_s:g} s; going on"
                 )
-        episode_s = task.episode_steps(plan.env.world) * plan.env.world.env.dt  # a time segment's length
         written = 0  # episodes logged so far: the next one's segment (formats.episode_start_s)
         sizes = herd_sizes(plan)
         display = EvalProgress(
@@ -185,11 +187,14 @@ def evaluate(args: Sequence[str], force: bool = False, console: Console | None =
                     trajectory_episodes=ev.trajectory_episodes if k == 0 else 0,
                     split=ev.split,
                     progress=display.step,
+                    observe=stream,
                 ):
                     new = episode_rows(batch, plan.controller, task.collision_distance, ev.min_cow_distance)
                     rows.extend(new)
                     log_batch(mcap, batch, new, plan.controller, ev, written, episode_s)
                     written += len(new)
+                    if stream is not None:
+                        stream.first_index = written  # the next batch's first segment
         summary = summarise(rows)
         _write_table(folder.path / formats.EPISODES_CSV, rows)
         wall = time.perf_counter() - started

@@ -38,6 +38,7 @@ class EvalConfig:
     live_host: str  # the live view's bind address
     live_port: int  # its TCP port (0: any free port)
     live_wait_s: float  # [s] wait for a Foxglove client to subscribe before the first scene
+    live_hz: float  # [Hz] scenes per simulated second the live view streams while a batch plays
 
     def validate(self, prefix: str = "eval") -> None:
         require(
@@ -90,6 +91,7 @@ class EvalConfig:
         )
         require(bool(self.live_host.strip()), f"{prefix}.live_host", self.live_host, "a host name or address")
         require(self.live_wait_s >= 0, f"{prefix}.live_wait_s", self.live_wait_s, ">= 0 s")
+        require(self.live_hz > 0, f"{prefix}.live_hz", self.live_hz, "> 0 Hz")
         if self.live and self.trajectory_episodes == 0:
             raise ConfigError(
                 f"{prefix}.live=true shows the recorded episodes, but {prefix}.trajectory_episodes=0 records "

@@ -115,6 +115,39 @@ class BatchProgress:
 ProgressCallback = Callable[[BatchProgress], None]
 
 
+@dataclass(frozen=True)
+class BatchStep:
+    """A batch's state after a control step, as :func:`run_batch` hands it to an observer (the live view).
+    The arrays are the world's and the series' own, valid during the call only: copy what is kept.
+
+    :param drone_count: drones of the batch.
+    :param first: index of its first episode among the drone count's (0-based).
+    :param scenario_ids: ``(k,)`` the batch's scenarios.
+    :param recorded: whether the batch's trajectories are recorded (``trajectory_episodes``).
+    :param step: control steps played (0: the episodes' start).
+    :param dt: seconds per control step.
+    :param alive: ``(k,)`` episodes still playing after this step (one that ended at it is not).
+    :param drone_xy: ``(k, D, 2)`` drone positions, m; ``drone_mask`` ``(k, D)`` the flying slots.
+    :param cattle_xy: ``(k, n, 2)`` cow positions, m (an ended episode's are frozen at its end).
+    :param values: name -> ``(k,)`` this step's value of each of :data:`SERIES` (NaN once ended).
+    """
+
+    drone_count: int
+    first: int
+    scenario_ids: np.ndarray
+    recorded: bool
+    step: int
+    dt: float
+    alive: np.ndarray
+    drone_xy: np.ndarray
+    drone_mask: np.ndarray
+    cattle_xy: np.ndarray
+    values: dict[str, np.ndarray]
+
+
+StepObserver = Callable[[BatchStep], None]
+
+
 def eval_env_config(env: HerdingEnvConfig, drone_count: int) -> HerdingEnvConfig:
     """The environment of one drone count: that many drones always, success endings off (episodes run to
     their end or a failure, as in the paper)."""
@@ -137,9 +170,11 @@ def run_batch(
     record_trajectories: bool = False,
     progress: ProgressCallback | None = None,
     first: int = 0,
+    observe: StepObserver | None = None,
 ) -> BatchResult:
     """Play the scenarios ``scenario_ids`` with ``drone_count`` drones under one controller; ``progress``
-    (if given) hears after every step where the batch stands (``first``: the batch's first episode index)."""
+    (if given) hears after every step where the batch stands (``first``: the batch's first episode index),
+    ``observe`` (if given) sees the start and every step's state (:class:`BatchStep`)."""
     ids = np.asarray(scenario_ids, dtype=np.int64)
     k = len(ids)
     core = HerdingEnvCore(eval_env_config(env, drone_count), k, seed)
@@ -194,7 +229,28 @@ def run_batch(
             trajectories[t, alive, world.n_slots :] = cows[alive]
         final_cows[alive] = cows[alive]
 
+    def show(t: int) -> None:
+        assert observe is not None
+        values = {name: series[name][t] for name in SERIES}
+        observe(
+            BatchStep(
+                drone_count=drone_count,
+                first=first,
+                scenario_ids=ids,
+                recorded=record_trajectories,
+                step=t,
+                dt=env.world.env.dt,
+                alive=alive,
+                drone_xy=world.drone_pos,
+                drone_mask=world.drone_mask,
+                cattle_xy=world.cattle_pos,
+                values=values,
+            )
+        )
+
     record(0)
+    if observe is not None:
+        show(0)
     for t in range(1, horizon + 1):
         command = controller.act(world)
         result = core.step(command / max_speed)
@@ -205,6 +261,8 @@ def run_batch(
                 steps[w] = t
                 ending[w] = next(name for name, fired in result.endings.items() if fired[w])
             alive &= ~ended
+        if observe is not None:
+            show(t)
         if progress is not None:
             progress(BatchProgress(drone_count, first, k, t, horizon, int(k - alive.sum())))
         if not alive.any():
@@ -257,10 +315,12 @@ def run_protocol(
     trajectory_episodes: int = 0,
     split: str = "dev",
     progress: ProgressCallback | None = None,
+    observe: StepObserver | None = None,
 ) -> Iterator[BatchResult]:
     """Every drone count x the first ``episodes`` scenarios of ``split``, ``batch_size`` worlds at a time;
     yields each batch. Trajectories are kept for the split's first ``trajectory_episodes`` episodes;
-    ``progress`` hears after every step where the batch stands (:class:`BatchProgress`)."""
+    ``progress`` hears after every step where the batch stands (:class:`BatchProgress`), ``observe`` sees
+    every step's state (:class:`BatchStep`)."""
     for count in drone_counts:
         for start in range(0, episodes, batch_size):
             ids = split_ids(split, min(batch_size, episodes - start), first=start)
@@ -274,4 +334,5 @@ def run_protocol(
                 record_trajectories=start < trajectory_episodes,
                 progress=progress,
                 first=start,
+                observe=observe,
             )

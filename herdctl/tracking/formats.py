@@ -70,8 +70,8 @@ STEP_FIELDS: tuple[str, ...] = (
     "min_drone_distance",
     "min_cow_distance",
 )
-# The live view (eval.live) serves every recorded episode's scene on LIVE_SCENE and its step scalars on
-# LIVE_STEPS, one after another on the file's time base (herdctl.tracking.live); other topics as in the file.
+# The live view (eval.live) streams the scene of the episode in play on LIVE_SCENE and its step scalars on
+# LIVE_STEPS, on the file's time base (herdctl.evaluate.log.LiveStream); other topics as in the file.
 LIVE_SCENE = "/eval/live/scene"
 LIVE_STEPS = "/eval/live/steps"
 # [s] between the end of one evaluation episode's time segment and the start of the next.

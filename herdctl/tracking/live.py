@@ -7,11 +7,12 @@ Foxglove: *Open connection*, *Foxglove WebSocket*, ``ws://<host>:<port>``.
 
 Topics. The server sends a message only to the clients subscribed to its channel at that moment, and a
 client can subscribe to a channel only after it is advertised; a channel made for a new topic mid-run would
-lose its first messages. So ``merge`` maps topic prefixes to one topic each, whose channel is advertised
-once, up front (``channels``, before the server starts): every evaluation episode's scene goes to one live
-scene topic (the episodes follow each other on the file's time base, and each step's entities replace the
-last), its step scalars to one live steps topic. Other topics are served under their own names from their
-first message. Nothing is kept for clients that connect later: the MCAP file has everything.
+lose its first messages. So the live topics are advertised once, up front (``channels``, before the server
+starts), and ``merge`` can map topic prefixes to one of them each (every episode's scene topic to one live
+scene topic: each step's entities replace the last). Other topics are served under their own names from
+their first message. Nothing is kept for clients that connect later: the MCAP file has everything.
+``herdctl eval`` streams the episode in play on its live topics itself (:class:`herdctl.evaluate.log.
+LiveStream`, asking :meth:`LiveView.subscribed` first) and mirrors the rest of its log here.
 
 Channels made before the server starts reach a client in the advertisement it gets on connecting. A channel
 made while a client is connected is advertised to it at once, and a client that subscribes to it at once
@@ -130,6 +131,16 @@ class LiveView:
         target = self.live_topic(topic)
         self.advertise(target, schema, message_encoding)
         self._channels[target][0].log(data, log_time=int(log_time_ns))
+
+    def subscribed(self, topic: str) -> bool:
+        """Whether a client is subscribed to ``topic`` now, so that a message logged on it reaches one (a
+        sender can skip encoding what nobody watches).
+
+        :param topic: a live topic (:meth:`live_topic`).
+        :return: True while its channel has a subscriber.
+        """
+        entry = self._channels.get(topic)
+        return entry is not None and not self._stopped and bool(entry[0].has_sinks())
 
     def wait_for_subscriber(self, timeout_s: float, topic: str | None = None) -> bool:
         """Wait up to ``timeout_s`` seconds until a client subscribes to ``topic`` (None: to any topic);
