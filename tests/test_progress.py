@@ -215,8 +215,9 @@ def test_tables_printed_to_a_pipe_keep_every_heading_whole(tiny_evals, capsys) -
 def test_a_resumed_runs_first_progress_counts_its_updates_time_too(tmp_path, monkeypatch) -> None:
     """A resumed run's first progress line and /train/metrics record come at its first rollout's end,
     before that rollout's update: their rate must not be the rollout's alone. Here every PPO update takes
-    10 s more on the trainer's clock (a clock of the test's, so that the machine's load does not matter), so
-    that it outlasts its rollout many times, as the paper preset's update does. The resumed attempt's true
+    60 s more on the trainer's clock (a clock of the test's, so that the machine's load does not matter), so
+    that it outlasts its rollout many times, as the paper preset's update does (the first rollout after the
+    resume took 5 s under load 8, start-up included). The resumed attempt's true
     rate: its agent-steps since the resume over its seconds since the resume, at its end."""
     import re
     import types
@@ -236,7 +237,7 @@ def test_a_resumed_runs_first_progress_counts_its_updates_time_too(tmp_path, mon
 
     def long_update(self: HerdingPPO) -> None:
         update(self)
-        extra[0] += 10.0
+        extra[0] += 60.0
 
     monkeypatch.setattr(HerdingPPO, "train", long_update)
     run_dir = Path(interrupt_and_resume(list(SHORT_TRAIN), tmp_path, at_step=200))
