@@ -19,8 +19,10 @@ compared bit for bit with 3c9fbd0 run with ``dense_max_cows=1000`` (its every-pa
 and within :data:`KD_TOLERANCE` with 3c9fbd0's default (over these 40 steps the cows differ by at most
 1.3e-15 m and m/s, every observation and reward the same bits).
 
-NumPy's transcendental functions (``exp``, ``arctan2``, ``log``) take SIMD paths chosen per CPU, so the bits
-are those of this machine's CPU family; on another the comparison may need the tolerance the test reports.
+NumPy's transcendental functions (``exp``, ``arctan2``, ``log``) take SIMD paths chosen per CPU and NumPy
+release, so the bits are those of the recording's NumPy and CPU features (stored beside them). Where both
+match, every value is compared bit for bit; elsewhere (another CPU family, another NumPy) within
+:data:`PORTABLE_TOLERANCE`, which rounding cannot break over 40 steps but a changed formula does.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ REFERENCE = Path(__file__).resolve().parent / "data" / "rollout_reference.npz"
 STEPS = 40
 SNAPSHOTS = (9, 19, 39)  # steps whose full state is kept
 KD_TOLERANCE = 1e-12  # against 3c9fbd0's KD-tree order: m, m/s, reward units
+PORTABLE_TOLERANCE = 1e-9  # where the NumPy release or the CPU's SIMD features differ from the recording's
 BIG = ["env.cattle.count=200", "drones.min=24", "drones.max=24", "shield=full"]
 CASES: dict[str, list[str]] = {
     "paper_16x8": ["env.cattle.count=16", "drones.min=8", "drones.max=8", "shield=full"],
@@ -91,9 +94,17 @@ def rollout(overrides: list[str]) -> dict[str, np.ndarray]:
     return final
 
 
+def platform() -> str:
+    """The NumPy release and the CPU features its SIMD dispatch chose from: what the bits depend on."""
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    features = ",".join(sorted(name for name, on in __cpu_features__.items() if on))
+    return f"numpy {np.__version__}; {features}"
+
+
 def write(path: Path = REFERENCE) -> None:
     """Record every case (run against the reference revision's tree)."""
-    data = {}
+    data: dict[str, np.ndarray] = {"platform": np.array(platform())}
     for case, overrides in RECORDED.items():
         data.update({f"{case}/{name}": value for name, value in rollout(overrides).items()})
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -119,14 +130,20 @@ def _rollout(case: str, cache: dict[str, dict[str, np.ndarray]]) -> dict[str, np
 @pytest.mark.parametrize("case", list(CASES))
 def test_rollout_matches_the_reference_bit_for_bit(case: str, stored, rollouts) -> None:
     got = _rollout(case, rollouts)
+    exact = str(stored["platform"]) == platform()
     for name, value in got.items():
         expected = stored[f"{case}/{name}"]
         assert value.shape == expected.shape, name
-        if name != "digest" and not np.array_equal(value, expected):
+        if name == "digest":
+            continue
+        if exact and not np.array_equal(value, expected):
             gap = float(np.max(np.abs(value.astype(float) - expected.astype(float))))
             pytest.fail(f"{case}: {name} differs from the reference by up to {gap:.3g}")
+        if not exact:
+            np.testing.assert_allclose(value, expected, rtol=0, atol=PORTABLE_TOLERANCE, err_msg=name)
     # The kept arrays agree: the digest covers the rest (every cow, every observation, every term).
-    assert np.array_equal(got["digest"], stored[f"{case}/digest"]), f"{case}: the full arrays differ"
+    if exact:
+        assert np.array_equal(got["digest"], stored[f"{case}/digest"]), f"{case}: the full arrays differ"
 
 
 @pytest.mark.parametrize("case", ["big_200x24", "big_panic_drive"])
