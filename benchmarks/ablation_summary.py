@@ -34,6 +34,8 @@ from pathlib import Path
 from herdctl.report.inputs import attempt_logs
 from herdctl.tracking import McapLogReader, flatten_metrics
 
+# Overrides that name a run, its seed (a column of its own) or its ablation, not what it trained.
+_NOT_NAMED = ("+ablation=", "seed=", "name=", "resume=", "hydra.", "train.display=")
 ENDINGS = ("collision", "success", "time_limit", "centroid_distance", "isolation", "altitude")
 
 
@@ -123,6 +125,7 @@ def summarise_run(run: Path, level: int = 1) -> dict | None:
         "last_episodes": last.episodes,
         "agent_steps_per_s": manifest.get("extra", {}).get("agent_steps_per_s", math.nan),
         "revision": manifest.get("git_revision", "")[:7],
+        "overrides": [str(o) for o in manifest.get("overrides", [])],
         "path": str(run),
     }
 
@@ -152,6 +155,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: no training run with {what} metrics under the given folders", file=sys.stderr)
         return 2
 
+    # Overrides that set one row apart from the others (beside its +ablation), named in its ablation cell.
+    common = set.intersection(*(set(r["overrides"]) for r in rows))
+    for r in rows:
+        extra = [o for o in r["overrides"] if o not in common and not o.startswith(_NOT_NAMED)]
+        r["ablation_cell"] = ", ".join([r["ablation"], *extra]) if extra else r["ablation"]
+
     def pct(x: float) -> str:
         return "-" if math.isnan(x) else f"{100 * x:.0f} %"
 
@@ -173,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
         low, high = r["last_collision_ci"]
         cells = [f"{r['level']} {r['level_name']}"] if by_level else []
         cells += [
-            r["ablation"],
+            r["ablation_cell"],
             str(r["seed"]),
             f"{r['agent_steps']:,}",
             str(r["episodes"]),

@@ -142,3 +142,17 @@ def test_the_eval_table_names_the_training_run_when_two_folders_evaluated_differ
     # one run evaluated twice: its folder is what both share, so no column names it
     assert eval_table.main([str(rl), str(rl)]) == 0
     assert "run " not in capsys.readouterr().out.splitlines()[2]
+
+
+def test_rows_name_the_overrides_that_set_them_apart(tiny_run, tmp_path, capsys) -> None:
+    run = Path(tiny_run.output_dir)
+    other = tmp_path / "other"
+    shutil.copytree(run, other)
+    manifest = json.loads((other / "manifest.json").read_text())
+    shared = list(manifest["overrides"])
+    manifest["overrides"] = [*shared, "algo.gamma=0.999", "seed=7", "+ablation=critic_clocks"]
+    (other / "manifest.json").write_text(json.dumps(manifest))
+    assert ablation_summary.main([str(run), str(other), "--markdown"]) == 0
+    first, second = [line.split("|")[1].strip() for line in capsys.readouterr().out.splitlines()[2:]]
+    assert first == "-"  # nothing of its own: what both share is not repeated
+    assert second == "critic_clocks, algo.gamma=0.999"  # the seed has its own column
