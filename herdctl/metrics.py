@@ -123,13 +123,10 @@ def _winding(poly, count, cows, tol, out):  # type: ignore[no-untyped-def]
 def _compiled_winding():  # type: ignore[no-untyped-def]
     """:func:`_winding` compiled by numba, on first use (importing numba takes about 0.8 s, which commands
     that score no episode should not pay) and cached on disk as the shield's loop
-    (:mod:`herdctl.world.shield_kernel`)."""
-    from numba import njit
+    (:func:`herdctl.jit.compiled`)."""
+    from herdctl.jit import compiled
 
-    try:
-        return njit(cache=True, nogil=True, error_model="numpy")(_winding)
-    except RuntimeError:  # no writable cache folder: compiled in memory, once per process
-        return njit(cache=False, nogil=True, error_model="numpy")(_winding)
+    return compiled(_winding)
 
 
 def effectiveness(

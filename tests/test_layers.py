@@ -20,7 +20,7 @@ PACKAGE = REPO / "herdctl"
 # Lowest first: a unit may import from the units of earlier layers only (and from itself); the units of one
 # layer import none of each other. The README's "Layout" block lists the units in this order.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("_version", "errors"),
+    ("_version", "errors", "jit"),
     ("herdctl",),
     ("config",),
     ("memory", "metrics", "progress", "tracking"),

@@ -16,7 +16,7 @@ from herdctl.config.hydra import compose
 from herdctl.config.schema import ShieldConfig, WorldConfig, legacy_shield, world_config
 from herdctl.control import RushConfig, RushController
 from herdctl.errors import ConfigError
-from herdctl.world import HerdingWorld, shield_kernel
+from herdctl.world import HerdingWorld, polytope_kernel
 from herdctl.world.qp import project_planar, solve_batch
 from herdctl.world.shield import BarrierRows, Shield, ShieldReport
 
@@ -332,7 +332,7 @@ def test_the_fallbacks_active_set_solver_agrees_with_daqp(problem):
 
     def nearest(levels):
         y = np.empty(3)
-        found = shield_kernel._nearest_in_polytope(normals, levels, np.ones(count), count, point, 1e-10, y)
+        found = polytope_kernel.nearest_in_polytope(normals, levels, np.ones(count), count, point, 1e-10, y)
         return y, found
 
     y, found = nearest(offsets)

@@ -17,7 +17,8 @@ arrays, with the same floating-point operations in the same order, so that both 
    cow barriers kept hard where they and the bounds are feasible together, the other barriers relaxed by
    their least common amount, the relaxed QP solved as in 3. The reference finds that amount with DAQP;
    the loop solves the same 3-variable QP with a dual active-set method of its own
-   (:func:`_nearest_in_polytope`, Goldfarb and Idnani 1983), so that the fallback's commands agree with
+   (:func:`herdctl.world.polytope_kernel.nearest_in_polytope`, Goldfarb and Idnani 1983), so that the
+   fallback's commands agree with
    the reference's to rounding (within 1e-5 m/s, ``tests/test_shield.py``; at most 5e-11 m/s on rush in
    the herd), not bit for bit; the flags and counters agree exactly.
 
@@ -33,12 +34,12 @@ is compiled in memory each session.
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
-from numba import njit
 
+from herdctl.jit import compiled
 from herdctl.world.barriers import ROOT_FLOOR, TINY
+from herdctl.world.polytope_kernel import nearest_in_polytope
 
 UNCHANGED = 0  # status: the command broke no barrier and passes as sent
 CHANGED = 1  # status: the command was projected onto the feasible set
@@ -48,31 +49,9 @@ _PARALLEL = 1e-12  # |det| of two unit normals below which their lines count as 
 _CLIP_FLOOR = 1e-12  # m/s, floor of a speed used as a divisor (herdctl.world.drones.clip_speed)
 _DIST_FLOOR = 1e-300  # floor of a distance to a disc centre used as a divisor (as qp.py)
 _PRIMAL = 1e-10  # m/s, a row of the least-relaxation QP broken by no more counts as met
-_DEPENDENT = 1e-16  # |z|^2 below which a row lies in the span of the active ones (unit rows in R^3)
-_ITERATIONS = 100  # steps of the least-relaxation QP before it gives up (a few suffice: 3 variables)
 
 
-_uncached: list[str] = []  # the functions numba found no writable cache folder for
-
-
-def _jit(function):  # type: ignore[no-untyped-def]
-    """``njit`` cached on disk where a cache folder is writable, else in memory (numba raises at decoration
-    when it finds no writable cache location); the first such function warns, once."""
-    options = {"nogil": True, "error_model": "numpy"}  # numpy: x / 0 is inf or nan, as in NumPy
-    try:
-        return njit(cache=True, **options)(function)
-    except RuntimeError as error:  # "cannot cache function ...: no locator available for file ..."
-        if not _uncached:
-            warnings.warn(
-                f"herdctl: no writable cache folder for numba ({error}); the shield's loop is compiled in "
-                "memory, once per process (set NUMBA_CACHE_DIR to a writable folder to keep it)",
-                stacklevel=2,
-            )
-        _uncached.append(function.__name__)
-        return njit(cache=False, **options)(function)
-
-
-@_jit
+@compiled
 def _feasible(ux, uy, nx, ny, lv, m, cx, cy, radius, tol):  # type: ignore[no-untyped-def]
     """Whether ``(ux, uy)`` breaks none of the ``m`` half-planes nor the two discs by over ``tol``."""
     for k in range(m):
@@ -87,7 +66,7 @@ def _feasible(ux, uy, nx, ny, lv, m, cx, cy, radius, tol):  # type: ignore[no-un
     return True
 
 
-@_jit
+@compiled
 def _better(x, y, cost, bx, by, best):  # type: ignore[no-untyped-def]
     """Whether candidate ``(x, y)`` at ``cost`` beats the best so far (ties: smaller x, then y)."""
     if cost < best:
@@ -97,7 +76,7 @@ def _better(x, y, cost, bx, by, best):  # type: ignore[no-untyped-def]
     return False
 
 
-@_jit
+@compiled
 def _project(px, py, nx, ny, lv, m, cx, cy, radius, tol, out):  # type: ignore[no-untyped-def]
     """The nearest point to ``(px, py)`` inside ``m`` unit half-planes ``nx u_x + ny u_y <= lv`` and two
     discs; writes it to ``out (2,)`` and returns True, or returns False (infeasible).
@@ -210,7 +189,7 @@ def _project(px, py, nx, ny, lv, m, cx, cy, radius, tol, out):  # type: ignore[n
     return found
 
 
-@_jit
+@compiled
 def _row(dx, dy, wx, wy, vx, vy, distance, accel, scale, decay):  # type: ignore[no-untyped-def]
     """``(nx, ny, offset)`` of one barrier (``Shield._rows``): ``x_i - x_j = (dx, dy)``, ``v_i - v_j =
     (wx, wy)``, the drone's velocity ``(vx, vy)``, ``distance`` with the margin, ``scale = tau share``."""
@@ -229,7 +208,7 @@ def _row(dx, dy, wx, wy, vx, vy, distance, accel, scale, decay):  # type: ignore
     return -ux, -uy, slack - (ux * vx + uy * vy)
 
 
-@_jit
+@compiled
 def _unit_rows(nx, ny, offset, use, shift, m, unit_x, unit_y, level):  # type: ignore[no-untyped-def]
     """The rows ``k < m`` with ``use[k]`` as unit half-planes (``project_planar`` normalises them), each
     offset moved out by ``shift[k]`` first; written to ``unit_x, unit_y, level``; returns their count."""
@@ -245,115 +224,7 @@ def _unit_rows(nx, ny, offset, use, shift, m, unit_x, unit_y, level):  # type: i
     return q
 
 
-@_jit
-def _active_basis(rows, active, q, basis, tri):  # type: ignore[no-untyped-def]
-    """An orthonormal basis ``basis[:q]`` (as rows) of the rows ``rows[active[:q]]`` by Gram-Schmidt, and
-    ``tri`` upper triangular with ``rows[active[a]] = sum_b tri[b, a] basis[b]``."""
-    for a in range(q):
-        v0, v1, v2 = rows[active[a], 0], rows[active[a], 1], rows[active[a], 2]
-        for b in range(a):
-            c = basis[b, 0] * v0 + basis[b, 1] * v1 + basis[b, 2] * v2
-            tri[b, a] = c
-            v0, v1, v2 = v0 - c * basis[b, 0], v1 - c * basis[b, 1], v2 - c * basis[b, 2]
-        length = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-        tri[a, a] = length
-        basis[a, 0], basis[a, 1], basis[a, 2] = v0 / length, v1 / length, v2 / length
-
-
-@_jit
-def _nearest_in_polytope(rows, beta, norm, count, point, tol, y):  # type: ignore[no-untyped-def]
-    """The point of ``{y : rows[i] . y <= beta[i]}`` (``rows (count, 3)`` unit) nearest to ``point (3,)``,
-    by the dual active-set method of Goldfarb and Idnani (1983, "A numerically stable dual method for
-    solving strictly convex quadratic programs", Math. Programming 27; DAQP, Arnström, Bemporad and
-    Axehill 2022, is a dual active-set method too), the active rows' basis rebuilt at every step:
-    start at ``point``, add the most broken row (``norm[i]`` times its breach, in the caller's units,
-    above ``tol``) with a full step, dropping active rows whose multiplier would turn negative (partial
-    steps), until none is broken; then ``y`` is computed anew as the projection of ``point`` onto the
-    active rows' planes (the sum of the steps carried rounding that moved ``t`` by up to 1e-7 m/s where it
-    ran to hundreds). Writes ``y (3,)``; returns False where the set is empty (or after
-    :data:`_ITERATIONS` steps)."""
-    y[0], y[1], y[2] = point[0], point[1], point[2]
-    active = np.empty(3, dtype=np.int64)
-    lam = np.zeros(3)
-    q = 0
-    basis = np.zeros((3, 3))  # orthonormal basis of the active rows (Gram-Schmidt), as rows
-    tri = np.zeros((3, 3))  # active rows = tri^T basis: tri upper triangular
-    proj = np.zeros(3)
-    r = np.zeros(3)
-    z = np.zeros(3)
-    for _ in range(_ITERATIONS):
-        p = -1
-        worst = tol
-        for i in range(count):
-            breach = (rows[i, 0] * y[0] + rows[i, 1] * y[1] + rows[i, 2] * y[2] - beta[i]) * norm[i]
-            if breach > worst:
-                worst, p = breach, i
-        if p < 0:
-            # y anew, not as the sum of its steps: the projection of the point onto the active rows' planes.
-            _active_basis(rows, active, q, basis, tri)
-            for a in range(q):
-                i = active[a]
-                acc = rows[i, 0] * point[0] + rows[i, 1] * point[1] + rows[i, 2] * point[2] - beta[i]
-                for b in range(a):
-                    acc -= tri[b, a] * r[b]
-                r[a] = acc / tri[a, a]
-            y[0], y[1], y[2] = point[0], point[1], point[2]
-            for a in range(q):
-                y[0] -= r[a] * basis[a, 0]
-                y[1] -= r[a] * basis[a, 1]
-                y[2] -= r[a] * basis[a, 2]
-            return True
-        lam_p = 0.0
-        added = False
-        for _ in range(_ITERATIONS):
-            _active_basis(rows, active, q, basis, tri)
-            # The primal direction z (row p's part outside the active rows' span, reversed) and the dual
-            # one r (how fast each active multiplier falls as row p's grows).
-            z[0], z[1], z[2] = -rows[p, 0], -rows[p, 1], -rows[p, 2]
-            for a in range(q):
-                proj[a] = basis[a, 0] * rows[p, 0] + basis[a, 1] * rows[p, 1] + basis[a, 2] * rows[p, 2]
-                z[0] += proj[a] * basis[a, 0]
-                z[1] += proj[a] * basis[a, 1]
-                z[2] += proj[a] * basis[a, 2]
-            for a in range(q - 1, -1, -1):
-                acc = proj[a]
-                for b in range(a + 1, q):
-                    acc -= tri[a, b] * r[b]
-                r[a] = acc / tri[a, a]
-            partial = np.inf
-            drop = -1
-            for a in range(q):
-                if r[a] > 0 and lam[a] / r[a] < partial:
-                    partial, drop = lam[a] / r[a], a
-            zz = z[0] * z[0] + z[1] * z[1] + z[2] * z[2]
-            full = np.inf
-            if zz > _DEPENDENT:
-                breach = rows[p, 0] * y[0] + rows[p, 1] * y[1] + rows[p, 2] * y[2] - beta[p]
-                full = max(breach, 0.0) / zz
-            step = min(partial, full)
-            if step == np.inf:
-                return False  # row p cannot be met with the active ones: the set is empty
-            for a in range(q):
-                lam[a] -= step * r[a]
-            lam_p += step
-            if full < np.inf:
-                y[0] += step * z[0]
-                y[1] += step * z[1]
-                y[2] += step * z[2]
-            if full <= partial:
-                active[q], lam[q] = p, lam_p
-                q += 1
-                added = True
-                break
-            for a in range(drop, q - 1):  # the multiplier of active row `drop` reached 0: it leaves
-                active[a], lam[a] = active[a + 1], lam[a + 1]
-            q -= 1
-        if not added:
-            return False
-    return False
-
-
-@_jit
+@compiled
 def _least_relaxation(  # type: ignore[no-untyped-def]
     rx,
     ry,
@@ -380,7 +251,8 @@ def _least_relaxation(  # type: ignore[no-untyped-def]
     ``n^T u - t <= c`` on the relaxed rows, ``n^T u <= c`` on the others, the speed and acceleration
     bounds as the inscribed polygons ``polygon (S, 2)`` (``inner`` the polygon's inner radius over its
     radius) and ``t >= 0``. In the coordinates ``y = H^(1/2) x`` (``H = diag(2 w, 2 w, 2)``) that is the
-    projection of ``H^(1/2) (u_ref, 0)`` onto a polytope (:func:`_nearest_in_polytope`). Writes ``x (3,)``
+    projection of ``H^(1/2) (u_ref, 0)`` onto a polytope
+    (:func:`~herdctl.world.polytope_kernel.nearest_in_polytope`). Writes ``x (3,)``
     (zeros where infeasible, as :func:`herdctl.world.qp.solve_batch`); returns whether it was solved.
     ``rows (>= m + 2 S + 1, 3)``, ``beta``, ``norm``: work space."""
     su = math.sqrt(2.0 * weight)
@@ -410,14 +282,14 @@ def _least_relaxation(  # type: ignore[no-untyped-def]
     point = np.empty(3)
     point[0], point[1], point[2] = su * rx, su * ry, 0.0
     y = np.empty(3)
-    if _nearest_in_polytope(rows, beta, norm, count, point, tol, y):
+    if nearest_in_polytope(rows, beta, norm, count, point, tol, y):
         x[0], x[1], x[2] = y[0] / su, y[1] / su, y[2] / st
         return True
     x[0] = x[1] = x[2] = 0.0
     return False
 
 
-@_jit
+@compiled
 def _relax(  # type: ignore[no-untyped-def]
     rx,
     ry,
@@ -476,7 +348,7 @@ def _relax(  # type: ignore[no-untyped-def]
     out[0], out[1] = start[0] * f, start[1] * f
 
 
-@_jit
+@compiled
 def shield_step(  # type: ignore[no-untyped-def]
     command,
     position,

@@ -23,10 +23,10 @@ import math
 
 import numpy as np
 
-from herdctl.world.shield_kernel import _jit
+from herdctl.jit import compiled
 
 
-@_jit
+@compiled
 def lattice_pairs(pos, vel, i, j, constants, out):  # type: ignore[no-untyped-def]
     """Paper eq. (1)'s alpha term of the cow pairs ``(i[p], j[p])`` (flat indices into ``pos.reshape(-1,
     2)``), summed per cow into ``out`` ``(W * n, 2)`` (overwritten), m/s^2.
@@ -83,7 +83,7 @@ def lattice_pairs(pos, vel, i, j, constants, out):  # type: ignore[no-untyped-de
         out[j[p], 1] += -cy[p]
 
 
-@_jit
+@compiled
 def near_pairs(pos, r2):  # type: ignore[no-untyped-def]
     """The pairs of cows closer than ``sqrt(r2)`` m, ``(i, j)`` flat indices into ``pos.reshape(-1, 2)``, in
     world, then ``i``, then ``j`` order, ``i < j``: what :meth:`FlockingModel.neighbour_pairs`'s vectorised
@@ -114,7 +114,7 @@ def near_pairs(pos, r2):  # type: ignore[no-untyped-def]
     return ii, jj
 
 
-@_jit
+@compiled
 def _cell_pairs(pos, w, r2, cell, start, members, order, fill, ii, jj, k):  # type: ignore[no-untyped-def]
     """World ``w``'s pairs closer than ``sqrt(r2)``, found through a grid of square cells of side ``cell``
     (at least the range) and written to ``ii``, ``jj`` from ``k`` on in ``i``, then ``j`` order (only
@@ -178,7 +178,7 @@ def _cell_pairs(pos, w, r2, cell, start, members, order, fill, ii, jj, k):  # ty
     return k
 
 
-@_jit
+@compiled
 def grid_pairs(pos, r2, reach):  # type: ignore[no-untyped-def]
     """:func:`near_pairs`'s pairs, in its order (the same arrays), found through a grid of cells of side
     ``reach`` (a little over the range, so that rounding never puts two cows in range two cells apart), or
@@ -219,7 +219,7 @@ def grid_pairs(pos, r2, reach):  # type: ignore[no-untyped-def]
     return ii, jj
 
 
-@_jit
+@compiled
 def drone_push_terms(  # type: ignore[no-untyped-def]
     pos, drone_pos, drone_mask, gain, softening, cutoff, nearest, px, py, closest, away
 ):
@@ -271,7 +271,7 @@ def drone_push_terms(  # type: ignore[no-untyped-def]
                 away[w, c, 1] = by * scale
 
 
-@_jit
+@compiled
 def nearest_keys(drone_pos, drone_mask, cattle_pos, drone_cols, drone_bits, cow_bits):  # type: ignore[no-untyped-def]
     """The sort keys of each drone's distances to the other drones ``(W, D, drone_cols)`` and to the cows
     ``(W, D, n)``, int64: the squared distance's IEEE bits with the column in the low ``*_bits`` mantissa
@@ -319,7 +319,7 @@ def nearest_keys(drone_pos, drone_mask, cattle_pos, drone_cols, drone_bits, cow_
     return drone_keys, cow_keys
 
 
-@_jit
+@compiled
 def nearest_vectors(  # type: ignore[no-untyped-def]
     drone_pos, drone_mask, cattle_pos, drone_keys, cow_keys, drone_bits, cow_bits, k_drones, k_cows
 ):
@@ -369,7 +369,7 @@ def nearest_vectors(  # type: ignore[no-untyped-def]
     return ndx, ndy, nd, valid, index, cdx, cdy, cd
 
 
-@_jit
+@compiled
 def write_disc(view, dx, dy, distance, scale):  # type: ignore[no-untyped-def]
     """``view[w, i, k] = (dx, dy)[w, i, k] / max(distance[w, i, k], scale)``, rounded to ``view``'s float32:
     a vector over ``scale`` scaled down onto the unit disc when longer, 0 where ``distance`` is inf
