@@ -37,6 +37,8 @@ $(STAMP): pyproject.toml
 	# torch first and pinned, so that nothing later pulls a CUDA build.
 	$(BIN)/pip install --quiet torch==2.13.0
 	$(BIN)/pip install --quiet -e '.[dev]'
+	# numba's compiled loops into its on-disk cache, so that the first training shows its ETA in seconds.
+	$(BIN)/herdctl env warmup
 	@touch $(STAMP)
 
 test: $(STAMP) ## run the test suite (includes a tiny sweep through joblib and submitit_local)

@@ -179,6 +179,15 @@ def env_describe_command(overrides: OverridesArg = None) -> None:
         console.print(renderable)
 
 
+@env_app.command("warmup")
+def env_warmup_command() -> None:
+    """Compile herdctl's numba loops into numba's on-disk cache, so that a first run does not wait for them
+    (make setup runs it)."""
+    from herdctl.env.warmup import compile_loops
+
+    typer.echo(f"herdctl: compiled loops ready in {compile_loops():.1f} s")
+
+
 @app.command("eval", cls=OverridesCommand, context_settings={"ignore_unknown_options": True})
 def eval_command(
     args: EvalArgs = None,
