@@ -43,20 +43,25 @@ def _free_port() -> int:
         return int(sock.getsockname()[1])
 
 
-async def _first_message(port: int, topic_prefix: str, timeout_s: float) -> dict[str, Any]:
-    """Connect (retrying until the server is up), subscribe to every advertised channel, and return the first
-    message on a topic starting with ``topic_prefix``: its topic, schema, log time and payload."""
+async def _connect(port: int, timeout_s: float) -> Any:
+    """A WebSocket client of the live view on 127.0.0.1, retrying until the server is up (or timeout_s)."""
     deadline = time.monotonic() + timeout_s
     while True:
         try:
-            ws = await websockets.connect(
+            return await websockets.connect(
                 f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL], open_timeout=2, close_timeout=0.5
             )
-            break
         except OSError:
             if time.monotonic() > deadline:
                 raise
             await asyncio.sleep(0.05)
+
+
+async def _first_message(port: int, topic_prefix: str, timeout_s: float) -> dict[str, Any]:
+    """Connect (retrying until the server is up), subscribe to every advertised channel, and return the first
+    message on a topic starting with ``topic_prefix``: its topic, schema, log time and payload."""
+    deadline = time.monotonic() + timeout_s
+    ws = await _connect(port, timeout_s)
     channels: dict[int, dict[str, Any]] = {}
     async with ws:
         while True:
@@ -89,16 +94,7 @@ async def _every_message(port: int, inbox: _Inbox, timeout_s: float) -> None:
     """Connect (retrying until the server is up), subscribe to every advertised channel, and put each
     message in ``inbox`` as it arrives, until the server closes the connection."""
     deadline = time.monotonic() + timeout_s
-    while True:
-        try:
-            ws = await websockets.connect(
-                f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL], open_timeout=2, close_timeout=0.5
-            )
-            break
-        except OSError:
-            if time.monotonic() > deadline:
-                raise
-            await asyncio.sleep(0.05)
+    ws = await _connect(port, timeout_s)
     channels: dict[int, dict[str, Any]] = {}
     async with ws:
         try:
