@@ -57,6 +57,23 @@ async def _connect(port: int, timeout_s: float) -> Any:
             await asyncio.sleep(0.05)
 
 
+async def _answer(ws: Any, msg: dict[str, Any], channels: dict[int, dict[str, Any]]) -> None:
+    """A client's answer to one of the server's text messages: subscribe to every channel it advertises
+    (subscription ids are the channel ids), and ask again for one it refused as unknown."""
+    if msg["op"] == "advertise":
+        fresh = [c for c in msg["channels"] if c["id"] not in channels]
+        channels.update({c["id"]: c for c in fresh})
+        subs = [{"id": c["id"], "channelId": c["id"]} for c in fresh]
+        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+    refused = re.search(r"unknown channel: (\d+)", msg.get("message", ""))
+    if msg["op"] == "status" and refused and int(refused[1]) in channels:
+        # A channel advertised while we were connected can be refused if subscribed at once
+        # (herdctl.tracking.live): as Foxglove's app would, ask again.
+        await asyncio.sleep(0.05)
+        sub = {"id": int(refused[1]), "channelId": int(refused[1])}
+        await ws.send(json.dumps({"op": "subscribe", "subscriptions": [sub]}))
+
+
 async def _first_message(port: int, topic_prefix: str, timeout_s: float) -> dict[str, Any]:
     """Connect (retrying until the server is up), subscribe to every advertised channel, and return the first
     message on a topic starting with ``topic_prefix``: its topic, schema, log time and payload."""
@@ -70,22 +87,10 @@ async def _first_message(port: int, topic_prefix: str, timeout_s: float) -> dict
                 raise TimeoutError(f"no message on {topic_prefix}* within {timeout_s} s")
             raw = await asyncio.wait_for(ws.recv(), left)
             if isinstance(raw, str):
-                msg = json.loads(raw)
-                if msg["op"] == "advertise":
-                    fresh = [c for c in msg["channels"] if c["id"] not in channels]
-                    channels.update({c["id"]: c for c in fresh})
-                    subs = [{"id": c["id"], "channelId": c["id"]} for c in fresh]
-                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
-                refused = re.search(r"unknown channel: (\d+)", msg.get("message", ""))
-                if msg["op"] == "status" and refused and int(refused[1]) in channels:
-                    # A channel advertised while we were connected can be refused if subscribed at once
-                    # (herdctl.tracking.live): as Foxglove's app would, ask again.
-                    await asyncio.sleep(0.05)
-                    sub = {"id": int(refused[1]), "channelId": int(refused[1])}
-                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [sub]}))
+                await _answer(ws, json.loads(raw), channels)
                 continue
             opcode, sub_id, log_time = struct.unpack_from("<BIQ", raw)
-            channel = channels[sub_id]  # subscription ids are the channel ids (above)
+            channel = channels[sub_id]  # subscription ids are the channel ids (_answer)
             if opcode == 1 and channel["topic"].startswith(topic_prefix):
                 return {"channel": channel, "log_time": log_time, "payload": raw[13:]}
 
@@ -101,12 +106,7 @@ async def _every_message(port: int, inbox: _Inbox, timeout_s: float) -> None:
             while True:
                 raw = await asyncio.wait_for(ws.recv(), max(0.0, deadline - time.monotonic()))
                 if isinstance(raw, str):
-                    msg = json.loads(raw)
-                    if msg["op"] == "advertise":
-                        fresh = [c for c in msg["channels"] if c["id"] not in channels]
-                        channels.update({c["id"]: c for c in fresh})
-                        subs = [{"id": c["id"], "channelId": c["id"]} for c in fresh]
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                    await _answer(ws, json.loads(raw), channels)
                     continue
                 opcode, sub_id, log_time = struct.unpack_from("<BIQ", raw)
                 if opcode == 1:
