@@ -50,6 +50,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from common import print_table  # noqa: E402
+from profile_shield import record_filter_calls, rush_calls  # noqa: E402
 
 from herdctl.config.hydra import compose  # noqa: E402
 from herdctl.config.schema import world_config
@@ -273,34 +274,14 @@ def solver_times(problems: Problems, repeats: int) -> dict[str, dict[str, float]
 Call = tuple[np.ndarray, ...]  # the arguments of one Shield.filter call
 
 
-def _recording(shield: Shield) -> list[Call]:
-    """Keep a copy of the arguments of every later ``shield.filter`` call."""
-    calls: list[Call] = []
-    fly = shield.filter
-
-    def record(*args: np.ndarray) -> tuple[np.ndarray, object]:
-        calls.append(tuple(np.array(a) for a in args))
-        return fly(*args)
-
-    shield.filter = record  # type: ignore[method-assign]
-    return calls
-
-
 def filter_inputs(n_worlds: int, steps: int) -> dict[str, list[Call]]:
     """The inputs of ``steps`` ``Shield.filter`` calls of ``shield=full`` in the training env (random
     actions, after 20 steps) and against rush at 12 drones in the herd (16 worlds, after 5 s)."""
-    training = _after_random_steps("full", n_worlds, steps, _recording)
-    config = world_config(compose(["shield=full", "drones.min=12", "drones.max=12"]))
-    world = HerdingWorld(config, 16, seed=0)
-    world.reset(drone_counts=12)
-    rush = RushController()
-    for _ in range(300):
-        world.step(rush.act(world))
-    assert world.shield is not None
-    rushing = _recording(world.shield)
-    for _ in range(steps):
-        world.step(rush.act(world))
-    return {"training env, random actions": training, "rush, 12 drones in the herd": rushing}
+    training = _after_random_steps("full", n_worlds, steps, record_filter_calls)
+    return {
+        "training env, random actions": training,
+        "rush, 12 drones in the herd": rush_calls("full", steps),
+    }
 
 
 def filter_times(inputs: dict[str, list[Call]], repeats: int) -> dict[str, dict[str, float]]:

@@ -54,7 +54,7 @@ from herdctl.world.shield import Shield  # noqa: E402
 Call = tuple[np.ndarray, ...]  # the arguments of one Shield.filter call
 
 
-def _record(shield: Shield) -> list[Call]:
+def record_filter_calls(shield: Shield) -> list[Call]:
     """Keep a copy of the arguments of every later ``shield.filter`` call (an instance attribute)."""
     calls: list[Call] = []
     original = shield.filter
@@ -87,7 +87,7 @@ def training_calls(shield: str, n_worlds: int, steps: int, herding_warmup: int |
         for _ in range(20 if herding_warmup is None else herding_warmup):
             env.step(act())
         assert world.shield is not None
-        calls = _record(world.shield)
+        calls = record_filter_calls(world.shield)
         for _ in range(steps):
             env.step(act())
         return calls
@@ -103,7 +103,7 @@ def rush_calls(shield: str, steps: int) -> list[Call]:
     for _ in range(300):
         world.step(rush.act(world))
     assert world.shield is not None
-    calls = _record(world.shield)
+    calls = record_filter_calls(world.shield)
     for _ in range(steps):
         world.step(rush.act(world))
     return calls
