@@ -20,7 +20,7 @@ NEWEST_RUN = $(HERDCTL) runs latest --kind train --status completed 2>/dev/null 
 	$(HERDCTL) train +experiment=smoke >&2 && $(HERDCTL) runs latest --kind train --status completed; }
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test faults lint bench train train-smoke sweep-smoke eval report benchmark benchmark-short benchmark-smoke clean
+.PHONY: help setup test faults lint bench train train-smoke sweep-smoke eval report benchmark benchmark-2h benchmark-short benchmark-smoke clean
 
 help: ## list the targets
 	@echo "make targets (each creates .venv on first use):"
@@ -80,6 +80,9 @@ report: $(STAMP) ## report on the newest completed training run and its newest e
 
 benchmark: $(STAMP) ## the results benchmark (conf/benchmark/paper_table.yaml): trains, evaluates, writes results/
 	$(HERDCTL) benchmark paper_table $(ARGS)
+
+benchmark-2h: $(STAMP) ## the same table at 12 M agent-steps a setup, the full protocol (within 2 hours on 2 cores)
+	$(HERDCTL) benchmark paper_table_2h $(ARGS)
 
 benchmark-short: $(STAMP) ## the same table at 1/24 of the budget, 6 episodes a count (about an hour on 2 cores)
 	$(HERDCTL) benchmark paper_table_short $(ARGS)
