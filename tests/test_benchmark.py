@@ -14,7 +14,7 @@ from herdctl.benchmark import config as bconfig
 from herdctl.benchmark import plan as bplan
 from herdctl.benchmark import results as bresults
 from herdctl.benchmark import runner as brunner
-from herdctl.benchmark.stats import cell_stats, interval
+from herdctl.benchmark.stats import cell_stats, interval, paired_gap
 from herdctl.cli import main
 from herdctl.errors import ConfigError
 from herdctl.report.plots import shade
@@ -65,6 +65,7 @@ def test_every_condition_is_one_level_of_every_axis():
         ({"agent_steps": 0}, "agent_steps"),
         ({"epochs": 3}, "unknown key epochs"),
         ({"setups": {"a/b": []}}, "not allowed"),
+        ({"compare_with": "strombom"}, "compare_with='strombom' is not a baseline: allowed cbf"),
     ],
 )
 def test_a_bad_definition_is_refused_by_name(changes, message):
@@ -158,6 +159,24 @@ def test_cells_whose_runs_played_other_scenarios_are_refused():
         cell_stats([_rows([1, 2, 3]), _rows([1, 2])], dt=0.1)
 
 
+def test_a_paired_gap_says_where_the_learned_setup_is_behind_and_by_how_much():
+    # scenario 0: both seeds 100 against 50 (ahead); 1: 0 and 50 (mean 25) against 100 (behind by 75, seed 0
+    # collided); 2: level at 50; 3: 40 and 60 (mean 50) against 60 (behind by 10)
+    learned = [_rows([100, 0, 50, 40], collided=(1,)), _rows([100, 50, 50, 60])]
+    gap = paired_gap(learned, _rows([50, 100, 50, 60]))
+    assert (gap.behind, gap.level, gap.ahead) == (2, 1, 1)
+    assert gap.difference.value == pytest.approx((50 - 75 + 0 - 10) / 4)
+    assert gap.difference.low <= gap.difference.value <= gap.difference.high
+    assert [(w.episode, w.learned, w.reference, w.collided) for w in gap.worst] == [
+        (1, 25.0, 100.0, 1),
+        (3, 50.0, 60.0, 0),
+    ]
+    assert (gap.behind_collided, gap.behind_episodes) == (1, 4)
+    assert len(paired_gap(learned, _rows([50, 100, 50, 60]), worst=1).worst) == 1
+    with pytest.raises(ValueError, match="different scenarios"):
+        paired_gap(learned, _rows([1, 2, 3]))
+
+
 # -- the smoke benchmark, every step ---------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory):
@@ -194,7 +213,27 @@ def test_smoke_benchmark_writes_every_result_with_its_provenance(smoke):
         assert e["low"] <= e["value"] <= e["high"]
     with open(out / "summary.csv", newline="") as fh:
         assert len(list(csv.DictReader(fh))) == len(cells)
+    # the evaluations' revisions are recorded beside the training runs', and both name this checkout
+    assert prov["evaluation_revisions"] and all(
+        r.split("+")[0] in {t["git_revision"] for t in prov["training_runs"]}
+        for r in prov["evaluation_revisions"]
+    )
+    # how long it ran, from the run folders: the whole spans its training and its evaluations
+    spans = prov["timeline"]
+    assert 0 < spans["training"]["seconds"] <= spans["whole"]["seconds"]
+    assert 0 < spans["evaluations"]["seconds"] <= spans["whole"]["seconds"]
+    assert spans["whole"]["started"] == spans["training"]["started"]
+    assert "from first start to last end (training " in (out / "headline.md").read_text()
+    # the learned setup against the CBF herder: every condition and drone count, on all 3 scenarios
+    gaps = summary["comparisons"]
+    assert len(gaps) == len(config.setups) * len(config.condition_names()) * counts
+    for c in gaps:
+        g = c["gap"]
+        assert c["reference"] == "cbf" and g["behind"] + g["level"] + g["ahead"] == 3
+        assert g["behind_episodes"] == 2 * g["behind"] and len(g["worst"]) == min(3, g["behind"])
+    assert "Against `cbf` on the same scenarios" in (out / "headline.md").read_text()
     table = (out / "table.md").read_text()
+    assert table.count("| setup | drones | learned - cbf |") == len(config.condition_names())
     assert "## herd still" in table and "## herd fast" in table and prov["git_revision"][:12] in table
     # the fast herd's evaluations ran with the override, the still herd's without
     fast = summary["configs"]["evaluations"][str(root / "runs" / "smoke" / "eval" / "cbf" / "herd-fast")]

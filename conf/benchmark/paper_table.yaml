@@ -34,3 +34,4 @@ eval_jobs: 2
 headline:                    # the README's table: the harder herd, every controller behind the same shield
   herd: moving
   shield: full
+compare_with: cbf             # every learned setup against the CBF herder, scenario by scenario (where it is behind)

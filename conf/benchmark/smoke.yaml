@@ -18,3 +18,4 @@ conditions:
 eval_overrides: [eval.episodes=3, "eval.drone_counts=[4,8]", eval.episode_seconds=4.0,
                  eval.trajectory_episodes=0]
 eval_jobs: 2
+compare_with: cbf            # the learned setup against the CBF baseline, scenario by scenario

@@ -61,6 +61,8 @@ class BenchmarkConfig:
     :param eval_overrides: overrides for every evaluation (the split, the protocol's size).
     :param eval_jobs: evaluations run at once (one process each).
     :param headline: axis -> level of the condition the README's headline table shows.
+    :param compare_with: a baseline every learned setup is compared with scenario by scenario (where it is
+        behind, by how much, on which scenarios); ``None``: no comparison.
     """
 
     name: str
@@ -75,6 +77,7 @@ class BenchmarkConfig:
     eval_overrides: tuple[str, ...] = ()
     eval_jobs: int = 1
     headline: Mapping[str, str] = field(default_factory=dict)
+    compare_with: str | None = None
 
     def validate(self) -> None:
         _check_name("benchmark", self.name)
@@ -114,6 +117,9 @@ class BenchmarkConfig:
                 allowed = ", ".join(self.conditions[axis])
                 raise ConfigError(f"headline.{axis}={level!r} is unknown: allowed {allowed}")
         require(self.eval_jobs >= 1, "eval_jobs", self.eval_jobs, "an integer >= 1")
+        if self.compare_with is not None and self.compare_with not in self.baselines:
+            allowed = ", ".join(self.baselines) or "none: the benchmark has no baselines"
+            raise ConfigError(f"compare_with={self.compare_with!r} is not a baseline: allowed {allowed}")
 
     # -- derived -----------------------------------------------------------------------------------------
     @property

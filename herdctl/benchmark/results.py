@@ -7,7 +7,8 @@ Written by :func:`write_results` from the benchmark's evaluation folders, never 
                        configs) and every cell's statistics
         summary.csv    one row per cell (controller, condition, drone count)
         table.md       every cell as Markdown tables, one per condition, with the provenance header
-        headline.md    the README's table: the headline condition, mean effectiveness with its interval
+        headline.md    the README's table: the headline condition, mean effectiveness with its interval, and
+                       each learned setup against ``compare_with`` scenario by scenario
         aggregate.png  interval estimates per controller and condition (rliable's plot)
 
 The README holds copies of ``headline.md`` between ``<!-- benchmark:<name> -->`` and
@@ -30,7 +31,8 @@ from typing import Any
 
 from herdctl.benchmark.config import BenchmarkConfig, condition_key
 from herdctl.benchmark.plan import BenchmarkPlan, EvalJob
-from herdctl.benchmark.stats import CONFIDENCE, cell_stats
+from herdctl.benchmark.stats import cell_stats, paired_gap
+from herdctl.benchmark.tables import condition_label, headline_table, markdown_tables
 from herdctl.errors import HerdctlError
 from herdctl.tracking.atomic import atomic_file, write_atomic
 from herdctl.tracking.formats import EPISODES_CSV, SUMMARY_JSON
@@ -89,6 +91,36 @@ def collect(plan: BenchmarkPlan) -> list[dict[str, Any]]:
     return cells
 
 
+def compare(plan: BenchmarkPlan) -> list[dict[str, Any]]:
+    """Each learned setup against the ``compare_with`` baseline, per condition and drone count, on the
+    same scenarios (:func:`herdctl.benchmark.stats.paired_gap`); empty without ``compare_with``."""
+    reference = plan.config.compare_with
+    if reference is None:
+        return []
+    rows = {job.folder: _read_rows(job.folder) for job in plan.evals}
+    comparisons = []
+    for condition in plan.config.condition_names():
+        key = condition_key(condition)
+        base = next(j for j in plan.evals if j.controller == reference and condition_key(j.condition) == key)
+        for setup in plan.config.setups:
+            jobs = [j for j in plan.evals if j.controller == setup and condition_key(j.condition) == key]
+            counts = sorted({int(r["drone_count"]) for r in rows[base.folder]})
+            for count in counts:
+                learned = [[r for r in rows[j.folder] if int(r["drone_count"]) == count] for j in jobs]
+                ref = [r for r in rows[base.folder] if int(r["drone_count"]) == count]
+                gap = paired_gap(learned, ref)
+                comparisons.append(
+                    {
+                        "controller": setup,
+                        "reference": reference,
+                        "condition": dict(condition),
+                        "drone_count": count,
+                        "gap": gap.as_dict(),
+                    }
+                )
+    return comparisons
+
+
 def _machine() -> dict[str, Any]:
     cpu = platform.processor() or ""
     try:
@@ -136,6 +168,37 @@ def _training_runs(plan: BenchmarkPlan) -> list[dict[str, Any]]:
     return runs
 
 
+def _evaluation_revisions(plan: BenchmarkPlan) -> list[str]:
+    """The git revisions the evaluations ran at (a ``+dirty`` suffix where the tree had changes)."""
+    from herdctl.tracking.run_folder import RunFolder
+
+    revisions = set()
+    for job in plan.evals:
+        m = RunFolder.open(job.folder).manifest
+        revisions.add(f"{m.git_revision}{'+dirty' if m.git_dirty else ''}")
+    return sorted(revisions)
+
+
+def _span(manifests: list[Any]) -> dict[str, Any] | None:
+    """First start to last end of some runs (``None`` if one has not ended)."""
+    if not manifests or any(m.ended_at is None for m in manifests):
+        return None
+    start = min(datetime.fromisoformat(m.started_at) for m in manifests)
+    end = max(datetime.fromisoformat(m.ended_at) for m in manifests)
+    return {"started": start.isoformat(), "ended": end.isoformat(), "seconds": (end - start).total_seconds()}
+
+
+def timeline(plan: BenchmarkPlan) -> dict[str, Any]:
+    """How long the benchmark took, from its run folders: the training runs' first start to their last end,
+    the same for the evaluations, and for the whole. A benchmark finished in several sittings counts the
+    time between them too."""
+    from herdctl.tracking.run_folder import RunFolder
+
+    train = [RunFolder.open(j.folder).manifest for j in plan.train]
+    evals = [RunFolder.open(j.folder).manifest for j in plan.evals]
+    return {"training": _span(train), "evaluations": _span(evals), "whole": _span(train + evals)}
+
+
 def _composed(plan: BenchmarkPlan) -> dict[str, Any]:
     """The composed config of every setup (its first seed's run) and of every evaluation, as run."""
     from omegaconf import OmegaConf
@@ -168,6 +231,8 @@ def provenance(plan: BenchmarkPlan, argv: Sequence[str] | None) -> dict[str, Any
         "git_revision": rev.revision,
         "git_dirty": rev.dirty,
         "training_revisions": revisions,
+        "evaluation_revisions": _evaluation_revisions(plan) if plan.evals else [],
+        "timeline": timeline(plan),
         "command": list(sys.argv if argv is None else argv),
         "date": datetime.now().astimezone().isoformat(timespec="seconds"),
         "machine": _machine(),
@@ -175,111 +240,6 @@ def provenance(plan: BenchmarkPlan, argv: Sequence[str] | None) -> dict[str, Any
         "budget_scales": plan.budget_scales,
         "training_runs": runs,
     }
-
-
-# -- tables --------------------------------------------------------------------------------------------
-def _fmt_interval(stats: dict[str, Any]) -> str:
-    e = stats["effectiveness"]
-    if stats["interval_over"] == "training seeds":
-        return f"{e['value']:.1f} [{e['low']:.1f}, {e['high']:.1f}]"
-    return f"{e['value']:.1f} ({e['low']:.1f}-{e['high']:.1f})"
-
-
-def _fmt_time(value: float | None) -> str:
-    return "-" if value is None else f"{value:.1f}"
-
-
-def _condition_label(condition: dict[str, str]) -> str:
-    return ", ".join(f"{axis} {level}" for axis, level in condition.items()) or "default"
-
-
-def _header(prov: dict[str, Any]) -> list[str]:
-    machine = prov["machine"]
-    dirty = " (uncommitted changes)" if prov["git_dirty"] else ""
-    train_revs = ", ".join(r[:12] for r in prov["training_revisions"]) or "-"
-    return [
-        f"Benchmark `{prov['benchmark']}`: generated by `herdctl benchmark {prov['benchmark']}` on "
-        f"{prov['date']}, revision {prov['git_revision'][:12]}{dirty} (training runs: {train_revs}), "
-        f"{machine['cores']} cores, {machine['cpu']}. Do not edit: rerun the benchmark.",
-    ]
-
-
-def markdown_tables(cells: list[dict[str, Any]], plan: BenchmarkPlan, prov: dict[str, Any]) -> str:
-    """Every cell, one table per condition: mean effectiveness with its interval, IQM, median, collisions,
-    unsafe episodes and the paper's Figure 4 times."""
-    lines = [f"# Benchmark {plan.config.name}", "", *_header(prov), ""]
-    if plan.config.description:
-        lines += [plan.config.description.strip(), ""]
-    seeds = ", ".join(map(str, plan.config.seeds))
-    lines += [
-        f"Effectiveness: mean final effectiveness (%) with its {CONFIDENCE:.0%} bootstrap interval: "
-        f"[low, high] over training seeds ({seeds}; stratified bootstrap, rliable) for learned setups, "
-        "(low-high) over scenarios for baselines. Collisions: collision-ended episodes per training seed. "
-        "Unsafe: episodes with two drones nearer than the collision distance / a drone nearer to a cow "
-        "than eval.min_cow_distance, over every seed. Times: mean first non-zero / peak score time (s).",
-        "",
-    ]
-    for condition in plan.config.condition_names():
-        key = condition_key(condition)
-        lines += [f"## {_condition_label(condition)}", ""]
-        lines += [
-            "| controller | drones | effectiveness | IQM | median | collisions | unsafe drone / cow | "
-            "first non-zero / peak (s) |",
-            "|---|---|---|---|---|---|---|---|",
-        ]
-        for controller in plan.config.controllers:
-            for cell in cells:
-                if cell["controller"] != controller or condition_key(cell["condition"]) != key:
-                    continue
-                s = cell["stats"]
-                lines.append(
-                    f"| {controller} | {cell['drone_count']} | {_fmt_interval(s)} | "
-                    f"{s['iqm']['value']:.1f} | "
-                    f"{s['median']:.1f} | {s['collisions_per_run']:.1f} | "
-                    f"{s['unsafe_drone_episodes']} / {s['unsafe_cow_episodes']} | "
-                    f"{_fmt_time(s['first_nonzero_s'])} / {_fmt_time(s['peak_s'])} |"
-                )
-        lines.append("")
-    return "\n".join(lines)
-
-
-def headline_table(cells: list[dict[str, Any]], plan: BenchmarkPlan, prov: dict[str, Any]) -> str:
-    """The README's table: one row per drone count, one column per controller, under the headline
-    condition."""
-    condition = plan.config.headline_condition
-    key = condition_key(condition)
-    counts = sorted({c["drone_count"] for c in cells if condition_key(c["condition"]) == key})
-    controllers = plan.config.controllers
-    lines = [
-        *_header(prov),
-        "",
-        f"Condition: {_condition_label(condition)}; eval overrides: "
-        f"`{' '.join(plan.config.eval_overrides) or '(none)'}`. Mean final effectiveness (%) with its "
-        f"{CONFIDENCE:.0%} interval, then collision-ended episodes per seed.",
-        "",
-        "| drones | " + " | ".join(controllers) + " |",
-        "|---|" + "---|" * len(controllers),
-    ]
-    for count in counts:
-        row = [str(count)]
-        for controller in controllers:
-            cell = next(
-                (
-                    c
-                    for c in cells
-                    if c["controller"] == controller
-                    and c["drone_count"] == count
-                    and condition_key(c["condition"]) == key
-                ),
-                None,
-            )
-            if cell is None:
-                row.append("-")
-                continue
-            s = cell["stats"]
-            row.append(f"{_fmt_interval(s)}, {s['collisions_per_run']:.1f}")
-        lines.append("| " + " | ".join(row) + " |")
-    return "\n".join(lines) + "\n"
 
 
 def _write_csv(path: Path, cells: list[dict[str, Any]]) -> None:
@@ -377,7 +337,7 @@ def plot_aggregate(cells: list[dict[str, Any]], plan: BenchmarkPlan, path: Path)
             ax.set_yticks(y, names)
             ax.set_xlim(-2, 102)  # a score of 0 or 100 drawn clear of the frame
             ax.set_xlabel(f"{'Mean' if metric == 'mean' else 'IQM'} final effectiveness (%)")
-            ax.set_title(_condition_label(condition), fontsize=9)
+            ax.set_title(condition_label(condition), fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -412,13 +372,14 @@ def _scores(plan: BenchmarkPlan, controller: str, key: str):
 def write_results(plan: BenchmarkPlan, out: Path, argv: Sequence[str] | None = None) -> Path:
     """Write ``results/<name>/`` from the benchmark's evaluation folders; returns the folder."""
     cells = collect(plan)
+    comparisons = compare(plan)
     prov = provenance(plan, argv)
     out.mkdir(parents=True, exist_ok=True)
-    summary = {"provenance": prov, "configs": _composed(plan), "cells": cells}
+    summary = {"provenance": prov, "configs": _composed(plan), "cells": cells, "comparisons": comparisons}
     write_atomic(out / "summary.json", json.dumps(summary, indent=2, default=str) + "\n")
     _write_csv(out / "summary.csv", cells)
-    write_atomic(out / "table.md", markdown_tables(cells, plan, prov))
-    write_atomic(out / "headline.md", headline_table(cells, plan, prov))
+    write_atomic(out / "table.md", markdown_tables(cells, plan, prov, comparisons))
+    write_atomic(out / "headline.md", headline_table(cells, plan, prov, comparisons))
     plot_aggregate(cells, plan, out / "aggregate.png")
     return out
 
@@ -438,7 +399,7 @@ def readme_differences(readme: Path = README, results: Path = DEFAULT_RESULTS) -
             problems.append(f"README shows benchmark {name!r}, but {stored} does not exist")
         elif stored.read_text(encoding="utf-8") != body:
             problems.append(
-                f"README's {name!r} table differs from {stored}: run herdctl benchmark publish {name}"
+                f"README's {name!r} table differs from {stored}: run herdctl benchmark {name} --publish"
             )
     return problems
 

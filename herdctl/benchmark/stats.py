@@ -176,3 +176,75 @@ def _truthy(value: object) -> bool:
     if isinstance(value, bool):
         return value
     return str(value).strip().lower() in ("true", "1", "yes")
+
+
+@dataclass(frozen=True)
+class ScenarioGap:
+    """One scenario where a learned setup and the reference baseline differ."""
+
+    episode: int  # the scenario id (the ``episode`` column of ``episodes.csv``)
+    learned: float  # the learned setup's final effectiveness there, mean over training seeds, %
+    reference: float  # the baseline's final effectiveness there, %
+    collided: int  # training seeds whose episode there ended in a collision
+
+
+@dataclass(frozen=True)
+class PairedGap:
+    """A learned setup against a baseline on the same scenarios: where it is behind, by how much, and where.
+
+    The difference is per scenario (the learned score minus the baseline's on that scenario), so the two are
+    compared on equal ground; its interval is the stratified bootstrap over training seeds, as the cells'
+    are, since the baseline's score on a scenario does not move with a seed.
+    """
+
+    difference: Interval  # mean over scenarios of learned - reference, points
+    behind: int  # scenarios where the learned mean over seeds is below the baseline's score
+    level: int  # ... equal to it
+    ahead: int  # ... above it
+    behind_collided: int  # learned episodes (seed x scenario) ending in a collision, in the behind scenarios
+    behind_episodes: int  # learned episodes (seed x scenario) in the behind scenarios
+    worst: tuple[ScenarioGap, ...]  # the scenarios with the largest shortfall, largest first
+
+    def as_dict(self) -> dict:
+        data = asdict(self)
+        data["difference"] = self.difference.as_dict()
+        data["worst"] = [asdict(w) for w in self.worst]
+        return data
+
+
+def paired_gap(
+    learned: Sequence[Sequence[dict]], reference: Sequence[dict], worst: int = 3, tie: float = 1e-9
+) -> PairedGap:
+    """A learned cell against a baseline's cell of the same condition and drone count.
+
+    :param learned: the learned setup's episode rows, one list per training seed.
+    :param reference: the baseline's episode rows (one run).
+    :param worst: how many of the largest shortfalls to name.
+    :param tie: scores nearer than this count as level.
+    """
+    if not learned or not all(learned) or not reference:
+        raise ValueError("a paired comparison needs episodes on both sides")
+    order = [sorted(r, key=lambda row: int(row["episode"])) for r in learned]
+    base = sorted(reference, key=lambda row: int(row["episode"]))
+    ids = [int(row["episode"]) for row in base]
+    if any([int(row["episode"]) for row in r] != ids for r in order):
+        raise ValueError("the learned setup and the baseline played different scenarios: they do not pair up")
+    scores = np.array([[float(row["final_effectiveness"]) for row in r] for r in order])
+    ref = np.array([float(row["final_effectiveness"]) for row in base])
+    collided = np.array([[_truthy(row["collided"]) for row in r] for r in order])
+    difference, _ = interval(scores - ref[None, :], "mean")
+    gap = scores.mean(axis=0) - ref
+    behind = gap < -tie
+    named = [j for j in np.argsort(gap, kind="stable") if behind[j]][:worst]
+    return PairedGap(
+        difference=difference,
+        behind=int(behind.sum()),
+        level=int((np.abs(gap) <= tie).sum()),
+        ahead=int((gap > tie).sum()),
+        behind_collided=int(collided[:, behind].sum()),
+        behind_episodes=int(behind.sum()) * len(order),
+        worst=tuple(
+            ScenarioGap(ids[j], float(scores[:, j].mean()), float(ref[j]), int(collided[:, j].sum()))
+            for j in named
+        ),
+    )
