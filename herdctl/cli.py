@@ -214,7 +214,12 @@ def benchmark_command(
         bool, typer.Option("--results-only", help="Rewrite results/<name>/ from finished evaluations only.")
     ] = False,
     publish: Annotated[
-        bool, typer.Option("--publish", help="Copy results/<name>/headline.md into README.md's section.")
+        bool,
+        typer.Option(
+            "--publish",
+            help="Copy the stored results/<name>/headline.md into README.md's section; runs and rewrites "
+            "nothing (with --results-only: after rewriting the results).",
+        ),
     ] = False,
     root: Annotated[str, typer.Option(help="Where the benchmark's run folders go.")] = "runs/benchmarks",
     results: Annotated[str, typer.Option(help="Where its results go (tracked by git).")] = "results",
@@ -249,7 +254,7 @@ def benchmark_command(
             plan, Path(results) / name, ["herdctl", "benchmark", name, "--results-only"]
         )
         typer.echo(f"results written to {out}")
-    else:
+    elif not publish:  # publishing alone copies what is stored: a rewrite would stamp today's tree on it
         run_benchmark(definition, Path(root), Path(results), say=typer.echo)
     if publish:
         changed = bresults.publish(name, results=Path(results))

@@ -303,6 +303,13 @@ def test_cli_lists_runs_and_refuses(capsys, tmp_path):
     code = main(["benchmark", "smoke", "--results-only", "--root", str(tmp_path / "none")])
     assert code == 2
     assert "evaluations are missing" in capsys.readouterr().err
+    # publishing alone copies the stored table and runs nothing: with none stored it says so at once
+    code = main(
+        ["benchmark", "smoke", "--publish", "--root", str(tmp_path / "none"), "--results", str(tmp_path)]
+    )
+    assert code == 2
+    assert "headline.md does not exist: run herdctl benchmark smoke first" in capsys.readouterr().err
+    assert not (tmp_path / "none").exists()
 
 
 def test_intervals_leave_numpy_global_stream_alone():
