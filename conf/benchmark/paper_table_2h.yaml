@@ -1,10 +1,11 @@
 # paper_table at the budget that this project's 2-core machine finishes within 2 hours (issue 14's target):
 # the same setups, seeds, baselines, conditions, split and protocol (100 episodes of 80 s at each of the 5
 # drone counts), with 12 M agent-steps a setup, 1/6 of paper_table's 72 M. The budget is what the two cores
-# leave after the evaluations: 40 evaluations of 500 episodes take about an hour of the two hours here, and the
-# paper's PPO (10 epochs of 512-sample minibatches) trains at about 9 k agent-steps/s a core against the ring
-# setup's 45 k. Its learned rows say where each setup stands after 12 M agent-steps (herdctl's full-budget ring
-# runs first surrounded the herd after about 36 M), not what it reaches. `herdctl benchmark paper_table_2h`.
+# leave after the evaluations: here (2026-12-16, 466306f) the 40 evaluations took 50 min, and with the 3 seeds
+# of a setup training at once the paper's PPO (10 epochs of 512-sample minibatches) ran at about 5 k
+# agent-steps/s a job against the ring setup's 32 k; the whole benchmark took 1 h 38 min. Its learned rows say
+# where each setup stands after 12 M agent-steps (the ring's own budget is 110 M), not what it reaches.
+# `herdctl benchmark paper_table_2h`.
 description: >-
   2-HOUR BUDGET. Ring setup (herdctl) and paper setup (+experiment=paper), 3 training seeds each at 12 M
   agent-steps (1/6 of paper_table's), against the CBF herder, the Strömbom herder, the random floor and the

@@ -64,18 +64,26 @@ def _dt(folder: Path) -> float:
     return 1.0 / float(cfg.env.control_hz)
 
 
-def collect(plan: BenchmarkPlan) -> list[dict[str, Any]]:
+Rows = dict[Path, list[dict[str, str]]]  # each evaluation folder's episodes.csv rows
+
+
+def read_evaluations(plan: BenchmarkPlan) -> Rows:
+    """Every evaluation's ``episodes.csv``, read once for the cells, the comparisons and the plot."""
+    return {job.folder: _read_rows(job.folder) for job in plan.evals}
+
+
+def collect(plan: BenchmarkPlan, rows: Rows) -> list[dict[str, Any]]:
     """Every cell's statistics: one record per controller, condition and drone count."""
     groups: dict[tuple[str, str], list[EvalJob]] = {}
     for job in plan.evals:
         groups.setdefault((job.controller, condition_key(job.condition)), []).append(job)
     cells: list[dict[str, Any]] = []
     for (controller, _), jobs in groups.items():
-        tables = [_read_rows(job.folder) for job in jobs]
+        tables = [rows[job.folder] for job in jobs]
         dt = _dt(jobs[0].folder)
-        counts = sorted({int(r["drone_count"]) for rows in tables for r in rows})
+        counts = sorted({int(r["drone_count"]) for table in tables for r in table})
         for count in counts:
-            runs = [[r for r in rows if int(r["drone_count"]) == count] for rows in tables]
+            runs = [[r for r in table if int(r["drone_count"]) == count] for table in tables]
             stats = cell_stats(runs, dt)
             cells.append(
                 {
@@ -91,20 +99,19 @@ def collect(plan: BenchmarkPlan) -> list[dict[str, Any]]:
     return cells
 
 
-def compare(plan: BenchmarkPlan) -> list[dict[str, Any]]:
+def compare(plan: BenchmarkPlan, rows: Rows) -> list[dict[str, Any]]:
     """Each learned setup against the ``compare_with`` baseline, per condition and drone count, on the
     same scenarios (:func:`herdctl.benchmark.stats.paired_gap`); empty without ``compare_with``."""
     reference = plan.config.compare_with
     if reference is None:
         return []
-    rows = {job.folder: _read_rows(job.folder) for job in plan.evals}
     comparisons = []
     for condition in plan.config.condition_names():
         key = condition_key(condition)
         base = next(j for j in plan.evals if j.controller == reference and condition_key(j.condition) == key)
+        counts = sorted({int(r["drone_count"]) for r in rows[base.folder]})
         for setup in plan.config.setups:
             jobs = [j for j in plan.evals if j.controller == setup and condition_key(j.condition) == key]
-            counts = sorted({int(r["drone_count"]) for r in rows[base.folder]})
             for count in counts:
                 learned = [[r for r in rows[j.folder] if int(r["drone_count"]) == count] for j in jobs]
                 ref = [r for r in rows[base.folder] if int(r["drone_count"]) == count]
@@ -168,15 +175,9 @@ def _training_runs(plan: BenchmarkPlan) -> list[dict[str, Any]]:
     return runs
 
 
-def _evaluation_revisions(plan: BenchmarkPlan) -> list[str]:
+def _evaluation_revisions(manifests: list[Any]) -> list[str]:
     """The git revisions the evaluations ran at (a ``+dirty`` suffix where the tree had changes)."""
-    from herdctl.tracking.run_folder import RunFolder
-
-    revisions = set()
-    for job in plan.evals:
-        m = RunFolder.open(job.folder).manifest
-        revisions.add(f"{m.git_revision}{'+dirty' if m.git_dirty else ''}")
-    return sorted(revisions)
+    return sorted({f"{m.git_revision}{'+dirty' if m.git_dirty else ''}" for m in manifests})
 
 
 def _span(manifests: list[Any]) -> dict[str, Any] | None:
@@ -188,14 +189,10 @@ def _span(manifests: list[Any]) -> dict[str, Any] | None:
     return {"started": start.isoformat(), "ended": end.isoformat(), "seconds": (end - start).total_seconds()}
 
 
-def timeline(plan: BenchmarkPlan) -> dict[str, Any]:
-    """How long the benchmark took, from its run folders: the training runs' first start to their last end,
-    the same for the evaluations, and for the whole. A benchmark finished in several sittings counts the
-    time between them too."""
-    from herdctl.tracking.run_folder import RunFolder
-
-    train = [RunFolder.open(j.folder).manifest for j in plan.train]
-    evals = [RunFolder.open(j.folder).manifest for j in plan.evals]
+def timeline(train: list[Any], evals: list[Any]) -> dict[str, Any]:
+    """How long the benchmark took, from its runs' manifests: the training runs' first start to their last
+    end, the same for the evaluations, and for the whole. A benchmark finished in several sittings counts
+    the time between them too."""
     return {"training": _span(train), "evaluations": _span(evals), "whole": _span(train + evals)}
 
 
@@ -222,17 +219,21 @@ def provenance(plan: BenchmarkPlan, argv: Sequence[str] | None) -> dict[str, Any
     """What the results depend on: revision, command, date, machine, budgets and the training runs."""
     import dataclasses
 
+    from herdctl.tracking.run_folder import RunFolder
+
     rev = git_revision()
     runs = _training_runs(plan) if plan.train else []
     revisions = sorted({r["git_revision"] for r in runs})
+    train = [RunFolder.open(j.folder).manifest for j in plan.train]
+    evals = [RunFolder.open(j.folder).manifest for j in plan.evals]
     return {
         "benchmark": plan.config.name,
         "generated_by": "herdctl benchmark",
         "git_revision": rev.revision,
         "git_dirty": rev.dirty,
         "training_revisions": revisions,
-        "evaluation_revisions": _evaluation_revisions(plan) if plan.evals else [],
-        "timeline": timeline(plan),
+        "evaluation_revisions": _evaluation_revisions(evals),
+        "timeline": timeline(train, evals),
         "command": list(sys.argv if argv is None else argv),
         "date": datetime.now().astimezone().isoformat(timespec="seconds"),
         "machine": _machine(),
@@ -296,7 +297,7 @@ def _write_csv(path: Path, cells: list[dict[str, Any]]) -> None:
             )
 
 
-def plot_aggregate(cells: list[dict[str, Any]], plan: BenchmarkPlan, path: Path) -> None:
+def plot_aggregate(plan: BenchmarkPlan, rows: Rows, path: Path) -> None:
     """rliable's interval-estimate plot: per condition, each controller's mean and IQM over every drone
     count and scenario, with the bootstrap interval over training seeds (scenarios for baselines)."""
     import matplotlib
@@ -321,7 +322,7 @@ def plot_aggregate(cells: list[dict[str, Any]], plan: BenchmarkPlan, path: Path)
             ax = axes[row][col]
             names, values, lows, highs = [], [], [], []
             for controller in plan.config.controllers:
-                scores = _scores(plan, controller, key)
+                scores = _scores(plan, rows, controller, key)
                 if scores is None:
                     continue
                 est, _ = interval(scores, metric)
@@ -356,23 +357,22 @@ def aggregate_colours(config: BenchmarkConfig) -> dict[str, str]:
     )
 
 
-def _scores(plan: BenchmarkPlan, controller: str, key: str):
+def _scores(plan: BenchmarkPlan, rows: Rows, controller: str, key: str):
     """``(runs, episodes x drone counts)`` final effectiveness of a controller under a condition."""
     import numpy as np
 
     jobs = [j for j in plan.evals if j.controller == controller and condition_key(j.condition) == key]
     if not jobs:
         return None
-    rows = [
-        sorted(_read_rows(j.folder), key=lambda r: (int(r["drone_count"]), int(r["episode"]))) for j in jobs
-    ]
-    return np.array([[float(r["final_effectiveness"]) for r in run] for run in rows])
+    runs = [sorted(rows[j.folder], key=lambda r: (int(r["drone_count"]), int(r["episode"]))) for j in jobs]
+    return np.array([[float(r["final_effectiveness"]) for r in run] for run in runs])
 
 
 def write_results(plan: BenchmarkPlan, out: Path, argv: Sequence[str] | None = None) -> Path:
     """Write ``results/<name>/`` from the benchmark's evaluation folders; returns the folder."""
-    cells = collect(plan)
-    comparisons = compare(plan)
+    rows = read_evaluations(plan)
+    cells = collect(plan, rows)
+    comparisons = compare(plan, rows)
     prov = provenance(plan, argv)
     out.mkdir(parents=True, exist_ok=True)
     summary = {"provenance": prov, "configs": _composed(plan), "cells": cells, "comparisons": comparisons}
@@ -380,7 +380,7 @@ def write_results(plan: BenchmarkPlan, out: Path, argv: Sequence[str] | None = N
     _write_csv(out / "summary.csv", cells)
     write_atomic(out / "table.md", markdown_tables(cells, plan, prov, comparisons))
     write_atomic(out / "headline.md", headline_table(cells, plan, prov, comparisons))
-    plot_aggregate(cells, plan, out / "aggregate.png")
+    plot_aggregate(plan, rows, out / "aggregate.png")
     return out
 
 
