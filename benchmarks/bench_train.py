@@ -50,12 +50,44 @@ STEPS = 2_000_000  # agent-steps per repeat
 LEVELS = ("formation-1", "herding-1")
 
 
+# Where each name this script uses lives, newest layout first: a --baseline tree from before the package's
+# reorganisation (issue 18; e.g. 43b66e6, the revision issue 20's target is measured against) has the older
+# module paths, and both sides must run this same script so that they measure the same thing.
+API_MODULES: dict[str, tuple[str, ...]] = {
+    "compose": ("herdctl.config.hydra", "herdctl.configuration"),
+    "plan_training": ("herdctl.train.plan", "herdctl.train.trainer"),
+    "RunFolder": ("herdctl.tracking",),
+    "Trainer": ("herdctl.train.trainer",),
+    "CurriculumCallback": ("herdctl.train.callback", "herdctl.train.trainer"),
+}
+
+
+def herdctl_api(name: str) -> Any:
+    """``name`` (a key of :data:`API_MODULES`) from the first of its modules that the imported herdctl has
+    and that defines it; SystemExit naming the modules tried where none does."""
+    import importlib
+
+    for module in API_MODULES[name]:
+        try:
+            found = importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            if exc.name is None or not module.startswith(exc.name):
+                raise  # the module exists but one of its own imports is missing: a real error
+            continue
+        if hasattr(found, name):
+            return getattr(found, name)
+    import herdctl
+
+    raise SystemExit(
+        f"error: the herdctl at {Path(herdctl.__file__).parent} defines no {name} in "
+        f"{' or '.join(API_MODULES[name])}: this script cannot train with it"
+    )
+
+
 def level_plan(level: str, overrides: list[str], steps: int, seed: int) -> Any:
     """The default config's :class:`TrainingPlan` cut to one level, ``level``, trained for ``steps``
     agent-steps whatever its success rate."""
-    from herdctl.config.hydra import compose
-    from herdctl.train.plan import plan_training
-
+    compose, plan_training = herdctl_api("compose"), herdctl_api("plan_training")
     cfg = compose(["train.trajectory_every=0", "train.display=plain", f"seed={seed}", *overrides])
     plan = plan_training(cfg)
     names = [lv.name for lv in plan.curriculum.levels]
@@ -77,10 +109,8 @@ def train_once(level: str, overrides: list[str], steps: int, seed: int) -> dict[
     """One level for ``steps`` agent-steps, in this process; ``{rate, rollout_s, update_s, wall_s,
     cpu_main_s, cpu_workers_s}`` (CPU seconds, user and system, of this process's threads and of the
     environment's worker processes)."""
-    from herdctl.tracking import RunFolder
-    from herdctl.train.callback import CurriculumCallback
-    from herdctl.train.trainer import Trainer
-
+    RunFolder, Trainer = herdctl_api("RunFolder"), herdctl_api("Trainer")
+    CurriculumCallback = herdctl_api("CurriculumCallback")
     plan = level_plan(level, overrides, steps, seed)
     with tempfile.TemporaryDirectory() as tmp:
         run = RunFolder.create(tmp, "bench", plan.config, seed=seed)
