@@ -141,3 +141,36 @@ def test_budget_cap_and_state_round_trip() -> None:
     assert restored.state() == tracker.state()
     restored.add_steps(400)
     assert restored.budget_spent and restored.done and not restored.mastered
+
+
+def test_a_level_whose_budget_ends_before_one_episode_per_world_is_named() -> None:
+    """The default's formation-1 (3 M agent-steps) is shorter than one 30 s episode at 60 Hz for each of its
+    256 worlds at 8 drones on average (256 x 8 x 1800 = 3,686,400), and a scaled budget cuts every level below
+    its episode; fewer worlds make the same budget long enough."""
+    from herdctl.config.hydra import compose
+    from herdctl.train.plan import plan_training, short_levels, whole_episode_steps
+
+    default = plan_training(compose([]))
+    assert whole_episode_steps(default, 0) == 256 * 8 * 1800
+    assert whole_episode_steps(default, 5) == 256 * 8 * 4800  # herding-1: 80 s
+    assert short_levels(default) == [(0, 3_000_000, 3_686_400)]
+    scaled = plan_training(compose(["curriculum.budget_scale=0.109"]))
+    assert [k for k, _, _ in short_levels(scaled)] == list(range(7))
+    assert short_levels(plan_training(compose(["algo.n_worlds=64"]))) == []
+    later = plan_training(compose(["curriculum.start_level=1", "curriculum.budget_scale=0.109"]))
+    assert [k for k, _, _ in short_levels(later)] == list(range(1, 7))  # only the levels it trains
+
+
+def test_the_run_log_warns_of_a_level_too_short_for_its_episodes(tiny_run) -> None:
+    """The tiny run's formation-1 (3 M x 0.0003 agent-steps) is below one 3 s episode at 60 Hz for each of its
+    2 worlds (2 x 8 x 180 = 2,880 agent-steps); its herding-1 (8 s episodes) is not."""
+    import re
+
+    text = (Path(tiny_run.output_dir) / "herdctl.log").read_text()
+    warned = re.findall(
+        r"level ([\w-]+): its budget, ([\d,]+) agent-steps, is less than one episode for each of "
+        r"the 2 worlds \(([\d,]+) agent-steps",
+        text,
+    )
+    assert ("formation-1", "899", "2,880") in warned
+    assert "herding-1" not in {name for name, _, _ in warned}  # 9,000 agent-steps against 7,680

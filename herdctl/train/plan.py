@@ -64,6 +64,30 @@ def plan_training(cfg: DictConfig | dict[str, Any]) -> TrainingPlan:
     return TrainingPlan(data, env, curriculum, algo, train, tasks)
 
 
+def whole_episode_steps(plan: TrainingPlan, index: int) -> int:
+    """Agent-steps that level ``index`` takes for each of the run's worlds to play one episode to its time
+    limit: ``algo.n_worlds`` x the level's mean drone count x its episode length in control steps. A level
+    whose budget is below this promotes before most of its episodes could end at the time limit, so a
+    success test that needs the whole episode (a hold, the final effectiveness) can only be met by
+    episodes carried over from the level before."""
+    task = plan.tasks[index]
+    mean_drones = (task.drones.min + task.drones.max) / 2
+    return int(round(plan.algo.n_worlds * mean_drones * task.termination.episode_steps(plan.env.world)))
+
+
+def short_levels(plan: TrainingPlan) -> list[tuple[int, int, int]]:
+    """``(level index, budget, whole_episode_steps)`` of each trained level whose agent-step budget
+    (``promotion.max_timesteps``, after ``curriculum.budget_scale``) is below one episode per world
+    (:func:`whole_episode_steps`)."""
+    out = []
+    for k in range(plan.curriculum.start_level, plan.curriculum.end):
+        budget = plan.curriculum.levels[k].promotion.max_timesteps
+        need = whole_episode_steps(plan, k)
+        if budget < need:
+            out.append((k, budget, need))
+    return out
+
+
 def level_task(
     data: dict[str, Any], level: LevelConfig, env: HerdingEnvConfig, episode_scale: float = 1.0
 ) -> TaskConfig:

@@ -57,9 +57,7 @@ from herdctl.train.display import Snapshot, TrainingDisplay
 from herdctl.train.eval_bookkeeping import EvalBookkeepingMixin
 from herdctl.train.model import build_model
 from herdctl.train.normalize import ReturnNormalizer
-from herdctl.train.plan import (
-    TrainingPlan,
-)
+from herdctl.train.plan import TrainingPlan, short_levels
 
 log = logging.getLogger("herdctl.train")
 
@@ -386,6 +384,7 @@ class Trainer(EvalBookkeepingMixin):
             sb3 = McapKVWriter(mcap, formats.TRAIN_SB3, agent_steps=lambda: int(self.state["agent_steps"]))
             self.model.set_logger(Logger(folder=None, output_formats=[sb3]))
             callback = CurriculumCallback(self, mcap, ui)
+            short = {k: need for k, _, need in short_levels(plan)}
             try:
                 if not self.state["pretrained"]:
                     self.pretrain(mcap)
@@ -401,6 +400,17 @@ class Trainer(EvalBookkeepingMixin):
                     callback.start_level(k, tracker)
                     run.update(level=k, level_name=level.name, timesteps=self.state["agent_steps"])
                     log.info("level %d/%d %s: %s", k + 1, len(levels), level.name, level.phase)
+                    if k in short:
+                        log.warning(
+                            "level %s: its budget, %s agent-steps, is less than one episode for each of the "
+                            "%d worlds (%s agent-steps at %s s and its mean drone count): it ends before "
+                            "most of its episodes can reach their time limit",
+                            level.name,
+                            f"{level.promotion.max_timesteps:,}",
+                            plan.algo.n_worlds,
+                            f"{short[k]:,}",
+                            f"{plan.tasks[k].termination.episode_seconds:g}",
+                        )
                     self.model.learn(
                         total_timesteps=2**62,
                         callback=callback,
