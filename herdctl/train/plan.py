@@ -67,11 +67,10 @@ def plan_training(cfg: DictConfig | dict[str, Any]) -> TrainingPlan:
 def whole_episode_steps(plan: TrainingPlan, index: int) -> int:
     """Agent-steps that level ``index`` takes for each of the run's worlds to play one episode to its time
     limit: ``algo.n_worlds`` x the level's mean drone count x its episode length in control steps. A level
-    whose budget is below this promotes before most of its episodes could end at the time limit, so a
-    success test that needs the whole episode (a hold, the final effectiveness) can only be met by
-    episodes carried over from the level before."""
+    whose budget is below this is spent before most of its episodes could reach the time limit, so its
+    success tally sees mostly early endings (failures, or episodes carried over from the level before)."""
     task = plan.tasks[index]
-    mean_drones = (task.drones.min + task.drones.max) / 2
+    mean_drones = (task.drones.min + task.drones.max) / 2  # each episode draws its count uniformly
     return int(round(plan.algo.n_worlds * mean_drones * task.termination.episode_steps(plan.env.world)))
 
 
