@@ -151,6 +151,8 @@ def test_eval_points_best_zip_and_untouched_training(evaluated_run: EvaluatedRun
     # best.zip: the first point with the highest score, its weights exactly.
     scores = [p["effectiveness"] for p in points]
     assert scores == [score for _, score in scored] and len(set(scores)) > 1
+    assert all(p["score_name"] == "effectiveness" and p["score"] == p["effectiveness"] for p in points)
+    assert not any("goal_fraction" in k for p in points for k in p)  # no paddock, no share in it
     best = int(np.argmax(scores))
     assert best > 0  # (the stand-in scores make this test pick a later point, not just the first)
     best_zip = run_dir / "checkpoints" / "best.zip"
@@ -158,8 +160,9 @@ def test_eval_points_best_zip_and_untouched_training(evaluated_run: EvaluatedRun
     assert read_state(best_zip)["agent_steps"] == points[best]["agent_steps"]
     record = RunFolder.open(run_dir).manifest.extra["eval_best"]
     assert record["agent_steps"] == points[best]["agent_steps"]
-    assert record["effectiveness"] == scores[best] and record["drone_count"] == 8
-    assert [p["best_effectiveness"] for p in points] == list(np.maximum.accumulate(scores))
+    assert record["effectiveness"] == record["score"] == scores[best] and record["drone_count"] == 8
+    assert record["score_name"] == "effectiveness"
+    assert [p["best_score"] for p in points] == list(np.maximum.accumulate(scores))
     # Evaluating changed nothing in training: the same final weights as the run without it (the session's
     # short run: this run with train.eval.every=0), whose checkpoints and log carry no trace of it.
     assert SHORT_TRAIN == (*RUN, "train.eval.every=0")
@@ -285,3 +288,80 @@ def test_eval_drone_counts_must_fit_the_runs_slots() -> None:
     assert (small.drone_counts, small.best_at) == ((6,), 6)
     several = plan_training(compose([*TINY_TRAIN, "train.eval.drone_counts=[4,12]"])).train.eval
     assert several.best_at == 4
+
+
+# A drive run's evaluation: 2 dev episodes of 2 s at 8 drones, the paddock so near that part of the herd
+# starts in it (else every share would be 0 and a wrong one could not show).
+DRIVE = ("task=drive", "reward=drive", "env.goal.distance=2.0", "env.goal.radius=3.0")
+
+
+def test_a_drive_runs_score_is_the_share_of_the_herd_in_the_paddock(tiny_run) -> None:
+    plan = plan_training(compose([*TINY_TRAIN, *DRIVE, *EVAL, "train.eval.drone_counts=[8]"]))
+    evaluator = PeriodicEvaluator(plan.env, plan.train.eval)
+    assert evaluator.score_name == "goal_fraction"
+    assert PeriodicEvaluator(
+        plan_training(compose([*TINY_TRAIN, *EVAL])).env, plan.train.eval
+    ).score_name == ("effectiveness")
+    checkpoint = Path(tiny_run.output_dir) / "checkpoints" / "final.zip"
+    point = evaluator.evaluate(PPO.load(checkpoint, device="cpu").policy)
+    rows = []
+    for batch in run_protocol(
+        lambda core: LearnedController.from_checkpoint(checkpoint, core),
+        evaluator.env,
+        (8,),
+        2,
+        1000,
+        split="dev",
+    ):
+        rows += episode_rows(batch, "rl", 0.1, 0.5)
+    shares = [r["goal_fraction_final"] for r in rows]
+    assert len(shares) == 2 and 0.0 < np.mean(shares) <= 1.0
+    assert point.goal_fraction[8] == pytest.approx(100.0 * float(np.mean(shares)), rel=1e-12)
+    assert point.score("goal_fraction") is point.goal_fraction
+    assert point.score("effectiveness") is point.effectiveness
+    with pytest.raises(KeyError, match="unknown score 'reward': allowed"):
+        point.score("reward")
+    message = evaluator.message(point, agent_steps=0)
+    assert message["score_name"] == "goal_fraction"
+    assert message["score"] == message["drones_8/goal_fraction"] == point.goal_fraction[8]
+    assert message["effectiveness"] == message["drones_8/effectiveness"] == point.effectiveness[8]
+
+
+def test_a_drive_runs_best_zip_keeps_the_best_share_in_the_paddock(tmp_path, monkeypatch, tiny_run) -> None:
+    """best.zip follows the share in the paddock, not the effectiveness, which is made to disagree."""
+    calls: list[tuple[dict[str, th.Tensor], float]] = []
+    real = PeriodicEvaluator.evaluate
+
+    def evaluate(self: PeriodicEvaluator, policy: Any):
+        point = real(self, policy)
+        first = next(iter(policy.parameters()))  # a stand-in share, a function of the weights alone
+        share = float(abs(first.detach().double().sum().item()) * 1e4 % 100.0)
+        calls.append(({k: v.detach().clone() for k, v in policy.state_dict().items()}, share))
+        point.goal_fraction[8] = share
+        point.effectiveness[8] = 100.0 - share  # the best effectiveness is the worst share
+        return point
+
+    monkeypatch.setattr(PeriodicEvaluator, "evaluate", evaluate)
+    start = Path(tiny_run.output_dir) / "checkpoints" / "final.zip"
+    run_dir = _train(
+        tmp_path / "drive",
+        *DRIVE,
+        "curriculum=drive",
+        f"init_from={start}",
+        *EVAL,
+        "train.eval.drone_counts=[8]",
+    )
+    (points,) = _messages(run_dir, TRAIN_EVAL)
+    shares = [p["drones_8/goal_fraction"] for p in points]
+    assert shares == [share for _, share in calls] and len(set(shares)) > 1
+    assert [p["score"] for p in points] == shares and {p["score_name"] for p in points} == {"goal_fraction"}
+    assert [p["best_score"] for p in points] == list(np.maximum.accumulate(shares))
+    best = int(np.argmax(shares))
+    assert best != int(np.argmax([p["effectiveness"] for p in points]))
+    assert _same(_weights(run_dir / "checkpoints" / "best.zip"), calls[best][0])
+    record = RunFolder.open(run_dir).manifest.extra["eval_best"]
+    assert (record["score_name"], record["score"]) == ("goal_fraction", shares[best])
+    assert record["effectiveness"] == points[best]["effectiveness"]
+    assert record["episode_seconds"] == 2.0
+    # Left to itself, task=drive evaluates during training on the drive's own 180-s episodes.
+    assert plan_training(compose([*TINY_TRAIN, *DRIVE])).train.eval.episode_seconds == 180.0

@@ -130,15 +130,15 @@ def test_the_time_to_quality_table_holds_the_best_and_last_evaluation(
     tables = {t.title: t for s in report.sections for t in s.tables}
     (row,) = tables["Time to quality (periodic evaluation during training)"].rows
     best = quality.best
-    assert best is not None and best == int(quality.effectiveness.argmax())
+    assert best is not None and best == int(quality.score.argmax())
     assert row[:3] == (inputs["run"].name, "8", f"{len(points)} x 2, dev seed 1000, shield drones")
     assert row[3:6] == (
-        f"{quality.effectiveness[best]:.1f}",
+        f"{quality.score[best]:.1f}",
         f"{int(quality.steps[best]):,}",
         f"{quality.wall_s[best]:.0f}",
     )
     assert row[6:9] == (
-        f"{quality.effectiveness[-1]:.1f}",
+        f"{quality.score[-1]:.1f}",
         f"{int(quality.steps[-1]):,}",
         f"{quality.wall_s[-1]:.0f}",
     )

@@ -68,9 +68,10 @@ def test_periodic_evaluations_are_read_over_attempts_once_each(resumed_run: Path
     quality = time_to_quality(run.name, run.evals)
     assert quality is not None and quality.steps.tolist() == steps and quality.drone_count == 8
     assert quality.wall_s.tolist() == [p["wall_s"] for p in expected]
-    assert quality.effectiveness.tolist() == [p["drones_8/effectiveness"] for p in expected]
-    top = float(quality.effectiveness.max())
-    assert quality.first_reaching(top) == int(np.flatnonzero(quality.effectiveness >= top)[0])
+    assert quality.score.tolist() == [p["drones_8/effectiveness"] for p in expected]
+    assert quality.score_name == "effectiveness" == expected[0]["score_name"]
+    top = float(quality.score.max())
+    assert quality.first_reaching(top) == int(np.flatnonzero(quality.score >= top)[0])
     assert quality.first_reaching(101.0) is None
     assert load_training_run(tiny_run.output_dir).evals == []  # train.eval off
     assert time_to_quality("off", []) is None

@@ -19,3 +19,7 @@ termination:
                                #     (issue 16: "time until 90 % are in"); evaluation runs to the limit
 eval:
   episode_seconds: 180.0       # [s] the drive target's episode length (issue 16)
+train:
+  eval:
+    episode_seconds: 180.0     # [s] evaluation during training plays the drive's whole episodes too, and keeps
+                               #     the best share of the herd in the paddock in best.zip (herdctl)

@@ -19,6 +19,7 @@ from herdctl.report.train_data import (
     TimeToQuality,
     last_finite,
 )
+from herdctl.tracking.formats import EVAL_SCORES as SCORES
 
 
 def input_table(inputs: Inputs) -> Table:
@@ -123,17 +124,26 @@ def quality_table(curves: Sequence[TimeToQuality]) -> Table:
             "collisions",
         ),
         tuple(rows),
-        "mean final effectiveness of the actor's mean action on the same dev-split scenarios at every point "
+        f"{_score_labels(curves)} of the actor's mean action on the same dev-split scenarios at every point "
         "(train.eval); wall s: training wall seconds since the run started, summed over attempts, "
         "evaluations included; best: what checkpoints/best.zip holds",
     )
 
 
+def _score_labels(curves: Sequence[TimeToQuality]) -> str:
+    """What the curves' % are, e.g. ``mean final effectiveness`` (each run's own score, named per run when
+    they differ)."""
+    names = {q.run: SCORES.get(q.score_name, q.score_name) for q in curves}
+    if len(set(names.values())) <= 1:
+        return next(iter(names.values()), SCORES["effectiveness"])
+    return "; ".join(f"{run}: {label}" for run, label in names.items())
+
+
 def _quality_point(q: TimeToQuality, i: int | None) -> tuple[str, str, str]:
-    """Effectiveness, agent-steps and wall seconds of evaluation ``i``."""
+    """Score, agent-steps and wall seconds of evaluation ``i``."""
     if i is None:
         return "-", "-", "-"
-    return fmt(float(q.effectiveness[i])), f"{int(q.steps[i]):,}", fmt(float(q.wall_s[i]), 0)
+    return fmt(float(q.score[i])), f"{int(q.steps[i]):,}", fmt(float(q.wall_s[i]), 0)
 
 
 def effectiveness_table(boxes: Sequence[ev.BoxGroup]) -> Table:

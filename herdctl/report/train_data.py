@@ -287,13 +287,15 @@ class TimeToQuality(NamedTuple):
     """One run's periodic evaluations (``/train/eval``): quality against agent-steps and wall time.
 
     :param run: the run's name.
-    :param drone_count: the drone count of ``effectiveness`` (the run's ``train.eval.best_at``, 8 by default).
+    :param drone_count: the drone count of ``score`` (the run's ``train.eval.best_at``, 8 by default).
     :param steps: ``(K,)`` agent-steps of each evaluation.
     :param wall_s: ``(K,)`` training wall seconds at each (summed over attempts, evaluations included).
     :param evals_wall_s: ``(K,)`` of those, the seconds spent in earlier evaluations.
-    :param effectiveness: ``(K,)`` mean final effectiveness (%) at ``drone_count``.
+    :param score: ``(K,)`` the run's score (%) at ``drone_count``: what ``best.zip`` keeps the best of.
     :param collisions: ``(K,)`` collision-ended episodes at ``drone_count``.
     :param episodes: episodes per drone count; ``seed``, ``split``, ``shield``: what they were.
+    :param score_name: which score (:data:`herdctl.tracking.formats.EVAL_SCORES`): ``effectiveness`` (logs of
+        revisions before the name was logged too), or ``goal_fraction`` with ``task=drive``.
     """
 
     run: str
@@ -301,24 +303,25 @@ class TimeToQuality(NamedTuple):
     steps: np.ndarray
     wall_s: np.ndarray
     evals_wall_s: np.ndarray
-    effectiveness: np.ndarray
+    score: np.ndarray
     collisions: np.ndarray
     episodes: int
     seed: int
     split: str
     shield: str
+    score_name: str = "effectiveness"
 
     @property
     def best(self) -> int | None:
         """Index of the best evaluation (the first of equals, as ``best.zip`` keeps it), or ``None``."""
-        finite = np.isfinite(self.effectiveness)
+        finite = np.isfinite(self.score)
         if not finite.any():
             return None
-        return int(np.argmax(np.where(finite, self.effectiveness, -np.inf)))
+        return int(np.argmax(np.where(finite, self.score, -np.inf)))
 
     def first_reaching(self, level: float) -> int | None:
         """Index of the first evaluation at or above ``level`` % (``None``: never reached)."""
-        hit = np.flatnonzero(self.effectiveness >= level)
+        hit = np.flatnonzero(self.score >= level)
         return int(hit[0]) if hit.size else None
 
 
@@ -330,16 +333,18 @@ def time_to_quality(run: str, records: Sequence[Mapping[str, Any]]) -> TimeToQua
         return None
     first = usable[0]
     count = int(first.get("best_at", 8))
+    name = str(first.get("score_name", "effectiveness"))
     return TimeToQuality(
         run,
         count,
         np.array([_steps(r) for r in usable], dtype=float),
         np.array([_number(r.get("wall_s")) for r in usable], dtype=float),
         np.array([_number(r.get("evals_wall_s", 0.0)) for r in usable], dtype=float),
-        np.array([_number(r.get(f"drones_{count}/effectiveness")) for r in usable], dtype=float),
+        np.array([_number(r.get(f"drones_{count}/{name}")) for r in usable], dtype=float),
         np.array([_number(r.get(f"drones_{count}/collisions")) for r in usable], dtype=float),
         int(first.get("episodes", 0)),
         int(first.get("seed", -1)),
         str(first.get("split", "dev")),
         str(first.get("shield", "-")),
+        name,
     )

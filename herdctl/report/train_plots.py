@@ -20,6 +20,7 @@ from herdctl.report.train_data import (
     mean_level_starts,
     smoothed,
 )
+from herdctl.tracking.formats import EVAL_SCORES
 
 
 def plot_learning_curves(groups: Sequence[CurveGroup]) -> Figure:
@@ -155,9 +156,16 @@ def _reward_terms(ax: Axes, curve: LearningCurve, window: int) -> None:
         )
 
 
+def _score_axis(curves: Sequence[TimeToQuality]) -> str:
+    """The y axis' label: the runs' score, or ``score`` where runs of different tasks share the plot."""
+    names = {q.score_name for q in curves}
+    return EVAL_SCORES.get(names.pop(), "score") if len(names) == 1 else "score (see legend)"
+
+
 def plot_time_to_quality(curves: Sequence[TimeToQuality]) -> Figure:
-    """Each run's periodic evaluations: effectiveness at its drone count against agent-steps (left) and
-    training wall time (right); a marker at the best point."""
+    """Each run's periodic evaluations: its score (effectiveness, or with ``task=drive`` the share of the
+    herd in the paddock) at its drone count against agent-steps (left) and training wall time (right); a
+    marker at the best point."""
     fig = new_figure(10, 3.4)
     left, right = fig.subplots(1, 2)
     style = run_colours([q.run for q in curves])
@@ -166,23 +174,23 @@ def plot_time_to_quality(curves: Sequence[TimeToQuality]) -> Figure:
         for ax, x in ((left, q.steps), (right, q.wall_s / 60.0)):
             ax.plot(
                 x,
-                q.effectiveness,
+                q.score,
                 color=c,
                 lw=1.0,
                 ls=ls,
                 marker=".",
                 ms=3,
-                label=f"{q.run} ({q.drone_count} drones)",
+                label=f"{q.run} ({q.drone_count} drones, {q.score_name.replace('_', ' ')})",
             )
             if q.best is not None:
-                ax.plot(x[q.best], q.effectiveness[q.best], color=c, marker="*", ms=9, ls="none")
+                ax.plot(x[q.best], q.score[q.best], color=c, marker="*", ms=9, ls="none")
     for ax, label in ((left, "agent-steps"), (right, "training wall time, min")):
         ax.set_xlabel(label, fontsize=8)
-        ax.set_ylabel("mean final effectiveness, %", fontsize=8)
+        ax.set_ylabel(f"{_score_axis(curves)}, %", fontsize=8)
         ax.set_ylim(-2, 102)
         ax.tick_params(labelsize=7)
-    left.set_title("effectiveness against agent-steps (dev split)", fontsize=9)
-    right.set_title("effectiveness against wall time", fontsize=9)
+    left.set_title("score against agent-steps (dev split)", fontsize=9)
+    right.set_title("score against wall time", fontsize=9)
     left.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     return fig

@@ -60,6 +60,12 @@ TRAIN_PRETRAIN = "/train/pretrain"
 EVAL_EPISODES = "/eval/episodes"
 EVAL_SCENE_PREFIX = "/eval/scenes/"
 EVAL_STEP_PREFIX = "/eval/steps/"
+# The scores a /train/eval message can carry (its ``score_name``; per drone count ``drones_<n>/<name>``), each
+# with what it is: the task picks one (herdctl.train.periodic_eval), and best.zip keeps its best.
+EVAL_SCORES: dict[str, str] = {
+    "effectiveness": "mean final effectiveness",
+    "goal_fraction": "mean final share of the herd in the paddock",
+}
 # The fields of an /eval/steps message (herdctl.protocol.play's series of the same names): the
 # effectiveness (% of the cows inside the drones' polygon by the winding number, paper section 4.2), the
 # distance from the drones' centroid to the herd's (m), the closest two drones (m) and the closest drone to

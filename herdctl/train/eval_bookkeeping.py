@@ -1,5 +1,6 @@
 """What a training run keeps of its evaluations during training (``train.eval``): when the next is due, the
-best so far (``best.zip``) and each point's ``/train/eval`` message.
+best so far (``best.zip``: the best score, :attr:`herdctl.train.periodic_eval.PeriodicEvaluator.score_name`)
+and each point's ``/train/eval`` message.
 
 The evaluation itself is :class:`herdctl.train.periodic_eval.PeriodicEvaluator`; this is the
 :class:`herdctl.train.trainer.Trainer`'s bookkeeping around it, a mixin of the trainer. Its counters live in
@@ -52,7 +53,7 @@ class EvalBookkeepingMixin:
                 next_eval=plan.train.eval.every,  # agent-steps past which the next evaluation is due
                 eval_due=False,  # one is due at the next rollout boundary
                 evals=0,  # evaluations so far
-                best_effectiveness=None,  # the best mean effectiveness at train.eval.best_at drones
+                best_score=None,  # the best score (effectiveness, or share in the paddock) at best_at drones
                 best_agent_steps=None,  # agent-steps of that evaluation (best.zip)
                 evals_wall_s=0.0,  # of which spent in evaluations
                 last_eval_steps=-1,  # agent-steps of the last evaluation (the run's end gets one if not)
@@ -76,10 +77,13 @@ class EvalBookkeepingMixin:
         counters["evals"] += 1
         counters["evals_wall_s"] = spent + point.eval_s
         counters["last_eval_steps"] = int(self.state["agent_steps"])
-        score = point.effectiveness[self.plan.train.eval.best_at]
-        best = counters["best_effectiveness"] is None or score > counters["best_effectiveness"]
+        if "best_effectiveness" in counters:  # resumed from an older revision's checkpoint: its name for it
+            counters["best_score"] = counters.pop("best_effectiveness")
+        score = point.score(self.evaluator.score_name)[self.plan.train.eval.best_at]
+        best = counters["best_score"] is None or score > counters["best_score"]
         if best:
-            counters.update(best_effectiveness=score, best_agent_steps=int(self.state["agent_steps"]))
+            counters.update(best_score=score, best_agent_steps=int(self.state["agent_steps"]))
+            counters["best_point_effectiveness"] = point.effectiveness[self.plan.train.eval.best_at]
         level = int(self.state["level"])
         message = self.evaluator.message(
             point,
@@ -91,20 +95,23 @@ class EvalBookkeepingMixin:
             level=level + 1,
             level_name=self.plan.curriculum.levels[level].name,
             best=best,
-            best_effectiveness=counters["best_effectiveness"],
+            best_score=counters["best_score"],
             best_agent_steps=counters["best_agent_steps"],
         )
         if self.mcap is not None:
             self.mcap.write_metrics(formats.TRAIN_EVAL, message, self.mcap.elapsed_s())
         if self.outputs is not None:
             self.outputs.write("eval", message, int(self.state["agent_steps"]), keep_namespaces=False)
-        counts = ", ".join(f"{c}: {point.effectiveness[c]:.1f} %" for c in self.plan.train.eval.drone_counts)
+        name = self.evaluator.score_name
+        scores = point.score(name)
+        counts = ", ".join(f"{c}: {scores[c]:.1f} %" for c in self.plan.train.eval.drone_counts)
         log.info(
-            "eval %d at %s agent-steps (%d dev episodes per count, %.0f s): %s%s",
+            "eval %d at %s agent-steps (%d dev episodes per count, %.0f s): %s %s%s",
             counters["evals"],
             f"{self.state['agent_steps']:,}",
             self.plan.train.eval.episodes,
             point.eval_s,
+            name.replace("_", " "),
             counts,
             " (best so far: best.zip)" if best else "",
         )
@@ -122,8 +129,11 @@ class EvalBookkeepingMixin:
     def _best_record(self) -> dict[str, Any]:
         """What ``best.zip`` scored and on what (the manifest's ``extra.eval_best``)."""
         cfg = self.plan.train.eval
+        assert self.evaluator is not None
         return {
-            "effectiveness": self.counters["best_effectiveness"],
+            "score_name": self.evaluator.score_name,
+            "score": self.counters["best_score"],
+            "effectiveness": self.counters.get("best_point_effectiveness"),
             "agent_steps": self.counters["best_agent_steps"],
             "drone_count": cfg.best_at,
             "episodes": cfg.episodes,

@@ -10,6 +10,10 @@ shield, episodes of ``episode_seconds`` with success endings off. The scenarios 
 so successive points differ by the weights alone; they are also the first episodes ``herdctl eval`` plays on
 the dev split, so a point compares with a full evaluation of the same weights.
 
+A point's *score*, which ``best.zip`` keeps the best of, is the task's own measure: the mean final
+effectiveness (%) when encircling, the mean final share of the herd inside the goal paddock (%) with
+``task=drive`` (an encirclement score would keep a checkpoint that rings the herd where it stands).
+
 Training is not disturbed: the evaluation plays in its own environment, on a copy of the actor, with one
 torch thread, and the NumPy, torch and Python global random streams are put back as they were, so a run with
 evaluations trains the same weights, bit for bit, as one without.
@@ -32,10 +36,12 @@ from herdctl.env import HerdingEnvCore
 from herdctl.env.config import HerdingEnvConfig
 from herdctl.protocol.episodes import episode_rows, summarise
 from herdctl.protocol.play import run_protocol
+from herdctl.tracking.formats import EVAL_SCORES
 from herdctl.train.config import PeriodicEvalConfig
 from herdctl.world.scenario import split_ids
 
 SPLIT = "dev"  # training never selects on held-out scenarios
+SCORES = EVAL_SCORES  # score name -> what it is; the task picks one (PeriodicEvaluator.score_name)
 
 
 @dataclass(frozen=True)
@@ -48,6 +54,8 @@ class EvalPoint:
         centroids, m.
     :param endings: drone count -> how many episodes ended by each reason.
     :param eval_s: wall seconds the evaluation took.
+    :param goal_fraction: drone count -> mean final share of the herd inside the goal paddock (%); empty
+        without a paddock.
     """
 
     effectiveness: dict[int, float]
@@ -55,6 +63,13 @@ class EvalPoint:
     centroid_distance: dict[int, float]
     endings: dict[int, dict[str, int]]
     eval_s: float
+    goal_fraction: dict[int, float] = dataclasses.field(default_factory=dict)
+
+    def score(self, name: str) -> dict[int, float]:
+        """Drone count -> the score ``name`` (a key of :data:`SCORES`)."""
+        if name not in SCORES:
+            raise KeyError(f"unknown score {name!r}: allowed {sorted(SCORES)}")
+        return self.effectiveness if name == "effectiveness" else self.goal_fraction
 
 
 def eval_env(env: HerdingEnvConfig, cfg: PeriodicEvalConfig) -> HerdingEnvConfig:
@@ -75,6 +90,12 @@ class PeriodicEvaluator:
     def __init__(self, env: HerdingEnvConfig, cfg: PeriodicEvalConfig) -> None:
         self.cfg = cfg
         self.env = eval_env(env, cfg)
+
+    @property
+    def score_name(self) -> str:
+        """The score ``best.zip`` keeps the best of: ``goal_fraction`` with a goal paddock (``task=drive``),
+        else ``effectiveness``."""
+        return "goal_fraction" if self.env.world.env.goal.enabled else "effectiveness"
 
     @property
     def scenario_ids(self) -> np.ndarray:
@@ -120,26 +141,34 @@ class PeriodicEvaluator:
             centroid.setdefault(int(row["drone_count"]), []).append(row["centroid_distance_final"])
             per = endings.setdefault(int(row["drone_count"]), {})
             per[row["ending"]] = per.get(row["ending"], 0) + 1
+        goal: dict[int, float] = {}
+        if self.score_name == "goal_fraction":
+            goal = {c: 100.0 * float(s["goal_fraction_final_mean"]) for c, s in summary.items()}
         return EvalPoint(
             effectiveness={c: float(s["effectiveness_mean"]) for c, s in summary.items()},
             collisions={c: int(s["collisions"]) for c, s in summary.items()},
             centroid_distance={c: float(np.mean(d)) for c, d in centroid.items()},
             endings=endings,
             eval_s=time.perf_counter() - started,
+            goal_fraction=goal,
         )
 
     def message(self, point: EvalPoint, **context: Any) -> dict[str, Any]:
         """The ``/train/eval`` message of ``point``.
 
-        Per drone count ``n``: ``drones_<n>/effectiveness`` (mean final, %), ``drones_<n>/collisions`` and
-        ``drones_<n>/endings/<reason>``; ``effectiveness`` at ``best_at``; what the scenarios are (split,
-        seed, first and last id, episodes, seconds, shield); and ``context`` (agent-steps, wall seconds,
-        the level, the best so far).
+        Per drone count ``n``: ``drones_<n>/effectiveness`` (mean final, %), with a paddock
+        ``drones_<n>/goal_fraction`` (mean final share in it, %), ``drones_<n>/collisions`` and
+        ``drones_<n>/endings/<reason>``; ``effectiveness`` and the ``score`` (named ``score_name``) at
+        ``best_at``; what the scenarios are (split, seed, first and last id, episodes, seconds, shield); and
+        ``context`` (agent-steps, wall seconds, the level, the best so far).
         """
         cfg = self.cfg
         ids = self.scenario_ids
+        name = self.score_name
         out: dict[str, Any] = {
             **context,
+            "score_name": name,
+            "score": point.score(name)[cfg.best_at],
             "effectiveness": point.effectiveness[cfg.best_at],
             "best_at": cfg.best_at,
             "eval_s": point.eval_s,
@@ -154,6 +183,8 @@ class PeriodicEvaluator:
         }
         for count in cfg.drone_counts:
             out[f"drones_{count}/effectiveness"] = point.effectiveness[count]
+            if count in point.goal_fraction:
+                out[f"drones_{count}/goal_fraction"] = point.goal_fraction[count]
             out[f"drones_{count}/collisions"] = point.collisions[count]
             out[f"drones_{count}/centroid_distance"] = point.centroid_distance[count]
             for reason, n in sorted(point.endings[count].items()):
