@@ -1,6 +1,6 @@
 """The drive task (task=drive, issue 16): the goal paddock's placement, its metrics, its success ending and
-reward terms, Strombom's drive to it, the evaluation's goal columns and the drive curriculum from an
-encirclement checkpoint."""
+reward terms, the paddock in the observation, Strombom's drive to it, the evaluation's goal columns and the
+drive curriculum from an encirclement checkpoint (its networks widened to the paddock's inputs)."""
 
 from __future__ import annotations
 
@@ -152,7 +152,9 @@ def test_eval_of_the_drive_task_writes_the_goal_metrics(tmp_path: Path) -> None:
 
 
 def test_the_drive_curriculum_trains_from_an_encirclement_checkpoint(tmp_path: Path, monkeypatch, tiny_run):
+    from herdctl.evaluate.plan import plan_evaluation
     from herdctl.tracking import RunFolder
+    from herdctl.tracking.checkpoint import read_state
     from herdctl.train.launch import train_from_args
 
     monkeypatch.chdir(tmp_path)
@@ -163,5 +165,117 @@ def test_the_drive_curriculum_trains_from_an_encirclement_checkpoint(tmp_path: P
     run = RunFolder.open(outcome.output_dir)
     assert run.manifest.status.value == "completed"
     assert sorted(p.name for p in run.checkpoints_dir.glob("level-*.zip")) == ["level-1-drive-half.zip"]
+    # The encirclement checkpoint read no paddock; the drive run's networks do (widened, then trained).
+    names = [s["name"] for s in read_state(run.checkpoints_dir / "final.zip")["observation_layout"]]
+    assert "goal_xy" in names and "goal_xy" not in [
+        s["name"] for s in read_state(start)["observation_layout"]
+    ]
+    # Evaluated with run=, it plays the drive's 180-s episodes (the fresh composition's eval would be 80 s).
+    assert plan_evaluation([f"run={outcome.output_dir}"]).eval.episode_seconds == 180.0
+    assert (
+        plan_evaluation([f"run={outcome.output_dir}", "eval.episode_seconds=3"]).eval.episode_seconds == 3.0
+    )
+    assert plan_evaluation([f"run={start.parent.parent}"]).eval.episode_seconds == 80.0
     with pytest.raises(ConfigError, match="reward=drive"):
         train_from_args([*TINY_TRAIN, "task=drive", "curriculum=drive", f"init_from={start}"])
+
+
+def test_the_paddock_is_in_the_observation_and_the_global_state() -> None:
+    """obs.goal (on with task=drive): each flying drone's vector to its paddock's centre over cattle_range,
+    onto the unit disc; the global state's, from the herd centroid over state_range; 0 in padded slots."""
+    config = env_config(compose(["task=drive", "reward=drive", "env.goal.bearing=random"]))
+    assert config.obs.goal and "goal_xy" in config_names(config)
+    core = HerdingEnvCore(config, 4, seed=2)
+    core.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        core.step(rng.uniform(-1, 1, (4, core.n_slots, 2)))
+    obs, state, w = core._obs, core.global_state(), core.world
+    assert (~w.drone_mask).any()  # padded slots among them (4-12 drones in 12 slots)
+    goal = core.layout["goal_xy"].index
+    rel = w.goal_centre[:, None, :] - w.drone_pos
+    expected = rel / np.maximum(np.linalg.norm(rel, axis=-1, keepdims=True), config.obs.cattle_range)
+    expected[~w.drone_mask] = 0.0
+    assert np.abs(expected).max() > 0.3  # the paddock is 15 m from the herd: not near zero
+    np.testing.assert_allclose(obs[..., goal], expected, atol=1e-6)
+    herd = w.goal_centre - w.cattle_pos.mean(1)
+    herd = herd / np.maximum(np.linalg.norm(herd, axis=-1, keepdims=True), config.obs.state_range)
+    np.testing.assert_allclose(state[:, core.state_layout["goal_xy"].index], herd, atol=1e-6)
+    # Without it (the encirclement default) neither holds the slice; without a paddock it is refused.
+    assert "goal_xy" not in config_names(env_config(compose([])))
+    with pytest.raises(
+        ConfigError, match=r"obs.goal=True is out of range: allowed false unless .*task=drive"
+    ):
+        env_config(compose(["obs.goal=true"]))
+
+
+def config_names(config) -> list[str]:  # noqa: ANN001
+    from herdctl.env.layout import observation_layout, state_layout
+
+    return [
+        *observation_layout(config.obs, config.world).names,
+        *state_layout(config.world, config.obs).names,
+    ]
+
+
+def test_an_encirclement_checkpoint_widens_to_the_paddocks_inputs(tiny_run) -> None:
+    """init_from only: the widened networks give the checkpoint's actions and values, whatever the paddock
+    inputs hold, and every trained weight where it was; resuming never widens."""
+    import torch as th
+
+    from herdctl.tracking.checkpoint import CheckpointError, load_zip
+    from herdctl.train.checks import check_checkpoint, checkpoint_widening
+    from herdctl.train.plan import plan_training
+    from herdctl.train.policy import SharedActorCentralCriticPolicy
+    from herdctl.train.widen import ACTOR_FIRST, CRITIC_FIRST
+
+    start = Path(tiny_run.output_dir) / "checkpoints" / "final.zip"
+    plan = plan_training(compose([*TINY_TRAIN, "task=drive", "reward=drive", "curriculum=drive"]))
+    with pytest.raises(CheckpointError, match="another observation layout .*goal_xy"):
+        check_checkpoint(start, plan)  # as a resume: refused
+    state = check_checkpoint(start, plan, widen=True)
+    spread = checkpoint_widening(state, plan)
+    assert spread is not None and spread.added == ("goal_xy", "state/goal_xy")
+    assert checkpoint_widening(state, plan_training(compose(list(TINY_TRAIN)))) is None  # nothing added
+    _, params = load_zip(start)
+    old, new = params["policy"], spread.widen(params["policy"])
+    for key, layout, narrow in (
+        (ACTOR_FIRST, spread.actor, spread.narrow_actor),
+        (CRITIC_FIRST, spread.slot, spread.narrow_slot),
+    ):
+        assert new[key].shape == (old[key].shape[0], layout.size)
+        for piece in narrow:
+            assert th.equal(new[key][:, layout[piece.name].index], old[key][:, piece.index])
+        added = [layout[name] for name in spread.added if name in layout.names]
+        assert added and all(not new[key][:, a.index].any() for a in added)
+    assert all(th.equal(new[k], old[k]) for k in old if k not in (ACTOR_FIRST, CRITIC_FIRST))
+
+    def policy(slot_layout, weights):  # noqa: ANN001, ANN202
+        from gymnasium import spaces
+
+        from herdctl.train.plan import policy_kwargs
+
+        actor = spread.actor if slot_layout is spread.slot else spread.narrow_actor
+        net = SharedActorCentralCriticPolicy(
+            spaces.Box(-1.0, 1.0, (slot_layout.size,), dtype=np.float32),
+            spaces.Box(-1.0, 1.0, (2,), dtype=np.float32),
+            lambda _: 3e-4,
+            **policy_kwargs(plan.algo, actor.size),
+        )
+        net.load_state_dict(weights)
+        return net
+
+    wide, narrow = policy(spread.slot, new), policy(spread.narrow_slot, old)
+    x = th.from_numpy(np.random.default_rng(1).uniform(-1, 1, (64, spread.slot.size)).astype(np.float32))
+    keep = th.tensor(
+        [i for p in spread.narrow_slot for i in range(*spread.slot[p.name].index.indices(spread.slot.size))]
+    )
+    with th.no_grad():
+        means = (
+            wide.get_distribution(x).distribution.mean,
+            narrow.get_distribution(x[:, keep]).distribution.mean,
+        )
+        values = (wide.predict_values(x), narrow.predict_values(x[:, keep]))
+    for a, b in (means, values):
+        np.testing.assert_allclose(a.numpy(), b.numpy(), atol=1e-6)
+    assert not np.allclose(means[0].numpy(), 0.0)  # (trained weights: not a trivially equal output)

@@ -16,6 +16,10 @@ drone_range: 8.0             # [m] neighbour vectors divided by this, clipped to
 cattle_range: 20.0           # [m] cow vectors divided by this, clipped to the unit disc (herdctl; covers
                              #     the 8-13 m spawn distance plus the herd's width)
 state_range: 20.0            # [m] global-state positions divided by this, clipped to the unit disc (herdctl)
+goal: false                  # [-] true: the goal paddock's centre relative to the drone (/ cattle_range, onto the unit
+                             #     disc) in the observation, and relative to the herd centroid in the global state;
+                             #     task=drive turns it on: nothing else the drones see says where the paddock is
+                             #     (herdctl)
 critic_clocks: false         # [-] true: the critic's global state also holds the success test's spacing hold
                              #     progress, s held / termination.success_spacing_hold in [0, 1] (the
                              #     actors never see it). herdctl departure, issue 13: neither the paper nor

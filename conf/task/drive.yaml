@@ -13,6 +13,9 @@ env:
                         #     area (herdctl)
     bearing: away       # away: beyond the herd on the ray from the origin (the drones' spawn) through its
                         #     centre, so the drones start behind the herd; random: drawn per scenario (herdctl)
+obs:
+  goal: true                   # the paddock's centre in the observation (conf/obs/default.yaml): the drones
+                               #     see only relative vectors to drones and cows otherwise (herdctl)
 termination:
   episode_seconds: 180.0       # [s] the drive target's time limit (issue 16)
   success_goal_fraction: 0.9   # [-] success (terminates) once this share of the herd is in the paddock

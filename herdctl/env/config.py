@@ -41,6 +41,7 @@ class ObservationConfig:
     cattle_range: float
     state_range: float
     critic_clocks: bool
+    goal: bool = False
 
     def validate(self, world: WorldConfig, prefix: str = "obs") -> None:
         require(
@@ -48,6 +49,18 @@ class ObservationConfig:
             f"{prefix}.critic_clocks",
             self.critic_clocks,
             "true or false (the success hold's progress in the critic's global state)",
+        )
+        require(
+            isinstance(self.goal, bool),
+            f"{prefix}.goal",
+            self.goal,
+            "true or false (the goal paddock's centre in the observation and the global state)",
+        )
+        require(
+            not self.goal or world.env.goal.enabled,
+            f"{prefix}.goal",
+            self.goal,
+            "false unless the world has a goal paddock (task=drive)",
         )
         require(
             0 <= self.neighbour_drones <= MAX_DRONES,

@@ -277,7 +277,7 @@ class HerdingEnvCore(EpisodeStateMixin):
         if self.world.has_goal:
             self._previous_goal_distance[idx] = self._goal_distance(geo.herd_centroid, idx)
         obs = np.empty((idx.size, self.n_slots, self.obs_size), dtype=np.float32)
-        self._builder.write(obs, own, geo, self._action_buffer[idx], mask)
+        self._builder.write(obs, own, geo, self._action_buffer[idx], mask, goal_dxy=self._goal_dxy(idx))
         self._obs[idx] = obs
 
     def _measure(self, idx: np.ndarray | None) -> tuple[Geometry, np.ndarray, np.ndarray]:
@@ -287,6 +287,15 @@ class HerdingEnvCore(EpisodeStateMixin):
         if idx is not None:
             pos, mask, cows, own = pos[idx], mask[idx], cows[idx], own[idx]
         return geometry(pos, mask, cows, self._k_drones, self._k_cows), own, mask
+
+    def _goal_dxy(self, idx: np.ndarray | None) -> np.ndarray | None:
+        """``(k, D, 2)`` each drone's vector to its world's goal paddock centre, m, for the observation's
+        ``goal_xy`` (``obs.goal``); None without it."""
+        if not self.config.obs.goal:
+            return None
+        w = self.world
+        centre, pos = (w.goal_centre, w.drone_pos) if idx is None else (w.goal_centre[idx], w.drone_pos[idx])
+        return centre[:, None, :] - pos
 
     def _goal_distance(self, herd_centroid: np.ndarray, idx: np.ndarray | None = None) -> np.ndarray:
         """``(k,)`` the herd centroids' ``(k, 2)`` distances to their worlds' goal paddock centres, m."""
@@ -409,7 +418,7 @@ class HerdingEnvCore(EpisodeStateMixin):
         self._previous_centroid_distance = geo.centroid_distance.copy()
         if goal_distance is not None:
             self._previous_goal_distance = goal_distance
-        self._builder.write(self._obs, own, geo, self._action_buffer, mask)
+        self._builder.write(self._obs, own, geo, self._action_buffer, mask, goal_dxy=self._goal_dxy(None))
         return StepResult(
             obs=self._obs,
             reward=rewards.total.astype(np.float32),
@@ -425,7 +434,7 @@ class HerdingEnvCore(EpisodeStateMixin):
     def observe(self) -> np.ndarray:
         """Recompute every world's observation from the world's current state; ``(W, D, obs_size)``."""
         geo, own, mask = self._measure(None)
-        self._builder.write(self._obs, own, geo, self._action_buffer, mask)
+        self._builder.write(self._obs, own, geo, self._action_buffer, mask, goal_dxy=self._goal_dxy(None))
         return self._obs
 
     def global_state(self, worlds: np.ndarray | None = None) -> np.ndarray:
@@ -450,6 +459,7 @@ class HerdingEnvCore(EpisodeStateMixin):
                 if self.config.obs.critic_clocks
                 else None
             ),
+            goal_centre=w.goal_centre[idx] if self.config.obs.goal else None,
         )
         return out
 

@@ -137,6 +137,12 @@ def observation_layout(obs: ObservationConfig, world: WorldConfig) -> Layout:
                 f"the {m} nearest cows, nearest first, (x, y) relative to this drone",
             ),
             (
+                "goal_xy" if obs.goal else "",
+                2 if obs.goal else 0,
+                f"(x, y) / {obs.cattle_range:g} m, clipped to the unit disc",
+                "the goal paddock's centre, (x, y) relative to this drone (herdctl, task=drive: obs.goal)",
+            ),
+            (
                 "action_buffer",
                 2 * b,
                 "actions as taken, in [-1, 1]; 0 before the episode's first step",
@@ -154,7 +160,8 @@ def observation_layout(obs: ObservationConfig, world: WorldConfig) -> Layout:
 
 def state_layout(world: WorldConfig, obs: ObservationConfig) -> Layout:
     """The global state of one world for a centralised critic: every drone slot and cow, the drones'
-    centroid, the fraction of the episode's time left and, with ``obs.critic_clocks``, the spacing success
+    centroid, with ``obs.goal`` the goal paddock's centre, the fraction of the episode's time left and, with
+    ``obs.critic_clocks``, the spacing success
     test's hold progress (:func:`herdctl.env.terminations.hold_progress`), last."""
     d = world.drones.max
     n = world.env.cattle.count
@@ -192,6 +199,12 @@ def state_layout(world: WorldConfig, obs: ObservationConfig) -> Layout:
                 2,
                 f"(x, y) / {rng:g} m, clipped to the unit disc",
                 "the drones' centroid relative to the herd centroid",
+            ),
+            (
+                "goal_xy" if obs.goal else "",
+                2 if obs.goal else 0,
+                f"(x, y) / {rng:g} m, clipped to the unit disc",
+                "the goal paddock's centre relative to the herd centroid (herdctl, task=drive: obs.goal)",
             ),
             ("time_left", 1, "1 at reset, 0 at the time limit", "fraction of the episode's time left"),
             (

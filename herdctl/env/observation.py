@@ -148,6 +148,9 @@ class ObservationBuilder:
     - ``neighbour_velocity`` (herdctl, off in the paper's eq. 8): each neighbour's velocity relative to this
       drone over twice the drone top speed, so in [-1, 1]; 0 when absent. Positions alone do not say
       whether a neighbour closes in, and a memoryless policy cannot difference them.
+    - ``goal_xy`` (herdctl, ``obs.goal``, task=drive): the goal paddock's centre relative to this drone over
+      ``obs.cattle_range``, onto the unit disc as the cows. Without it a drone sees only relative vectors to
+      drones and cows, so nothing says where the paddock lies.
     - ``action_buffer``: the drone's own past actions, as taken (already in [-1, 1]).
     - ``active``: 1 (a flying drone's observation; padded slots are all zero, this flag included).
 
@@ -177,6 +180,7 @@ class ObservationBuilder:
         self._relative_speed_scale = 1.0 / (2.0 * drone.max_speed)
         self._cattle = layout["cattle_xy"].index
         self._buffer = layout["action_buffer"].index if "action_buffer" in layout else None
+        self._goal = layout["goal_xy"].index if "goal_xy" in layout else None
         self._active = layout["active"].offset if "active" in layout else None
 
     def write(
@@ -187,6 +191,7 @@ class ObservationBuilder:
         action_buffer: np.ndarray,
         mask: np.ndarray,
         padded: tuple[np.ndarray, np.ndarray] | None = None,
+        goal_dxy: np.ndarray | None = None,
     ) -> None:
         """Fill ``out`` ``(W, D, obs_size)`` float32 with the observations of every slot.
 
@@ -196,6 +201,8 @@ class ObservationBuilder:
         :param action_buffer: ``(W, D, B, 2)`` past actions, newest first.
         :param mask: ``(W, D)`` bool, the drones that fly.
         :param padded: ``np.nonzero(~mask)`` if already at hand.
+        :param goal_dxy: ``(W, D, 2)`` the goal paddock's centre minus each drone's position, m; needed only
+            when the layout has ``goal_xy`` (``obs.goal``).
         """
         worlds, slots = mask.shape
         own = (own_state - self.own_offset) * self.own_scale
@@ -227,6 +234,11 @@ class ObservationBuilder:
             geo.cow_distance[..., :m],
             self.config.cattle_range,
         )
+        if self._goal is not None:
+            if goal_dxy is None:
+                raise ValueError("the observation's goal_xy slice (obs.goal) needs goal_dxy")
+            gx, gy = goal_dxy[..., 0], goal_dxy[..., 1]
+            _write_disc(out[..., self._goal], gx, gy, np.sqrt(gx * gx + gy * gy), self.config.cattle_range)
         if self._buffer is not None:
             out[..., self._buffer] = action_buffer.reshape(worlds, slots, -1)
         if self._active is not None:
@@ -247,6 +259,7 @@ def write_global_state(
     cattle_vel: np.ndarray,
     time_left: np.ndarray,
     success_hold: np.ndarray | None = None,
+    goal_centre: np.ndarray | None = None,
 ) -> None:
     """Fill ``out`` ``(W, state_size)`` with the global state of every world (for a centralised critic).
 
@@ -257,6 +270,8 @@ def write_global_state(
     :param success_hold: ``(W,)`` the spacing success test's hold progress in [0, 1]
         (:func:`herdctl.env.terminations.hold_progress`); needed only when ``layout`` has its slice
         (``obs.critic_clocks``).
+    :param goal_centre: ``(W, 2)`` each world's goal paddock centre, m; needed only when ``layout`` has
+        its ``goal_xy`` slice (``obs.goal``).
     """
     worlds, slots = drone_mask.shape
     n = cattle_pos.shape[1]
@@ -279,6 +294,12 @@ def write_global_state(
     gx = rx.sum(1) / count
     gy = ry.sum(1) / count
     _write_disc(out[:, layout["drone_centroid"].index], gx, gy, np.sqrt(gx * gx + gy * gy), scale)
+    if "goal_xy" in layout:
+        if goal_centre is None:
+            raise ValueError("the global state's goal_xy slice (obs.goal) needs goal_centre")
+        qx = goal_centre[:, 0] - herd[:, 0]
+        qy = goal_centre[:, 1] - herd[:, 1]
+        _write_disc(out[:, layout["goal_xy"].index], qx, qy, np.sqrt(qx * qx + qy * qy), scale)
     out[:, layout["time_left"].index][:, 0] = time_left
     if "success_hold" in layout:
         if success_hold is None:

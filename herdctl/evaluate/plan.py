@@ -93,6 +93,7 @@ def plan_evaluation(args: Sequence[str]) -> EvalPlan:
         if controller == "rl":
             trained = read_state(checkpoint)["config"]
             config = _with_run_groups(fresh, trained, overrides)
+            config = _with_task_episodes(config, trained, overrides)
     elif controller == "rl":
         raise ConfigError("controller=rl needs run=<run folder or checkpoint> to evaluate")
     evaluation = from_mapping(EvalConfig, config.get("eval", {}), "eval")
@@ -159,6 +160,20 @@ def _with_run_groups(
         if key.startswith("shield.") and "shield" not in keys:
             OmegaConf.update(conf, key, yaml.safe_load(override.partition("=")[2]))
     return to_container(conf)
+
+
+def _with_task_episodes(
+    config: dict[str, Any], trained: dict[str, Any], overrides: Sequence[str]
+) -> dict[str, Any]:
+    """A drive run (``task=drive``: its env has a goal paddock) is evaluated on its task's episodes: the
+    trained config's ``eval.episode_seconds`` (180 s), which the fresh composition, without ``task=drive``,
+    would set to the encirclement protocol's 80 s. An ``eval.episode_seconds=`` override still wins."""
+    goal = ((trained.get("env") or {}).get("goal") or {}).get("task")
+    given = any(o.partition("=")[0].lstrip("+") == "eval.episode_seconds" for o in overrides)
+    seconds = (trained.get("eval") or {}).get("episode_seconds")
+    if goal != "drive" or given or seconds is None:
+        return config
+    return {**config, "eval": {**config.get("eval", {}), "episode_seconds": seconds}}
 
 
 def _config_groups() -> set[str]:

@@ -25,23 +25,42 @@ from herdctl.train.plan import (
     training_memory,
 )
 from herdctl.train.policy import SharedActorCentralCriticPolicy
+from herdctl.train.widen import Widening, widening
 
 
-def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
+def checkpoint_widening(state: dict[str, Any], plan: TrainingPlan) -> Widening | None:
+    """The :class:`~herdctl.train.widen.Widening` that starts ``plan`` from a checkpoint of state ``state``
+    trained without inputs this config adds (``obs.goal``), or None where the checkpoint's observation
+    layout is not that narrower one (the same as this config's included: nothing to widen)."""
+    spread = widening(plan.env)
+    if spread is None:
+        return None
+    saved = [(s["name"], s["offset"], s["length"]) for s in state.get("observation_layout", [])]
+    return spread if saved == [(s.name, s.offset, s.length) for s in spread.narrow_actor] else None
+
+
+def check_checkpoint(path: str | Path, plan: TrainingPlan, widen: bool = False) -> dict[str, Any]:
     """The state of checkpoint ``path`` if it can start or continue a run of ``plan``: readable, of the same
     observation layout, and with networks of the config's shapes. :class:`CheckpointError` names the
-    first difference. Nothing is built but the policy's networks."""
+    first difference. Nothing is built but the policy's networks.
+
+    :param widen: a new run (``init_from``): a checkpoint trained without inputs this config adds also fits
+        (:mod:`herdctl.train.widen`), checked with its networks widened.
+    """
     path = Path(path)
     state = read_state(path)
     actor = observation_layout(plan.env.obs, plan.env.world)
-    check_layout(path, state, actor, "use a config with its env and obs groups")
+    spread = checkpoint_widening(state, plan) if widen else None
+    if spread is None:
+        check_layout(path, state, actor, "use a config with its env and obs groups")
     data, params = load_zip(path)
     slot = slot_size(plan.env)
+    expected = slot if spread is None else spread.narrow_slot.size  # the checkpoint's own, before widening
     shape = getattr(data.get("observation_space") if data else None, "shape", None)
-    if shape != (slot,):
+    if shape != (expected,):
         clocks = _critic_clocks_clash(state, plan)
         raise CheckpointError(
-            f"checkpoint {path} expects observations of shape {shape}, this config makes ({slot},): "
+            f"checkpoint {path} expects observations of shape {shape}, this config makes ({expected},): "
             + (clocks or "the global state's layout differs (env or obs group)")
         )
     policy = SharedActorCentralCriticPolicy(
@@ -51,7 +70,7 @@ def check_checkpoint(path: str | Path, plan: TrainingPlan) -> dict[str, Any]:
         **policy_kwargs(plan.algo, actor.size, critic_added(plan.env)),
     )
     try:
-        policy.load_state_dict(params["policy"])
+        policy.load_state_dict(params["policy"] if spread is None else spread.widen(params["policy"]))
     except (KeyError, RuntimeError) as exc:
         detail = str(exc).strip().splitlines()
         first = detail[1].strip() if len(detail) > 1 else detail[0] if detail else type(exc).__name__
@@ -88,5 +107,5 @@ def validate_training(cfg: DictConfig | dict[str, Any]) -> TrainingPlan:
     require_memory(training_memory(plan), "this training run", plan.config, SIZE_KEYS)
     init_from = plan.config.get("init_from")
     if init_from:
-        check_checkpoint(init_from, plan)
+        check_checkpoint(init_from, plan, widen=True)
     return plan

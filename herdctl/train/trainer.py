@@ -51,7 +51,7 @@ from herdctl.train.boundary import (
     set_return_rms,
 )
 from herdctl.train.callback import CurriculumCallback
-from herdctl.train.checks import check_checkpoint
+from herdctl.train.checks import check_checkpoint, checkpoint_widening
 from herdctl.train.curriculum import PromotionTracker
 from herdctl.train.display import Snapshot, TrainingDisplay
 from herdctl.train.eval_bookkeeping import EvalBookkeepingMixin
@@ -219,10 +219,21 @@ class Trainer(EvalBookkeepingMixin):
 
     def _init_weights(self, path: Path) -> None:
         """A new run from another's weights (``init_from``): the policy and the return normaliser's
-        statistics; the optimizer, random streams and counters are this run's own."""
-        _, params = self._load_zip(path)
-        self.model.policy.load_state_dict(params["policy"])
-        saved = read_state(path)
+        statistics; the optimizer, random streams and counters are this run's own. A checkpoint trained
+        without inputs this config adds (``obs.goal``) starts it with zero weights on them
+        (:mod:`herdctl.train.widen`)."""
+        saved = check_checkpoint(path, self.plan, widen=True)
+        _, params = load_zip(path)
+        spread = checkpoint_widening(saved, self.plan)
+        policy = params["policy"]
+        if spread is not None:
+            policy = spread.widen(policy)
+            log.info(
+                "init_from %s: its networks read no %s; those inputs start with zero weights",
+                path,
+                ", ".join(spread.added),
+            )
+        self.model.policy.load_state_dict(policy)
         if isinstance(self.vec, ReturnNormalizer) and saved.get("return_rms"):
             set_return_rms(self.vec, saved["return_rms"])
 
