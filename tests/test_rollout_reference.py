@@ -47,7 +47,9 @@ BIG = ["env.cattle.count=200", "drones.min=24", "drones.max=24", "shield=full"]
 CASES: dict[str, list[str]] = {
     "paper_16x8": ["env.cattle.count=16", "drones.min=8", "drones.max=8", "shield=full"],
     "big_200x24": BIG,
-    "big_panic_drive": [*BIG, "env/cattle=panic", "task=drive", "reward=drive"],
+    # obs.goal=false: recorded before task=drive put the paddock in the observation (80eb5d0); the world's
+    # and the reward's bits are what this case pins, and the goal slice is tested in test_drive.py
+    "big_panic_drive": [*BIG, "env/cattle=panic", "task=drive", "reward=drive", "obs.goal=false"],
 }
 # What 3c9fbd0 ran to record each case (bit for bit): past 64 cows its every-pair test, in index order.
 RECORDED: dict[str, list[str]] = {

@@ -41,7 +41,7 @@ class ObservationConfig:
     cattle_range: float
     state_range: float
     critic_clocks: bool
-    goal: bool = False
+    goal: bool
 
     def validate(self, world: WorldConfig, prefix: str = "obs") -> None:
         require(
