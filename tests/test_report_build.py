@@ -77,6 +77,15 @@ def test_the_drive_figure_is_drawn_from_drive_evaluations_only(
     assert groups == [("strombom", 4), ("strombom", 8)]
     assert all(len(g.paths) == 4 for g in drive.data.drive)  # one herd path per episode
     assert "](drive.png)" in drive.markdown.read_text()
+    # The same evaluation twice: two rows, each folder's own (not one pooled row of both).
+    copy = tmp_path / "again" / drive_eval.name
+    shutil.copytree(drive_eval, copy)
+    twice = make_report([drive_eval, copy], tmp_path / "twice", ReportOptions(resamples=50))
+    labels = sorted({g.controller for g in twice.data.drive})
+    assert len(labels) == 2 and all(label.startswith("strombom [") for label in labels)
+    assert all(len(g.paths) == 4 for g in twice.data.drive)
+    (table,) = [t for s in twice.sections for t in s.tables if t.title == "Drive: the herd into the paddock"]
+    assert len(table.rows) == 4 and {r[3] for r in table.rows} == {"4"}  # 2 folders x 2 counts, 4 each
 
 
 def test_the_html_embeds_every_figure_and_the_markdown_links_them(report) -> None:  # noqa: ANN001

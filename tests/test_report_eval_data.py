@@ -199,3 +199,11 @@ def test_figure5_defaults_to_the_learned_controller_at_8_drones_with_a_scene(
         ep.choose_episode(sources, labels, table, drone_count=6)
     with pytest.raises(ReportInputError, match="has no episode 50"):
         ep.choose_episode(sources, labels, table, episode=50)
+
+
+def test_labels_of_folders_with_the_same_name_and_parent_go_up_until_they_differ(tmp_path: Path) -> None:
+    """Two drive runs' evaluations are both <run>/evals/test8-full: their labels must still differ (else the
+    tables keyed by label pool them into one row)."""
+    paths = [tmp_path / "a-run" / "evals" / "test8", tmp_path / "b-run" / "evals" / "test8", tmp_path / "cbf"]
+    assert ev._distinct_tails(paths) == ["a-run/evals/test8", "b-run/evals/test8", "cbf"]
+    assert ev._distinct_tails([tmp_path / "x" / "y", tmp_path / "z" / "y"]) == ["x/y", "z/y"]

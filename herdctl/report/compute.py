@@ -3,6 +3,7 @@ what :func:`~herdctl.report.inputs.load_inputs` gave it and returns them all (:c
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 from herdctl.report import episode_data as ep
@@ -126,7 +127,16 @@ def _compute_eval(data: ReportData, options: ReportOptions) -> None:
     )
     data.episode = choice
     data.episode_figure = _episode_figure(data, choice)
-    data.drive = ep.drive_groups([s for source in sources for s in source.series])
+    # One drive group per controller of each folder (its label), as the other tables: two drive runs'
+    # evaluations of "rl" are two rows, not one pooled row
+    data.drive = ep.drive_groups(
+        [
+            dataclasses.replace(s, controller=lab.label)
+            for lab in data.labels
+            for s in sources[lab.source].series
+            if s.controller == lab.controller
+        ]
+    )
 
 
 def _episode_figure(data: ReportData, choice: ep.EpisodeChoice) -> ep.EpisodeFigure:

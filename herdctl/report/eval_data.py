@@ -15,6 +15,7 @@ several folders hold the same controller (seeds, checkpoints). Pure functions th
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -56,15 +57,26 @@ def source_labels(sources: Sequence[EvalSource]) -> list[Label]:
     count: dict[str, int] = {}
     for _, c in pairs:
         count[c] = count.get(c, 0) + 1
-    names = [s.name for s in sources]
+    wheres = _distinct_tails([s.path for s in sources])
     labels = []
     for i, c in pairs:
-        if count[c] == 1:
-            labels.append(Label(c, c, i))
-            continue
-        where = names[i] if names.count(names[i]) == 1 else f"{sources[i].path.parent.name}/{names[i]}"
-        labels.append(Label(f"{c} [{where}]", c, i))
+        labels.append(Label(c, c, i) if count[c] == 1 else Label(f"{c} [{wheres[i]}]", c, i))
     return labels
+
+
+def _distinct_tails(paths: Sequence[Path]) -> list[str]:
+    """Each path's shortest tail (its name, then its parent's too, ...) that no other path shares, e.g.
+    ``a-run/evals/test8`` beside ``b-run/evals/test8``."""
+    parts = [p.resolve().parts for p in paths]
+    tails = []
+    for i, mine in enumerate(parts):
+        depth = 1
+        while depth < len(mine) and any(
+            other[-depth:] == mine[-depth:] for j, other in enumerate(parts) if j != i
+        ):
+            depth += 1
+        tails.append("/".join(mine[-depth:]))
+    return tails
 
 
 def combined_table(sources: Sequence[EvalSource], labels: Sequence[Label]) -> EpisodeTable:
