@@ -296,7 +296,10 @@ DRIVE = ("task=drive", "reward=drive", "env.goal.distance=2.0", "env.goal.radius
 
 
 def test_a_drive_runs_score_is_the_share_of_the_herd_in_the_paddock(tiny_run) -> None:
-    plan = plan_training(compose([*TINY_TRAIN, *DRIVE, *EVAL, "train.eval.drone_counts=[8]"]))
+    # obs.goal=false: the encirclement checkpoint flies as it is (no paddock inputs to widen to)
+    plan = plan_training(
+        compose([*TINY_TRAIN, *DRIVE, *EVAL, "train.eval.drone_counts=[8]", "obs.goal=false"])
+    )
     evaluator = PeriodicEvaluator(plan.env, plan.train.eval)
     assert evaluator.score_name == "goal_fraction"
     assert PeriodicEvaluator(
