@@ -187,6 +187,49 @@ class RewardModel:
         self.weights = {name: weights[TERM_WEIGHT[name]] for name in TERM_NAMES}
         self.uses_ring = any(self.weights[name] != 0.0 for name in RING_TERMS)
         self.uses_goal = any(self.weights[name] != 0.0 for name in GOAL_TERMS)
+        self._constants, self._flags = self._kernel_parameters()
+        self._weight_vector = np.array([self.weights[name] for name in TERM_NAMES], dtype=float)
+        self._sines = np.empty(0)  # sin(pi / n) per active drone count n, grown on first use
+
+    def _kernel_parameters(self) -> tuple[np.ndarray, int]:
+        """The constants (``reward_kernel.C_*``) and flag bits (``F_*``) of :mod:`herdctl.env.reward_kernel`'s
+        loops, each constant computed as the NumPy code computes it (the same Python float)."""
+        from herdctl.env import reward_kernel as rk
+        from herdctl.env.rewards import _continuity
+
+        cfg = self.config
+        dd, dc, simple, ring = cfg.drone_drone, cfg.drone_cattle, cfg.drone_drone_simple, cfg.ring
+        c = np.zeros(rk.N_CONSTANTS)
+        c[rk.C_DD_D_STAR], c[rk.C_DD_SIGMA], c[rk.C_DD_P_COLL] = dd.d_star, dd.sigma, dd.p_coll
+        c[rk.C_DD_R_COLL], c[rk.C_DD_R_L] = dd.r_coll, dd.r_l
+        c[rk.C_DD_LONG_SCALE] = -1.0 / (dd.r_max - dd.r_l)
+        c[rk.C_DD_LONG_GAIN], c[rk.C_DD_BONUS] = dd.long_range_gain, dd.distance_bonus
+        c[rk.C_DD_PEAK] = 1.0 if self.drone_drone_peak is None else self.drone_drone_peak
+        c[rk.C_DC_A], c[rk.C_DC_B], c[rk.C_DC_D] = dc.a, dc.b, dc.d
+        c[rk.C_DC_NEAR_DIV] = 2.0 * dc.c * dc.c
+        c[rk.C_DC_CLOSE_DIV] = 2.0 * dc.k * dc.k
+        c[rk.C_DC_NEG_LAM], c[rk.C_DC_R0], c[rk.C_DC_CONT] = -dc.lam, dc.r0, _continuity(dc)
+        c[rk.C_DC_PEAK] = 1.0 if self.drone_cattle_peak is None else self.drone_cattle_peak
+        c[rk.C_CENTROID_GAIN], c[rk.C_CENTROID_MAX] = cfg.centroid.gain, self.max_centroid_change
+        c[rk.C_CENTRING_SCALE] = cfg.centring.scale
+        c[rk.C_RING_STANDOFF], c[rk.C_RING_SCALE] = ring.standoff, ring.radius_scale
+        c[rk.C_RING_SIGMA], c[rk.C_RING_SAFETY] = ring.spacing_sigma, ring.safety_distance
+        c[rk.C_SIMPLE_LOWER] = dd.d_star * (1.0 - simple.tolerance)
+        c[rk.C_SIMPLE_UPPER] = dd.d_star * (1.0 + simple.tolerance)
+        c[rk.C_SIMPLE_MAX_RANGE] = simple.max_range
+        c[rk.C_GOAL_STEP] = np.nan if self.max_herd_step is None else self.max_herd_step
+        bits = {
+            rk.F_NORMALISE_DD: self.drone_drone_peak is not None,
+            rk.F_NORMALISE_DC: self.drone_cattle_peak is not None,
+            rk.F_SIMPLE: self.weights["drone_drone_simple"] != 0.0,
+            rk.F_TEAM: cfg.team_average,
+            rk.F_RING: self.uses_ring,
+            rk.F_ALIVE: self.weights["alive"] != 0.0,
+            rk.F_ENCLOSURE: self.needs_enclosure,
+            rk.F_GOAL: self.uses_goal,
+            rk.F_DD_BONUS: bool(dd.distance_bonus),
+        }
+        return c, sum(bit for bit, on in bits.items() if on)
 
     @property
     def needs_enclosure(self) -> bool:
@@ -227,7 +270,114 @@ class RewardModel:
         previous_goal_distance: np.ndarray | None = None,
         goal_fraction: np.ndarray | None = None,
     ) -> RewardTerms:
-        """All terms and the weighted total of one step.
+        """All terms and the weighted total of one step (every term's formula: the module's docstring).
+
+        Two compiled loops around one ``np.exp`` (:mod:`herdctl.env.reward_kernel`), the same bits as
+        :meth:`compute_numpy`, which documents the arguments.
+        """
+        from herdctl.env import reward_kernel as rk
+
+        if self.needs_enclosure and enclosed_fraction is None:
+            raise ValueError("the enclosure term needs enclosed_fraction")
+        if self.uses_ring and (drone_xy is None or cattle_xy is None or herd_centroid is None):
+            raise ValueError("the ring terms need drone_xy, cattle_xy and herd_centroid")
+        if self.uses_goal:
+            if goal_distance is None or previous_goal_distance is None or goal_fraction is None:
+                raise ValueError(
+                    "the goal terms need task=drive: goal_distance, its previous value, goal_fraction"
+                )
+            if self.max_herd_step is None:
+                raise ValueError("the goal_progress term needs max_herd_step")
+        cfg = self.config
+        # As the NumPy code's slices [..., :k], which keep at most the columns there are.
+        columns = neighbour_distance.shape[-1]
+        kd = min(cfg.drone_drone.neighbours, columns)
+        kc = min(cfg.drone_cattle.nearest_cows, cow_distance.shape[-1])
+        ks = min(cfg.ring.spacing_neighbours, columns) if self.uses_ring else 0
+        worlds, slots = mask.shape
+        if self.uses_ring and self._sines.size < slots:
+            self._sines = rk.sin_table(slots)
+        # Arrays the loops do not read (their term off or their input not given) as placeholders.
+        none_w = centroid_distance
+        none_wd = mask
+        unused_xy = np.empty((worlds, 0, 2))
+        args = rk.exponents(
+            neighbour_distance,
+            neighbour_valid,
+            cow_distance,
+            centroid_distance,
+            mask,
+            unused_xy if drone_xy is None else drone_xy,
+            unused_xy if cattle_xy is None else cattle_xy,
+            np.empty((worlds, 2)) if herd_centroid is None else herd_centroid,
+            self._constants,
+            self._flags,
+            kd,
+            kc,
+            ks,
+            self._sines,
+        )
+        given = (
+            (time_limit is not None) * rk.G_TIME_LIMIT
+            | (bonus_success is not None) * rk.G_SUCCESS
+            | (shield_changed is not None) * rk.G_SHIELD_CHANGED
+            | (shield_change is not None) * rk.G_SHIELD_CHANGE
+        )
+        out, total = rk.terms(
+            np.exp(args),
+            neighbour_distance,
+            neighbour_valid,
+            cow_distance,
+            centroid_distance,
+            previous_centroid_distance,
+            bonus_centroid,
+            bonus_herding,
+            failed,
+            failed if time_limit is None else time_limit,
+            none_w if bonus_success is None else bonus_success,
+            none_w if enclosed_fraction is None else np.asarray(enclosed_fraction, dtype=float).reshape(-1),
+            none_wd if shield_changed is None else shield_changed,
+            np.zeros(mask.shape) if shield_change is None else shield_change,
+            none_w if goal_distance is None else np.asarray(goal_distance, dtype=float).reshape(-1),
+            none_w if previous_goal_distance is None else previous_goal_distance,
+            none_w if goal_fraction is None else np.asarray(goal_fraction, dtype=float).reshape(-1),
+            mask,
+            self._constants,
+            self._flags,
+            given,
+            kd,
+            kc,
+            ks,
+            self._weight_vector,
+        )
+        return RewardTerms(terms=dict(zip(TERM_NAMES, out, strict=True)), total=total)
+
+    def compute_numpy(
+        self,
+        *,
+        mask: np.ndarray,
+        neighbour_distance: np.ndarray,
+        neighbour_valid: np.ndarray,
+        cow_distance: np.ndarray,
+        centroid_distance: np.ndarray,
+        previous_centroid_distance: np.ndarray,
+        bonus_centroid: np.ndarray,
+        bonus_herding: np.ndarray,
+        failed: np.ndarray,
+        time_limit: np.ndarray | None = None,
+        bonus_success: np.ndarray | None = None,
+        drone_xy: np.ndarray | None = None,
+        cattle_xy: np.ndarray | None = None,
+        herd_centroid: np.ndarray | None = None,
+        enclosed_fraction: np.ndarray | None = None,
+        shield_changed: np.ndarray | None = None,
+        shield_change: np.ndarray | None = None,
+        goal_distance: np.ndarray | None = None,
+        previous_goal_distance: np.ndarray | None = None,
+        goal_fraction: np.ndarray | None = None,
+    ) -> RewardTerms:
+        """:meth:`compute` in NumPy, term by term (:mod:`herdctl.env.rewards`' functions): the reference the
+        compiled loops are tested against, bit for bit.
 
         :param mask: ``(W, D)`` bool, the drones that fly.
         :param neighbour_distance: ``(W, D, K)`` distances to the nearest other drones (at least
