@@ -25,7 +25,7 @@ COLLISION_DISTANCE = 0.2  # m
 
 def _batch(xy: np.ndarray) -> tuple[np.ndarray, bool]:
     xy = np.asarray(xy, dtype=float)
-    if xy.ndim == 2:
+    if xy.ndim == 2 and xy.shape[-1] == 2:
         return xy[None], True
     if xy.ndim != 3 or xy.shape[-1] != 2:
         raise ValueError(f"expected positions of shape (n, 2) or (W, n, 2), got {xy.shape}")
@@ -74,14 +74,88 @@ def enclosed(
     The polygon joins the active drones in angular order around their centroid; with fewer than 3 active
     drones nothing is enclosed.
     """
+    return _enclosure(drones_xy, cattle_xy, drone_mask)[0]
+
+
+def _enclosure(
+    drones_xy: np.ndarray, cattle_xy: np.ndarray, drone_mask: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`enclosed` ``(W, n)`` and the number of enclosed cows per world ``(W,)`` int64.
+
+    The polygon is :func:`angular_order`'s, built by two compiled loops (:func:`_offsets`,
+    :func:`_polygon`) around NumPy's ``arctan2`` and ``hypot`` of the same strided views as there, so
+    that the angles keep their bits (NumPy's SIMD versions differ from the C library's in the last bit).
+    """
     drones, _ = _batch(drones_xy)
     cows, _ = _batch(cattle_xy)
-    m = _mask(drone_mask, drones.shape[:2])
-    order = angular_order(drones, m)
-    poly = np.ascontiguousarray(np.take_along_axis(drones, order[..., None], axis=1))  # (W, D, 2)
+    m = np.ascontiguousarray(_mask(drone_mask, drones.shape[:2]))
+    drones = np.ascontiguousarray(drones)
+    offsets, polygon, winding = _compiled_enclosure()
+    rel = offsets(drones, m)  # (W, D, 2), as angular_order's
+    poly, count = polygon(drones, m, np.arctan2(rel[..., 1], rel[..., 0]), np.hypot(rel[..., 0], rel[..., 1]))
     out = np.empty(cows.shape[:2], dtype=bool)
-    _compiled_winding()(poly, m.sum(1), np.ascontiguousarray(cows), EDGE_TOLERANCE, out)
-    return out
+    winding(poly, count, np.ascontiguousarray(cows), EDGE_TOLERANCE, out)
+    return out, np.add.reduce(out, axis=-1)
+
+
+def _offsets(drones, mask):  # type: ignore[no-untyped-def]
+    """``(W, D, 2)`` each drone's position ``drones (W, D, 2)`` relative to the centroid of its world's
+    flying drones ``mask (W, D)`` (NaN without one): :func:`centroid`'s sums, from +0.0 in slot order as
+    NumPy's sum over that axis adds, then its division."""
+    worlds, slots, _ = drones.shape
+    rel = np.empty((worlds, slots, 2))
+    for w in range(worlds):
+        sx = 0.0
+        sy = 0.0
+        count = 0
+        for d in range(slots):
+            f = 1.0 if mask[w, d] else 0.0
+            sx += drones[w, d, 0] * f
+            sy += drones[w, d, 1] * f
+            count += 1 if mask[w, d] else 0
+        cx = sx / count
+        cy = sy / count
+        for d in range(slots):
+            rel[w, d, 0] = drones[w, d, 0] - cx
+            rel[w, d, 1] = drones[w, d, 1] - cy
+    return rel
+
+
+def _polygon(drones, mask, angle, radius):  # type: ignore[no-untyped-def]
+    """The polygon ``(W, D, 2)`` of :func:`enclosed` (the drones taken in :func:`angular_order`: by angle,
+    then radius, then slot, the padded slots last) and its vertex counts ``(W,)``, from the angles and
+    radii ``(W, D)`` of the drones around their centroid. A stable insertion sort: a handful of drones."""
+    worlds, slots, _ = drones.shape
+    poly = np.empty((worlds, slots, 2))
+    count = np.zeros(worlds, dtype=np.int64)
+    order = np.empty(slots, dtype=np.int64)
+    keys = np.empty(slots)
+    ties = np.empty(slots)
+    for w in range(worlds):
+        for d in range(slots):
+            flying = mask[w, d]
+            count[w] += 1 if flying else 0
+            a = angle[w, d] if flying else np.inf
+            r = radius[w, d] if flying else np.inf
+            t = d
+            while t > 0:  # NumPy's order of floats: NaN last
+                ka, kr = keys[t - 1], ties[t - 1]
+                a_first = a < ka or (ka != ka and a == a)
+                k_first = ka < a or (a != a and ka == ka)
+                r_first = r < kr or (kr != kr and r == r)
+                if not (a_first or (not k_first and r_first)):
+                    break
+                keys[t] = keys[t - 1]
+                ties[t] = ties[t - 1]
+                order[t] = order[t - 1]
+                t -= 1
+            keys[t] = a
+            ties[t] = r
+            order[t] = d
+        for k in range(slots):
+            poly[w, k, 0] = drones[w, order[k], 0]
+            poly[w, k, 1] = drones[w, order[k], 1]
+    return poly, count
 
 
 def _winding(poly, count, cows, tol, out):  # type: ignore[no-untyped-def]
@@ -129,6 +203,15 @@ def _compiled_winding():  # type: ignore[no-untyped-def]
     return compiled(_winding)
 
 
+@functools.cache
+def _compiled_enclosure():  # type: ignore[no-untyped-def]
+    """:func:`_offsets`, :func:`_polygon` and :func:`_winding`, compiled on first use as
+    :func:`_compiled_winding` is."""
+    from herdctl.jit import compiled
+
+    return compiled(_offsets), compiled(_polygon), _compiled_winding()
+
+
 def effectiveness(
     drones_xy: np.ndarray, cattle_xy: np.ndarray, drone_mask: np.ndarray | None = None
 ) -> np.ndarray | float:
@@ -138,8 +221,9 @@ def effectiveness(
     than 3 active drones score 0. Returns a float for one world, ``(W,)`` for a batch.
     """
     _, single = _batch(drones_xy)
-    inside = enclosed(drones_xy, cattle_xy, drone_mask)
-    return _unbatch(100.0 * inside.mean(-1), single)
+    inside, count = _enclosure(drones_xy, cattle_xy, drone_mask)
+    # count / n is inside.mean(-1) to the bit (an exact integer over n), without np.mean's Python layers.
+    return _unbatch(100.0 * (count / inside.shape[-1]), single)
 
 
 def centroid_distance(

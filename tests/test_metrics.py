@@ -98,3 +98,51 @@ def test_herd_fragmentation_counts_connected_groups() -> None:
 def test_bad_shapes_are_rejected() -> None:
     with pytest.raises(ValueError, match=r"\(n, 2\) or \(W, n, 2\)"):
         metrics.effectiveness(np.zeros((4, 3)), np.zeros((2, 2)))
+
+
+def _enclosed_numpy(drones: np.ndarray, cows: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """The NumPy construction of :func:`metrics.enclosed`'s polygon (angular_order, take_along_axis),
+    then the winding loop: the reference of its compiled polygon."""
+    order = metrics.angular_order(drones, mask)
+    poly = np.ascontiguousarray(np.take_along_axis(drones, order[..., None], axis=1))
+    out = np.empty(cows.shape[:2], dtype=bool)
+    metrics._compiled_winding()(poly, mask.sum(1), np.ascontiguousarray(cows), metrics.EDGE_TOLERANCE, out)
+    return out
+
+
+@pytest.mark.parametrize("worlds,slots", [(1, 1), (1, 3), (1, 24), (4, 5), (7, 12)])
+def test_compiled_polygon_is_angular_orders_bit_for_bit(worlds: int, slots: int) -> None:
+    rng = np.random.default_rng(worlds * 100 + slots)
+    _, polygon, _ = metrics._compiled_enclosure()
+    for trial in range(40):
+        drones = rng.normal(0.0, 3.0, (worlds, slots, 2))
+        if slots > 2:
+            drones[:, 1] = drones[:, 0]  # coincident drones: the same angle and radius
+            drones[:, 2] = 2.0 * drones[:, 0]  # collinear: the same angle (about), a larger radius
+        if trial % 4 == 0:
+            drones = np.round(drones)  # grid points: exact ties of angles
+        count = rng.integers(0, slots + 1, worlds)  # 0: no drone (NaN centroid), padded slots after
+        mask = np.arange(slots)[None] < count[:, None]
+        if trial % 5 == 0:
+            mask = (
+                rng.random((worlds, slots)) < 0.6
+            )  # gaps anywhere: angular_order does not need slots in order
+        cows = rng.normal(0.0, 3.0, (worlds, 50, 2))
+        # The compiled polygon is the NumPy one, vertex for vertex.
+        rel = metrics._compiled_enclosure()[0](drones, mask)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            expected_rel = drones - metrics.centroid(drones, mask)[:, None, :]
+        np.testing.assert_array_equal(rel, expected_rel)
+        poly, vertices = polygon(
+            drones, mask, np.arctan2(rel[..., 1], rel[..., 0]), np.hypot(rel[..., 0], rel[..., 1])
+        )
+        with np.errstate(invalid="ignore", divide="ignore"):
+            order = metrics.angular_order(drones, mask)
+        np.testing.assert_array_equal(poly, np.take_along_axis(drones, order[..., None], axis=1))
+        np.testing.assert_array_equal(vertices, mask.sum(1))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            expected = _enclosed_numpy(drones, cows, mask)
+            np.testing.assert_array_equal(metrics.enclosed(drones, cows, mask), expected)
+            np.testing.assert_array_equal(
+                metrics.effectiveness(drones, cows, mask), 100.0 * expected.mean(-1)
+            )
