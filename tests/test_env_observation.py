@@ -211,3 +211,44 @@ def test_neighbour_velocity_is_relative_and_follows_the_neighbour_order():
     expected = np.concatenate([vel[0] - vel[2], vel[1] - vel[2], [0, 0, 0, 0]]) / (2 * 2.5)
     np.testing.assert_allclose(lay["neighbour_velocity"].of(obs[2]), expected, atol=1e-6)
     assert np.abs(lay["neighbour_velocity"].of(obs)).max() <= 1.0
+
+
+VELOCITY = preset_config(ObservationConfig, "obs", "obs/velocity")
+
+
+@pytest.mark.parametrize(
+    "obs",
+    [
+        EQ8,
+        VELOCITY,
+        dataclasses.replace(VELOCITY, neighbour_drones=8, nearby_cattle=5, active_flag=False),
+        dataclasses.replace(EQ8, neighbour_flags=False, action_buffer_seconds=0.0),
+        dataclasses.replace(VELOCITY, neighbour_drones=0),
+    ],
+    ids=["eq8", "velocity", "more-neighbours", "no-flags-no-buffer", "no-neighbours"],
+)
+def test_compiled_writer_is_write_numpy_bit_for_bit(obs: ObservationConfig) -> None:
+    from herdctl.env.observation import ObservationBuilder, geometry
+
+    rng = np.random.default_rng(obs.neighbour_drones)
+    for worlds, slots, cows in ((1, 1, 3), (1, 24, 40), (3, 6, 16), (5, 12, 9)):
+        world = WorldConfig(drones=DronesConfig(min=1, max=slots))
+        world = dataclasses.replace(
+            world,
+            env=dataclasses.replace(world.env, cattle=dataclasses.replace(world.env.cattle, count=cows)),
+        )
+        builder = ObservationBuilder(observation_layout(obs, world), obs, world)
+        count = rng.integers(1, slots + 1, worlds)
+        mask = np.arange(slots)[None] < count[:, None]
+        pos = rng.normal(0.0, 8.0, (worlds, slots, 2))
+        pos[:, -1] = pos[:, 0]  # coincident drones (or the one drone with itself)
+        cattle = rng.normal(0.0, 15.0, (worlds, cows, 2))  # some past cattle_range
+        geo = geometry(pos, mask, cattle, max(obs.neighbour_drones, 1), obs.cattle_slots(world))
+        own = rng.normal(0.0, 2.0, (worlds, slots, 10)) * mask[..., None]  # some past the clip
+        buffer = rng.uniform(-1.0, 1.0, (worlds, slots, obs.action_buffer_steps(world), 2))
+        size = builder.layout.size
+        got = np.full((worlds, slots, size), np.nan, dtype=np.float32)
+        expected = np.full((worlds, slots, size), np.nan, dtype=np.float32)
+        builder.write(got, own, geo, buffer, mask)
+        builder.write_numpy(expected, own, geo, buffer, mask)
+        assert got.tobytes() == expected.tobytes()

@@ -183,6 +183,17 @@ class ObservationBuilder:
         self._goal = layout["goal_xy"].index if "goal_xy" in layout else None
         self._active = layout["active"].offset if "active" in layout else None
 
+        def offset(name: str) -> int:
+            return layout[name].offset if name in layout else -1
+
+        # The slices' offsets for the compiled writer (-1: absent), then k and m.
+        names = ("own_state", "neighbour_xy", "neighbour_flag", "neighbour_velocity", "cattle_xy")
+        self._offsets = np.array(
+            [*(offset(name) for name in (*names, "action_buffer", "active")), self.k, self.m], dtype=np.int64
+        )
+        if self._neighbours is None:  # flags and velocities are written with the neighbours' vectors only
+            self._offsets[2] = self._offsets[3] = -1
+
     def write(
         self,
         out: np.ndarray,
@@ -193,7 +204,44 @@ class ObservationBuilder:
         padded: tuple[np.ndarray, np.ndarray] | None = None,
         goal_dxy: np.ndarray | None = None,
     ) -> None:
-        """Fill ``out`` ``(W, D, obs_size)`` float32 with the observations of every slot.
+        """Fill ``out`` ``(W, D, obs_size)`` float32 with the observations of every slot: one compiled pass
+        (:func:`herdctl.world.step_kernel.write_observation`), the bits of :meth:`write_numpy`, which
+        documents the arguments (``padded`` is implied by ``mask`` here)."""
+        if out.dtype != np.float32 or not out.flags.c_contiguous:
+            self.write_numpy(out, own_state, geo, action_buffer, mask, padded)
+            return
+        _kernel().write_observation(
+            out,
+            np.ascontiguousarray(own_state, dtype=float),
+            self.own_offset,
+            self.own_scale,
+            np.ascontiguousarray(mask, dtype=bool),
+            self._offsets,
+            geo.neighbour_dx,
+            geo.neighbour_dy,
+            geo.neighbour_distance,
+            geo.neighbour_valid,
+            geo.neighbour_index,
+            float(self.config.drone_range),
+            self._relative_speed_scale,
+            geo.cow_dx,
+            geo.cow_dy,
+            geo.cow_distance,
+            float(self.config.cattle_range),
+            np.ascontiguousarray(action_buffer, dtype=float),
+        )
+
+    def write_numpy(
+        self,
+        out: np.ndarray,
+        own_state: np.ndarray,
+        geo: Geometry,
+        action_buffer: np.ndarray,
+        mask: np.ndarray,
+        padded: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        """:meth:`write` slice by slice in NumPy (the reference of its compiled pass): fill ``out``
+        ``(W, D, obs_size)`` float32 with the observations of every slot.
 
         :param own_state: ``(W, D, 10)`` the backend's own state (m, rad, m/s, rad/s).
         :param geo: this step's :class:`Geometry` (with at least ``neighbour_drones`` neighbours and

@@ -383,3 +383,90 @@ def write_disc(view, dx, dy, distance, scale):  # type: ignore[no-untyped-def]
                 factor = 1.0 / (d if d >= scale or d != d else scale)
                 view[w, i, k, 0] = dx[w, i, k] * factor
                 view[w, i, k, 1] = dy[w, i, k] * factor
+
+
+@compiled
+def write_observation(  # type: ignore[no-untyped-def]
+    out,
+    own_state,
+    own_offset,
+    own_scale,
+    mask,
+    at,
+    ndx,
+    ndy,
+    nd,
+    valid,
+    index,
+    drone_range,
+    speed_scale,
+    cdx,
+    cdy,
+    cd,
+    cattle_range,
+    action_buffer,
+):
+    """Every slice of :meth:`herdctl.env.observation.ObservationBuilder.write`'s observation in one pass,
+    each value computed as its NumPy code computes it and rounded to ``out``'s float32 once, padded slots
+    all zero.
+
+    :param out: ``(W, D, obs_size)`` float32, written.
+    :param own_state: ``(W, D, 10)``, written as ``clip((s - own_offset) * own_scale, -1, 1)`` (both
+        ``(10,)``).
+    :param mask: ``(W, D)`` bool, the drones that fly.
+    :param at: int64 offsets of the slices, -1 where the layout has none: own state, neighbour vectors,
+        neighbour flags, neighbour velocities, cattle vectors, action buffer, active flag; then the
+        neighbour and cow counts ``k``, ``m``.
+    :param ndx, ndy, nd, valid, index: ``(W, D, >= k)`` the geometry's neighbours (``speed_scale``: the
+        relative velocity's ``1 / (2 top speed)``); ``cdx, cdy, cd``: ``(W, D, >= m)`` its cows.
+    :param drone_range, cattle_range: the vectors' scales, m (scaled down onto the unit disc past them).
+    :param action_buffer: ``(W, D, B, 2)`` past actions, newest first.
+    """
+    worlds, slots, size = out.shape
+    own_at, neighbour_at, flag_at, velocity_at, cattle_at, buffer_at, active_at, k, m = (
+        at[0],
+        at[1],
+        at[2],
+        at[3],
+        at[4],
+        at[5],
+        at[6],
+        at[7],
+        at[8],
+    )
+    steps = action_buffer.shape[2]
+    for w in range(worlds):
+        for i in range(slots):
+            if not mask[w, i]:
+                for q in range(size):
+                    out[w, i, q] = 0.0
+                continue
+            for q in range(own_state.shape[2]):
+                v = (own_state[w, i, q] - own_offset[q]) * own_scale[q]
+                out[w, i, own_at + q] = -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)  # np.clip
+            if neighbour_at >= 0:
+                for j in range(k):
+                    d = nd[w, i, j]
+                    factor = 1.0 / (d if d >= drone_range or d != d else drone_range)  # np.maximum
+                    out[w, i, neighbour_at + 2 * j] = ndx[w, i, j] * factor
+                    out[w, i, neighbour_at + 2 * j + 1] = ndy[w, i, j] * factor
+                if flag_at >= 0:
+                    for j in range(k):
+                        out[w, i, flag_at + j] = 1.0 if valid[w, i, j] else 0.0
+                if velocity_at >= 0:
+                    for j in range(k):
+                        g = (1.0 if valid[w, i, j] else 0.0) * speed_scale
+                        n = index[w, i, j]
+                        out[w, i, velocity_at + 2 * j] = (own_state[w, n, 4] - own_state[w, i, 4]) * g
+                        out[w, i, velocity_at + 2 * j + 1] = (own_state[w, n, 5] - own_state[w, i, 5]) * g
+            for j in range(m):
+                d = cd[w, i, j]
+                factor = 1.0 / (d if d >= cattle_range or d != d else cattle_range)
+                out[w, i, cattle_at + 2 * j] = cdx[w, i, j] * factor
+                out[w, i, cattle_at + 2 * j + 1] = cdy[w, i, j] * factor
+            if buffer_at >= 0:
+                for b in range(steps):
+                    out[w, i, buffer_at + 2 * b] = action_buffer[w, i, b, 0]
+                    out[w, i, buffer_at + 2 * b + 1] = action_buffer[w, i, b, 1]
+            if active_at >= 0:
+                out[w, i, active_at] = 1.0
