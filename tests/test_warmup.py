@@ -12,6 +12,7 @@ from herdctl.cli import app
 # In a fresh interpreter: no loop is compiled before the warm-up, each one training steps through after it.
 _SCRIPT = """
 from herdctl import metrics
+from herdctl.env import reward_kernel
 from herdctl.env.warmup import compile_loops
 from herdctl.world import shield_kernel, step_kernel
 
@@ -22,8 +23,12 @@ loops = {
     "grid_pairs": step_kernel.grid_pairs,
     "drone_push_terms": step_kernel.drone_push_terms,
     "nearest_keys": step_kernel.nearest_keys,
-    "write_disc": step_kernel.write_disc,
+    "write_observation": step_kernel.write_observation,
+    "reward_exponents": reward_kernel.exponents,
+    "reward_terms": reward_kernel.terms,
     "winding": metrics._compiled_winding(),
+    "enclosure_offsets": metrics._compiled_enclosure()[0],
+    "enclosure_polygon": metrics._compiled_enclosure()[1],
 }
 before = sorted(name for name, loop in loops.items() if loop.signatures)
 compile_loops(steps=1)

@@ -1,11 +1,11 @@
 """Compile herdctl's numba loops before a first run needs them (``herdctl env warmup``; ``make setup``).
 
-The safety shield's step, the world's per-pair loops and the winding number are compiled by numba on first
-use and cached on disk (:func:`herdctl.jit.compiled`). On a fresh clone that first use is a training's
-first rollout: it took about 17 s of compiling here, which delayed its first progress line and put the
-compile time into its first rate and ETA. :func:`compile_loops` plays a few steps of small environments
-through every compiled loop training and evaluation use, so that numba writes them to its cache; later
-processes load them in well under a second.
+The safety shield's step, the world's per-pair loops, the reward's and the observation's loops and the
+enclosure's (polygon, winding number) are compiled by numba on first use and cached on disk
+(:func:`herdctl.jit.compiled`). On a fresh clone that first use is a training's first rollout: it took about
+17 s of compiling here, which delayed its first progress line and put the compile time into its first rate and
+ETA. :func:`compile_loops` plays a few steps of small environments through every compiled loop training and
+evaluation use, so that numba writes them to its cache; later processes load them in well under a second.
 """
 
 from __future__ import annotations
