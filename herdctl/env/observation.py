@@ -206,9 +206,11 @@ class ObservationBuilder:
     ) -> None:
         """Fill ``out`` ``(W, D, obs_size)`` float32 with the observations of every slot: one compiled pass
         (:func:`herdctl.world.step_kernel.write_observation`), the bits of :meth:`write_numpy`, which
-        documents the arguments (``padded`` is implied by ``mask`` here)."""
-        if out.dtype != np.float32 or not out.flags.c_contiguous:
-            self.write_numpy(out, own_state, geo, action_buffer, mask, padded)
+        documents the arguments (``padded`` is implied by ``mask`` here). The goal slice (``obs.goal``)
+        has no compiled pass yet: with it, and for an ``out`` that is not C-contiguous float32, the NumPy
+        code writes the whole observation."""
+        if out.dtype != np.float32 or not out.flags.c_contiguous or self._goal is not None:
+            self.write_numpy(out, own_state, geo, action_buffer, mask, padded, goal_dxy)
             return
         _kernel().write_observation(
             out,
@@ -239,6 +241,7 @@ class ObservationBuilder:
         action_buffer: np.ndarray,
         mask: np.ndarray,
         padded: tuple[np.ndarray, np.ndarray] | None = None,
+        goal_dxy: np.ndarray | None = None,
     ) -> None:
         """:meth:`write` slice by slice in NumPy (the reference of its compiled pass): fill ``out``
         ``(W, D, obs_size)`` float32 with the observations of every slot.
