@@ -224,8 +224,9 @@ VELOCITY = preset_config(ObservationConfig, "obs", "obs/velocity")
         dataclasses.replace(VELOCITY, neighbour_drones=8, nearby_cattle=5, active_flag=False),
         dataclasses.replace(EQ8, neighbour_flags=False, action_buffer_seconds=0.0),
         dataclasses.replace(VELOCITY, neighbour_drones=0),
+        dataclasses.replace(EQ8, goal=True),
     ],
-    ids=["eq8", "velocity", "more-neighbours", "no-flags-no-buffer", "no-neighbours"],
+    ids=["eq8", "velocity", "more-neighbours", "no-flags-no-buffer", "no-neighbours", "goal"],
 )
 def test_compiled_writer_is_write_numpy_bit_for_bit(obs: ObservationConfig) -> None:
     from herdctl.env.observation import ObservationBuilder, geometry
@@ -249,6 +250,8 @@ def test_compiled_writer_is_write_numpy_bit_for_bit(obs: ObservationConfig) -> N
         size = builder.layout.size
         got = np.full((worlds, slots, size), np.nan, dtype=np.float32)
         expected = np.full((worlds, slots, size), np.nan, dtype=np.float32)
-        builder.write(got, own, geo, buffer, mask)
-        builder.write_numpy(expected, own, geo, buffer, mask)
+        goal = rng.normal(0.0, 20.0, (worlds, slots, 2)) if obs.goal else None  # some past cattle_range
+        builder.write(got, own, geo, buffer, mask, goal_dxy=goal)
+        builder.write_numpy(expected, own, geo, buffer, mask, goal_dxy=goal)
         assert got.tobytes() == expected.tobytes()
+        assert not np.isnan(got).any()  # every slice written, the goal's too

@@ -206,10 +206,10 @@ class ObservationBuilder:
     ) -> None:
         """Fill ``out`` ``(W, D, obs_size)`` float32 with the observations of every slot: one compiled pass
         (:func:`herdctl.world.step_kernel.write_observation`), the bits of :meth:`write_numpy`, which
-        documents the arguments (``padded`` is implied by ``mask`` here). The goal slice (``obs.goal``)
-        has no compiled pass yet: with it, and for an ``out`` that is not C-contiguous float32, the NumPy
-        code writes the whole observation."""
-        if out.dtype != np.float32 or not out.flags.c_contiguous or self._goal is not None:
+        documents the arguments (``padded`` is implied by ``mask`` here). The goal slice (``obs.goal``) is
+        written after it by the NumPy code's own lines (2 values a drone); for an ``out`` that is not
+        C-contiguous float32 the NumPy code writes the whole observation."""
+        if out.dtype != np.float32 or not out.flags.c_contiguous:
             self.write_numpy(out, own_state, geo, action_buffer, mask, padded, goal_dxy)
             return
         _kernel().write_observation(
@@ -232,6 +232,16 @@ class ObservationBuilder:
             float(self.config.cattle_range),
             np.ascontiguousarray(action_buffer, dtype=float),
         )
+        if self._goal is not None:  # (the compiled pass left its columns alone; padded rows are zero)
+            self._write_goal(out, goal_dxy)
+            out[..., self._goal][~mask] = 0.0
+
+    def _write_goal(self, out: np.ndarray, goal_dxy: np.ndarray | None) -> None:
+        """The ``goal_xy`` slice of every slot (padded ones too: the caller zeroes those)."""
+        if goal_dxy is None:
+            raise ValueError("the observation's goal_xy slice (obs.goal) needs goal_dxy")
+        gx, gy = goal_dxy[..., 0], goal_dxy[..., 1]
+        _write_disc(out[..., self._goal], gx, gy, np.sqrt(gx * gx + gy * gy), self.config.cattle_range)
 
     def write_numpy(
         self,
@@ -286,10 +296,7 @@ class ObservationBuilder:
             self.config.cattle_range,
         )
         if self._goal is not None:
-            if goal_dxy is None:
-                raise ValueError("the observation's goal_xy slice (obs.goal) needs goal_dxy")
-            gx, gy = goal_dxy[..., 0], goal_dxy[..., 1]
-            _write_disc(out[..., self._goal], gx, gy, np.sqrt(gx * gx + gy * gy), self.config.cattle_range)
+            self._write_goal(out, goal_dxy)
         if self._buffer is not None:
             out[..., self._buffer] = action_buffer.reshape(worlds, slots, -1)
         if self._active is not None:
