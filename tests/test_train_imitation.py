@@ -10,13 +10,13 @@ import torch as th
 from conftest import TINY_TRAIN
 
 from herdctl.config.hydra import compose
-from herdctl.control import CBFController
+from herdctl.control import CBFController, StrombomController
 from herdctl.env.config import env_config
 from herdctl.errors import ConfigError
 from herdctl.tracking import McapLogReader, RunFolder
 from herdctl.tracking.checkpoint import read_state
 from herdctl.train.callback import CurriculumCallback
-from herdctl.train.imitation import Demonstrations, clone_actor, collect_demonstrations
+from herdctl.train.imitation import Demonstrations, clone_actor, collect_demonstrations, teacher_of
 from herdctl.train.plan import plan_training
 from herdctl.train.trainer import Trainer
 
@@ -34,6 +34,33 @@ def test_demonstrations_are_the_teachers_commands_on_local_observations():
     assert np.abs(demos.actions).max() > 0.1  # the teacher moves
     again = collect_demonstrations(env, env.task, CBFController(), n_worlds=3, steps=30, every=3, seed=0)
     np.testing.assert_array_equal(demos.actions, again.actions)
+
+
+def test_strombom_teaches_the_drive_from_the_paddock_in_view():
+    """``teacher: strombom`` on task=drive: the labels are Strombom's driving commands over the top speed, on
+    observations that hold the paddock (obs.goal)."""
+    from herdctl.env import HerdingEnvCore
+    from herdctl.env.layout import observation_layout
+
+    assert isinstance(teacher_of("strombom"), StrombomController)
+    assert isinstance(teacher_of("cbf"), CBFController)
+    with pytest.raises(ValueError, match="allowed cbf, strombom"):
+        teacher_of("ppo")
+    env = env_config(compose(["task=drive", "reward=drive", "drones.min=8", "drones.max=8"]))
+    layout = observation_layout(env.obs, env.world)
+    assert "goal_xy" in layout.names  # the student sees where the teacher drives to
+    demos = collect_demonstrations(env, env.task, StrombomController(), n_worlds=2, steps=12, every=4, seed=3)
+    assert len(demos.obs) == 3 * 2 * 8
+
+    # The first step's labels, recomputed from a fresh world of the same seed.
+    core = HerdingEnvCore(env, 2, seed=3)
+    core.reset()
+    teacher = StrombomController()
+    expected = teacher.act(core.world) / env.world.env.drone.max_speed
+    assert teacher.last_plan is not None and teacher.last_plan.driving.any()  # it drives, not rings
+    np.testing.assert_allclose(demos.actions[:16], expected[core.active_mask], rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(demos.obs[:16], core.obs[core.active_mask])
+    core.close()
 
 
 def _counts(env, worlds: int) -> list[int]:
@@ -127,7 +154,7 @@ def test_weights_from_a_checkpoint_skip_the_warm_start(tmp_path: Path, tiny_run)
 
 def test_bad_pretrain_values_name_their_key():
     with pytest.raises(
-        ConfigError, match=r"train\.pretrain\.teacher='ppo' is unknown: allowed null \(off\), cbf"
+        ConfigError, match=r"train\.pretrain\.teacher='ppo' is unknown: allowed null \(off\), cbf, strombom"
     ):
         plan_training(compose([*TINY_TRAIN, "train.pretrain.teacher=ppo"]))
     with pytest.raises(ConfigError, match=r"train\.pretrain\.every=0 is out of range"):

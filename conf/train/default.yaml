@@ -11,7 +11,8 @@ log:                       # where the metrics of every update and periodic eval
                            #   formats beside it: tensorboard (logs/tensorboard/: tensorboard --logdir runs),
                            #   csv (logs/train.csv, logs/eval.csv), stdout (SB3's key-value table)
 pretrain:                  # imitation warm start before the curriculum (herdctl.train.imitation; herdctl)
-  teacher: null            # null: off (the paper trains from scratch) | cbf: imitate the rule-based CBF herder
+  teacher: null            # null: off (the paper trains from scratch) | cbf: imitate the rule-based CBF herder |
+                           #   strombom: imitate Strombom's collect-and-drive herder (drives with task=drive)
   worlds: 64               # [worlds] flown by the teacher at once, drone counts drawn from the drones group
   seconds: 60.0            # [s] of teacher flight per world: the approach, the ring closing and holding
   every: 3                 # [control steps] keep every n-th step (consecutive steps are near copies)

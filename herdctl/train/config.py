@@ -82,7 +82,7 @@ class AlgoConfig:
             )
 
 
-PRETRAIN_TEACHERS: tuple[str, ...] = ("cbf",)
+PRETRAIN_TEACHERS: tuple[str, ...] = ("cbf", "strombom")
 
 
 @dataclass(frozen=True)

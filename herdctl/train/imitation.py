@@ -1,4 +1,4 @@
-"""Imitation warm start: the shared actor learns the rule-based CBF herder's commands before PPO.
+"""Imitation warm start: the shared actor learns a rule-based herder's commands before PPO.
 
 PPO from random weights has to discover encirclement by itself: docs/facts.md section 7 and herdctl's own runs
 found it settling on one side of the herd, fleeing it, or colliding for tens of millions of agent-steps.
@@ -8,6 +8,12 @@ acts on the world; the student sees only what it will see at execution), so PPO 
 that already surrounds the herd and improves it on the reward. The student cannot copy the teacher exactly:
 the teacher knows the drone count and keeps a convergence state, the student has four neighbours and the
 herd in view.
+
+The drive task (``task=drive``) has the same problem, worse: fine-tunes of the encirclement policy never
+learned to push the herd to the paddock (``results/drive_first/``), while Strombom's collect-and-drive rule
+(:mod:`herdctl.control.strombom`) brings every herd in. ``teacher: strombom`` clones that rule instead; its
+student sees the paddock (``obs.goal``) but only its nearest drones, where the rule ranks every drone round
+the herd, so again it cannot copy the teacher exactly and PPO has to close the gap.
 
 ``train.pretrain`` (:class:`PretrainConfig`) switches it on and sizes it; the paper's runs leave it off.
 """
@@ -140,6 +146,18 @@ class LocalActor(th.nn.Module):
         return self.actor(obs[..., : self.actor_obs_dim])
 
 
+def teacher_of(name: str | None) -> Controller:
+    """The rule-based herder that ``train.pretrain.teacher`` names, with its preset's parameters
+    (``conf/controller/<name>.yaml``): ``cbf`` or ``strombom`` (which drives with a paddock, else rings)."""
+    from herdctl.control import CBFController, StrombomController
+
+    if name == "cbf":
+        return CBFController()
+    if name == "strombom":
+        return StrombomController()
+    raise ValueError(f"train.pretrain.teacher={name!r} has no teacher: allowed cbf, strombom")
+
+
 def warm_start(
     plan: TrainingPlan,
     policy: SharedActorCentralCriticPolicy,
@@ -155,8 +173,6 @@ def warm_start(
     :param actor_obs_dim: the size of the local part of a slot's observation.
     :param mcap: the run's MCAP log.
     """
-    from herdctl.control import CBFController
-
     cfg = plan.train.pretrain
     started = time.perf_counter()
     task = plan.env.task  # the run's own drone range and terminations, not the first level's
@@ -168,7 +184,7 @@ def warm_start(
         fresh = collect_demonstrations(
             plan.env,
             task,
-            CBFController(),
+            teacher_of(cfg.teacher),
             cfg.worlds,
             steps,
             cfg.every,
@@ -177,6 +193,16 @@ def warm_start(
         )
         demos = fresh if demos is None else merge(demos, fresh)
         losses += clone_actor(actor, demos, cfg.epochs, cfg.batch_size, cfg.learning_rate, plan.seed + round_)
+        # A round takes minutes on long drive episodes: say where it stands.
+        log.info(
+            "imitation round %d of %d (%s): %d drone-steps, mse %.4f, %.0f s",
+            round_ + 1,
+            cfg.dagger_rounds + 1,
+            "the teacher flies" if round_ == 0 else "the student flies, the teacher labels",
+            len(demos.obs),
+            losses[-1],
+            time.perf_counter() - started,
+        )
     assert demos is not None
     with th.no_grad():
         policy.log_std.fill_(cfg.log_std)
