@@ -225,7 +225,9 @@ def _place_blocks(
     is judged again. The block grows while its batches do not conflict and shrinks when they do. The
     generator is left where one batch at a time would leave it.
     """
-    points = np.empty((count, 2))
+    # Zeros, not np.empty: _SpawnGrid.clear reads point 0 for the cells it then masks out, and garbage there
+    # could overflow (a RuntimeWarning in every big-herd evaluation) though it never decides anything.
+    points = np.zeros((count, 2))
     placed = 0
     budget = _ATTEMPTS * count
     block = 1
