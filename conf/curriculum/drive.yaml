@@ -1,8 +1,11 @@
-# herdctl's drive curriculum (issue 16; task=drive reward=drive): start from an encirclement policy
-# (init_from=<checkpoint of a ring or paper run>, whose observation this task keeps) and tighten the share
-# of the herd that must reach the paddock. A level passes an episode when the drive's success test ended it
-# (termination.success_goal_fraction, which the levels set). The paddock's place is the world's
-# (env.goal), fixed for the run. Not yet trained; budgets in agent-steps, herdctl's choice.
+# herdctl's drive curriculum (issue 16; task=drive reward=drive): start from a policy that already moves
+# the herd, and tighten the share of the herd that must reach the paddock. Two starts: Strombom's herder
+# cloned (+experiment=drive, train.pretrain.teacher=strombom), or an encirclement policy (init_from=<checkpoint
+# of a ring or paper run>, widened to the paddock inputs), which never learned the drive here
+# (results/drive_first). A level passes an episode when the drive's success test ended it
+# (termination.success_goal_fraction, which the levels set). The paddock's place is the world's (env.goal),
+# fixed for the run. Budgets in agent-steps, herdctl's choice.
+#   herdctl train +experiment=drive
 #   herdctl train task=drive reward=drive curriculum=drive init_from=<encirclement checkpoint>
 start_level: 0    # [level index] start here
 stop_level: null  # [level index] the last level trained (inclusive); null: the last
