@@ -43,7 +43,16 @@ STEPS = 40
 SNAPSHOTS = (9, 19, 39)  # steps whose full state is kept
 KD_TOLERANCE = 1e-12  # against 3c9fbd0's KD-tree order: m, m/s, reward units
 PORTABLE_TOLERANCE = 1e-9  # where the NumPy release or the CPU's SIMD features differ from the recording's
-BIG = ["env.cattle.count=200", "drones.min=24", "drones.max=24", "shield=full"]
+# spawn_clearance=0: recorded before a herd that spawns within 1 m of a drone was moved out (its 200 cows do);
+# the world's, the shield's and the reward's bits are what these cases pin, and the clearance is tested in
+# test_scenario_spawn.py
+BIG = [
+    "env.cattle.count=200",
+    "drones.min=24",
+    "drones.max=24",
+    "shield=full",
+    "env.scenario.spawn_clearance=0",
+]
 CASES: dict[str, list[str]] = {
     "paper_16x8": ["env.cattle.count=16", "drones.min=8", "drones.max=8", "shield=full"],
     "big_200x24": BIG,

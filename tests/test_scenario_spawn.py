@@ -60,3 +60,37 @@ def test_a_big_herd_keeps_its_separation_inside_its_square() -> None:
     assert points.shape == (count, 2) and np.abs(points).max() <= half
     nearest, _ = cKDTree(points).query(points, k=2)
     assert nearest[:, 1].min() >= sep
+
+
+def _spawn_gaps(cows: int, drones: int, *overrides: str):
+    from herdctl.config.hydra import compose
+    from herdctl.env.config import env_config
+    from herdctl.world.scenario import sample_scenarios
+
+    world = env_config(compose([f"env.cattle.count={cows}", "drones.max=24", *overrides])).world
+    scenario = sample_scenarios(world, 1000, np.arange(1_000_000, 1_000_012), drones)
+    d = scenario.cattle_xy[:, :, None, :] - scenario.drone_xy[:, None, :drones, :]
+    return scenario, np.sqrt((d * d).sum(-1)).min(axis=(1, 2))
+
+
+def test_a_big_herd_spawns_clear_of_the_drones() -> None:
+    """200 cows grow the herd's square into the drones' spawn: without the clearance a cow starts 0.3 m
+    from a drone (an unsafe state before any controller acts); with it every herd starts 1 m clear, moved
+    straight out with its centre, its shape kept."""
+    crowded, near = _spawn_gaps(200, 24, "env.scenario.spawn_clearance=0")
+    cleared, gap = _spawn_gaps(200, 24)
+    assert near.min() < 0.5  # the problem is real, so this test can fail
+    assert gap.min() >= 1.0
+    moved = np.flatnonzero(near < 1.0)
+    assert moved.size and (gap[near >= 1.0] == near[near >= 1.0]).all()  # clear herds are left alone
+    shift = cleared.cattle_xy - crowded.cattle_xy
+    np.testing.assert_allclose(shift, np.broadcast_to(shift[:, :1, :], shift.shape), atol=1e-12)  # rigid
+    np.testing.assert_allclose(cleared.herd_centre - crowded.herd_centre, shift[:, 0, :], atol=1e-12)
+    assert (np.hypot(*shift[moved, 0, :].T) <= 6.0).all()  # moved out by what it needs, not far away
+
+
+def test_the_papers_herd_never_needs_the_clearance() -> None:
+    a, _ = _spawn_gaps(16, 12)
+    b, _ = _spawn_gaps(16, 12, "env.scenario.spawn_clearance=0")
+    np.testing.assert_array_equal(a.cattle_xy, b.cattle_xy)
+    np.testing.assert_array_equal(a.herd_centre, b.herd_centre)

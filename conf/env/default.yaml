@@ -59,6 +59,10 @@ scenario:  # spawn distribution; docs/facts.md section 2
   drone_spawn_half_width: 1.5 # [m] box: drones spawn within +- this of the origin per axis (herdctl)
   drone_min_separation: 0.5 # [m] box: minimum spawn distance between drones (herdctl; > 0.2 m collision)
   drone_grid_spacing: 1.75  # [m] grid: neighbours in a row and the two rows this far apart (authors' code)
+  spawn_clearance: 1.0      # [m] a herd drawn nearer than this to a flying drone is moved straight out, away
+                            #     from the drones, until it is not (herdctl): a big herd's grown square reaches
+                            #     the drones (200 cows: a cow 0.3 m from a drone at step 0); 0: off. The
+                            #     paper's 16 cows never come near it (6 m at least)
 
 goal:  # the drive task's goal paddock (herdctl.config.schema.GoalConfig); set by task=drive (conf/task/drive.yaml)
   task: encircle     # encircle (no paddock) | drive

@@ -142,9 +142,11 @@ class ScenarioConfig:
     drone_spawn_half_width: float
     drone_min_separation: float
     drone_grid_spacing: float
+    spawn_clearance: float
 
     def validate(self, prefix: str) -> None:
         require_non_negative(self, prefix, herd_distance_min="m")
+        require_non_negative(self, prefix, spawn_clearance="m")
         require(
             self.herd_distance_max >= self.herd_distance_min,
             f"{prefix}.herd_distance_max",

@@ -416,4 +416,40 @@ def sample_scenarios(
         offset = (drones * flying[..., None]).sum(1) / counts[:, None]
         centres += offset
         cattle += offset[:, None, :]
+    _clear_spawn(cattle, centres, drones, counts, sc.spawn_clearance)
     return Scenario(cattle_xy=cattle, drone_xy=drones, drone_count=counts, herd_centre=centres)
+
+
+_CLEARANCE_STEP = 0.25  # m: how far a herd too near the drones is moved at a time
+
+
+def _clear_spawn(
+    cattle: np.ndarray, centres: np.ndarray, drones: np.ndarray, counts: np.ndarray, clearance: float
+) -> None:
+    """Move (in place) every herd ``(k, n, 2)`` with a cow nearer than ``clearance`` to one of its flying
+    drones (the first ``counts`` of ``drones (k, D, 2)``) straight out, away from those drones' centroid, in
+    steps of :data:`_CLEARANCE_STEP`, until none is; ``centres (k, 2)`` move with their herds. No random draw
+    is made, so a scenario that is clear keeps every value it had."""
+    if clearance <= 0.0:
+        return
+    D = drones.shape[1]
+    flying = np.arange(D)[None, :] < counts[:, None]  # (k, D)
+
+    def gaps(rows: np.ndarray) -> np.ndarray:
+        d = cattle[rows, :, None, :] - drones[rows, None, :, :]  # (r, n, D, 2)
+        dist = np.sqrt((d * d).sum(-1))
+        return np.where(flying[rows, None, :], dist, np.inf).min(axis=(1, 2))
+
+    near = np.flatnonzero(gaps(np.arange(len(counts))) < clearance)
+    if not near.size:
+        return
+    centroid = (drones[near] * flying[near, :, None]).sum(1) / counts[near, None]
+    away = centres[near] - centroid
+    norm = np.sqrt((away * away).sum(-1, keepdims=True))
+    away = np.where(norm > 1e-9, away / np.maximum(norm, 1e-9), np.array([1.0, 0.0]))
+    while near.size:
+        shift = _CLEARANCE_STEP * away
+        cattle[near] += shift[:, None, :]
+        centres[near] += shift
+        keep = gaps(near) < clearance
+        near, away = near[keep], away[keep]
