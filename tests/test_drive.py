@@ -63,6 +63,52 @@ def test_goal_fraction_and_strays_on_a_built_herd() -> None:
     assert metrics.stray_cows(cows, 1.2, inside)[0] == 3  # cow 2 is penned, not lost
 
 
+def test_the_drive_step_takes_the_enclosure_only_where_an_ending_pays_from_it(monkeypatch) -> None:
+    """task=drive's success is the paddock's: its ordinary steps skip the enclosure (a winding number per
+    cow); a step that ends an episode in success takes every world's, as the terminal bonus reads it."""
+    calls = []
+    effectiveness = metrics.effectiveness
+
+    def counted(*args):  # noqa: ANN002, ANN202
+        calls.append(len(args[0]))
+        return effectiveness(*args)
+
+    monkeypatch.setattr(metrics, "effectiveness", counted)
+    cfg = compose(["task=drive", "reward=drive", "drones.min=4", "drones.max=4"])
+    core = HerdingEnvCore(env_config(cfg), 2, seed=0)
+    core.reset(scenario_ids=np.arange(2), drone_counts=4)
+    for _ in range(3):
+        assert not core.step(np.zeros((2, core.n_slots, 2))).endings["success"].any()
+    assert calls == []
+    # A herding part that reads the enclosed fraction, a success at once, part of a herd enclosed.
+    cfg = compose(
+        [
+            "task=drive",
+            "reward=drive",
+            "drones.min=4",
+            "drones.max=4",
+            "env.cattle.count=17",
+            "termination.success_goal_fraction=0.01",
+            "reward.terminal.herded_all_bonus=1.0",
+            "reward.terminal.herded_none_penalty=-2.0",
+        ]
+    )
+    core = HerdingEnvCore(env_config(cfg), 2, seed=0)
+    square = np.array([[-3.0, -3.0], [3.0, -3.0], [3.0, 3.0], [-3.0, 3.0]])
+    cows = np.random.default_rng(5).uniform(-6.0, 6.0, (2, core.world.n_cows, 2))  # 4 of 17 enclosed
+    core.reset_scene(np.stack([square, square * 0.05]), np.ones((2, 4), dtype=bool), cows)
+    core.world.goal_centre[:] = cows.mean(1)  # a paddock on each herd: success on the first step
+    result = core.step(np.zeros((2, core.n_slots, 2)))
+    assert result.endings["success"].all() and calls == [2]
+    w = core.world
+    percent = effectiveness(w.drone_pos, w.cattle_pos, w.drone_mask)
+    assert 0.0 < percent[0] < 100.0 and percent[1] == 0.0
+    herding = percent[0] / 100.0  # f x herded_all_bonus (1)
+    assert result.terms["terminal_herding"][:, 0].tolist() == [herding, -2.0]
+    inside = metrics.enclosed(w.drone_pos, w.cattle_pos, w.drone_mask)[0].mean()
+    assert herding != inside  # (the percentage's bits, not the mean's: 17 cows tell them apart)
+
+
 def test_the_goal_terms_and_the_success_ending() -> None:
     assert goal_progress(np.array([4.0, 6.0, 9.0]), np.array([5.0, 5.0, 5.0]), 2.0).tolist() == [
         0.5,

@@ -348,8 +348,11 @@ class HerdingEnvCore(EpisodeStateMixin):
         )
         failed = np.logical_or.reduce([endings[name] for name in FAILURES])
         termination = task.termination
+        # The enclosure (a winding number per cow) only where this step reads it: an effectiveness success
+        # test or the enclosure term. A success ending of another test (task=drive's paddock) pays its
+        # bonuses from it too, taken below only on the steps where some episode ends that way.
         effectiveness = None
-        if success_enabled(termination) or self._reward.needs_enclosure:
+        if termination.success_effectiveness is not None or self._reward.needs_enclosure:
             effectiveness = metrics.effectiveness(w.drone_pos, w.cattle_pos, mask)
         if termination.success_spacing_tolerance is not None:
             closest = np.where(mask, geo.neighbour_distance[..., 0], np.inf).min(-1)
@@ -377,6 +380,10 @@ class HerdingEnvCore(EpisodeStateMixin):
         bonus_success = np.zeros(self.n_worlds)
         ended_well = (terminated | truncated) & ~failed if bonus.on_time_limit else endings["success"]
         due = np.flatnonzero(ended_well)
+        won = np.flatnonzero(endings["success"])
+        if effectiveness is None and success_enabled(termination) and (due.size or won.size):
+            # Every world's, as the bonuses below always read it under a success test (the same bits).
+            effectiveness = metrics.effectiveness(w.drone_pos, w.cattle_pos, mask)
         if due.size:
             if effectiveness is None:
                 fraction = metrics.enclosed(w.drone_pos[due], w.cattle_pos[due], mask[due]).mean(-1)
@@ -385,7 +392,6 @@ class HerdingEnvCore(EpisodeStateMixin):
             bonus_centroid[due], bonus_herding[due] = terminal_bonus(
                 geo.centroid_distance[due], fraction, bonus
             )
-        won = np.flatnonzero(endings["success"])
         if won.size and (bonus.success_bonus or bonus.effectiveness_bonus):
             percent = (
                 effectiveness[won]
