@@ -63,6 +63,27 @@ def test_goal_fraction_and_strays_on_a_built_herd() -> None:
     assert metrics.stray_cows(cows, 1.2, inside)[0] == 3  # cow 2 is penned, not lost
 
 
+def test_the_compiled_goal_metrics_are_the_numpy_code_bit_for_bit() -> None:
+    """step_kernel.goal_metrics (the step's paddock share and goal distance in one pass) against
+    metrics.goal_fraction and HerdingEnvCore._goal_distance: random herds, cows on the paddock's edge."""
+    from herdctl.world.step_kernel import goal_metrics
+
+    core = HerdingEnvCore(env_config(compose(["task=drive", "reward=drive"])), 1, seed=0)
+    rng = np.random.default_rng(3)
+    for worlds, n, radius in ((1, 1, 4.0), (1, 200, 4.0), (3, 16, 2.5), (7, 33, 0.3), (2, 9, 0.0)):
+        cows = rng.normal(0.0, 3.0, (worlds, n, 2))
+        centre = rng.normal(0.0, 2.0, (worlds, 2))
+        angle = rng.uniform(0.0, 2.0 * np.pi, (worlds, n // 3))
+        cows[:, : n // 3] = centre[:, None] + radius * np.stack((np.cos(angle), np.sin(angle)), axis=-1)
+        cows[:, n // 2] = centre + [radius, 0.0]  # exactly on the edge: in
+        herd = cows.mean(1)
+        core.world.goal_centre = centre
+        fraction, distance = goal_metrics(cows, centre, radius, herd)
+        assert fraction.tobytes() == metrics.goal_fraction(cows, centre, radius).tobytes()
+        assert distance.tobytes() == core._goal_distance(herd).tobytes()
+        assert 0.0 < fraction.max()  # some cows in
+
+
 def test_the_drive_step_takes_the_enclosure_only_where_an_ending_pays_from_it(monkeypatch) -> None:
     """task=drive's success is the paddock's: its ordinary steps skip the enclosure (a winding number per
     cow); a step that ends an episode in success takes every world's, as the terminal bonus reads it."""

@@ -24,6 +24,7 @@ loops = {
     "drone_push_terms": step_kernel.drone_push_terms,
     "nearest_keys": step_kernel.nearest_keys,
     "write_observation": step_kernel.write_observation,
+    "goal_metrics": step_kernel.goal_metrics,
     "reward_exponents": reward_kernel.exponents,
     "reward_terms": reward_kernel.terms,
     "winding": metrics._compiled_winding(),

@@ -21,6 +21,7 @@ same seed gives the same episodes.
 
 from __future__ import annotations
 
+from types import ModuleType
 from typing import NamedTuple
 
 import numpy as np
@@ -47,6 +48,13 @@ from herdctl.world.shield import ShieldReport
 
 # Entropy word of the drone-count stream, so that it never coincides with a stream of the world's scenarios.
 _DRONE_COUNT_STREAM = 0x64726F6E
+
+
+def _kernel() -> ModuleType:
+    """:mod:`herdctl.world.step_kernel`, imported on first use (importing numba takes about 0.8 s)."""
+    from herdctl.world import step_kernel
+
+    return step_kernel
 
 
 class StepResult(NamedTuple):
@@ -360,9 +368,13 @@ class HerdingEnvCore(EpisodeStateMixin):
             within = spacing_within(closest, d_star, termination)
             self._spacing_held = np.where(within, self._spacing_held + self.config.world.env.dt, 0.0)
         goal_fraction = goal_distance = None
-        if w.has_goal:
-            goal_fraction = metrics.goal_fraction(w.cattle_pos, w.goal_centre, w.goal_radius)
-            goal_distance = self._goal_distance(geo.herd_centroid)
+        if w.has_goal:  # metrics.goal_fraction and _goal_distance in one compiled pass (the same bits)
+            goal_fraction, goal_distance = _kernel().goal_metrics(
+                np.ascontiguousarray(w.cattle_pos, dtype=float),
+                w.goal_centre,
+                float(w.goal_radius),
+                geo.herd_centroid,
+            )
         endings["success"] = (
             success_condition(
                 effectiveness, geo.centroid_distance, termination, self._spacing_held, goal_fraction

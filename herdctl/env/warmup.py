@@ -18,11 +18,13 @@ from herdctl.config.hydra import compose
 from herdctl.env.config import env_config
 from herdctl.env.core import HerdingEnvCore
 
-# The default setup (16 cows: every cow pair tested), and a herd past env.cattle.dense_max_cows (the grid
-# of cells) behind the full shield (cow barriers too).
+# The default setup (16 cows: every cow pair tested), a herd past env.cattle.dense_max_cows (the grid
+# of cells) behind the full shield (cow barriers too), and the drive task (its paddock's loop, the
+# observation's goal slice).
 WARMUP_SETUPS: tuple[tuple[str, ...], ...] = (
     (),
     ("env.cattle.count=80", "drones.min=12", "drones.max=12", "shield=full"),
+    ("task=drive", "reward=drive"),
 )
 
 

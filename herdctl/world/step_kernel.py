@@ -370,6 +370,38 @@ def nearest_vectors(  # type: ignore[no-untyped-def]
 
 
 @compiled
+def goal_metrics(cattle_pos, goal_centre, radius, herd_centroid):  # type: ignore[no-untyped-def]
+    """The drive task's per-world paddock measures in one pass over the cows (task=drive, issue 16): the
+    share of each world's herd inside its goal paddock, :func:`herdctl.metrics.goal_fraction`, and the herd
+    centroid's distance to the paddock's centre,
+    :meth:`herdctl.env.core.HerdingEnvCore._goal_distance`, both ``(W,)`` and both the NumPy code's bits
+    (a cow is in where ``dx dx + dy dy <= radius radius``; the share is the count over ``n``, as the mean of
+    the bools is).
+
+    :param cattle_pos: ``(W, n, 2)`` m.
+    :param goal_centre: ``(W, 2)`` m.
+    :param radius: the paddock's radius, m.
+    :param herd_centroid: ``(W, 2)`` m.
+    """
+    worlds, n, _ = cattle_pos.shape
+    fraction = np.empty(worlds)
+    distance = np.empty(worlds)
+    r2 = radius * radius
+    for w in range(worlds):
+        gx, gy = goal_centre[w, 0], goal_centre[w, 1]
+        inside = 0
+        for q in range(n):
+            dx = cattle_pos[w, q, 0] - gx
+            dy = cattle_pos[w, q, 1] - gy
+            inside += 1 if dx * dx + dy * dy <= r2 else 0
+        fraction[w] = inside / n
+        dx = herd_centroid[w, 0] - gx
+        dy = herd_centroid[w, 1] - gy
+        distance[w] = np.sqrt(dx * dx + dy * dy)
+    return fraction, distance
+
+
+@compiled
 def write_disc(view, dx, dy, distance, scale):  # type: ignore[no-untyped-def]
     """``view[w, i, k] = (dx, dy)[w, i, k] / max(distance[w, i, k], scale)``, rounded to ``view``'s float32:
     a vector over ``scale`` scaled down onto the unit disc when longer, 0 where ``distance`` is inf
