@@ -135,6 +135,10 @@ def _write_disc(view: np.ndarray, dx: np.ndarray, dy: np.ndarray, distance: np.n
     view[..., 1] = dy * factor
 
 
+# The compiled writer's goal vectors where the layout has no goal slice (never read).
+_NO_GOAL = np.zeros((1, 1, 2))
+
+
 class ObservationBuilder:
     """Writes paper eq. (8) observations through an observation :class:`Layout`.
 
@@ -186,10 +190,16 @@ class ObservationBuilder:
         def offset(name: str) -> int:
             return layout[name].offset if name in layout else -1
 
-        # The slices' offsets for the compiled writer (-1: absent), then k and m.
+        # The slices' offsets for the compiled writer (-1: absent), then k and m, then the goal's.
         names = ("own_state", "neighbour_xy", "neighbour_flag", "neighbour_velocity", "cattle_xy")
         self._offsets = np.array(
-            [*(offset(name) for name in (*names, "action_buffer", "active")), self.k, self.m], dtype=np.int64
+            [
+                *(offset(name) for name in (*names, "action_buffer", "active")),
+                self.k,
+                self.m,
+                offset("goal_xy"),
+            ],
+            dtype=np.int64,
         )
         if self._neighbours is None:  # flags and velocities are written with the neighbours' vectors only
             self._offsets[2] = self._offsets[3] = -1
@@ -206,12 +216,16 @@ class ObservationBuilder:
     ) -> None:
         """Fill ``out`` ``(W, D, obs_size)`` float32 with the observations of every slot: one compiled pass
         (:func:`herdctl.world.step_kernel.write_observation`), the bits of :meth:`write_numpy`, which
-        documents the arguments (``padded`` is implied by ``mask`` here). The goal slice (``obs.goal``) is
-        written after it by the NumPy code's own lines (2 values a drone); for an ``out`` that is not
-        C-contiguous float32 the NumPy code writes the whole observation."""
+        documents the arguments (``padded`` is implied by ``mask`` here), the goal slice (``obs.goal``)
+        included; for an ``out`` that is not C-contiguous float32 the NumPy code writes the whole
+        observation."""
         if out.dtype != np.float32 or not out.flags.c_contiguous:
             self.write_numpy(out, own_state, geo, action_buffer, mask, padded, goal_dxy)
             return
+        if self._goal is None:
+            goal_dxy = _NO_GOAL
+        elif goal_dxy is None:
+            raise ValueError("the observation's goal_xy slice (obs.goal) needs goal_dxy")
         _kernel().write_observation(
             out,
             np.ascontiguousarray(own_state, dtype=float),
@@ -231,10 +245,8 @@ class ObservationBuilder:
             geo.cow_distance,
             float(self.config.cattle_range),
             np.ascontiguousarray(action_buffer, dtype=float),
+            np.ascontiguousarray(goal_dxy, dtype=float),
         )
-        if self._goal is not None:  # (the compiled pass left its columns alone; padded rows are zero)
-            self._write_goal(out, goal_dxy)
-            out[..., self._goal][~mask] = 0.0
 
     def _write_goal(self, out: np.ndarray, goal_dxy: np.ndarray | None) -> None:
         """The ``goal_xy`` slice of every slot (padded ones too: the caller zeroes those)."""

@@ -437,6 +437,7 @@ def write_observation(  # type: ignore[no-untyped-def]
     cd,
     cattle_range,
     action_buffer,
+    goal_dxy,
 ):
     """Every slice of :meth:`herdctl.env.observation.ObservationBuilder.write`'s observation in one pass,
     each value computed as its NumPy code computes it and rounded to ``out``'s float32 once, padded slots
@@ -448,11 +449,13 @@ def write_observation(  # type: ignore[no-untyped-def]
     :param mask: ``(W, D)`` bool, the drones that fly.
     :param at: int64 offsets of the slices, -1 where the layout has none: own state, neighbour vectors,
         neighbour flags, neighbour velocities, cattle vectors, action buffer, active flag; then the
-        neighbour and cow counts ``k``, ``m``.
+        neighbour and cow counts ``k``, ``m``; then the goal vector (``obs.goal``, task=drive).
     :param ndx, ndy, nd, valid, index: ``(W, D, >= k)`` the geometry's neighbours (``speed_scale``: the
         relative velocity's ``1 / (2 top speed)``); ``cdx, cdy, cd``: ``(W, D, >= m)`` its cows.
     :param drone_range, cattle_range: the vectors' scales, m (scaled down onto the unit disc past them).
     :param action_buffer: ``(W, D, B, 2)`` past actions, newest first.
+    :param goal_dxy: ``(W, D, 2)`` the goal paddock's centre minus each drone's position, m, over
+        ``cattle_range`` onto the unit disc as the cows (read only with a goal slice: any 3-d array without).
     """
     worlds, slots, size = out.shape
     own_at, neighbour_at, flag_at, velocity_at, cattle_at, buffer_at, active_at, k, m = (
@@ -466,6 +469,7 @@ def write_observation(  # type: ignore[no-untyped-def]
         at[7],
         at[8],
     )
+    goal_at = at[9]
     steps = action_buffer.shape[2]
     for w in range(worlds):
         for i in range(slots):
@@ -496,6 +500,12 @@ def write_observation(  # type: ignore[no-untyped-def]
                 factor = 1.0 / (d if d >= cattle_range or d != d else cattle_range)
                 out[w, i, cattle_at + 2 * j] = cdx[w, i, j] * factor
                 out[w, i, cattle_at + 2 * j + 1] = cdy[w, i, j] * factor
+            if goal_at >= 0:
+                gx, gy = goal_dxy[w, i, 0], goal_dxy[w, i, 1]
+                d = np.sqrt(gx * gx + gy * gy)
+                factor = 1.0 / (d if d >= cattle_range or d != d else cattle_range)
+                out[w, i, goal_at] = gx * factor
+                out[w, i, goal_at + 1] = gy * factor
             if buffer_at >= 0:
                 for b in range(steps):
                     out[w, i, buffer_at + 2 * b] = action_buffer[w, i, b, 0]
