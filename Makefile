@@ -20,7 +20,7 @@ NEWEST_RUN = $(HERDCTL) runs latest --kind train --status completed 2>/dev/null 
 	$(HERDCTL) train +experiment=smoke >&2 && $(HERDCTL) runs latest --kind train --status completed; }
 
 .DEFAULT_GOAL := help
-.PHONY: help setup test faults lint bench train train-smoke sweep-smoke eval report benchmark benchmark-2h benchmark-short benchmark-smoke clean
+.PHONY: help setup test faults lint bench train train-smoke sweep-smoke eval report benchmark benchmark-2h benchmark-short benchmark-variants benchmark-smoke clean
 
 help: ## list the targets
 	@echo "make targets (each creates .venv on first use):"
@@ -86,6 +86,9 @@ benchmark-2h: $(STAMP) ## the same table at 12 M agent-steps a setup, the full p
 
 benchmark-short: $(STAMP) ## the same table at 1/24 of the budget, 6 episodes a count (about an hour on 2 cores)
 	$(HERDCTL) benchmark paper_table_short $(ARGS)
+
+benchmark-variants: $(STAMP) ## every cattle preset for rl (3 seeds), CBF and Strombom (conf/benchmark/variants.yaml; hours)
+	$(HERDCTL) benchmark variants $(ARGS)
 
 benchmark-smoke: $(STAMP) ## every step of a benchmark at a tiny size (conf/benchmark/smoke.yaml), to /tmp
 	$(HERDCTL) benchmark smoke --root $${TMPDIR:-/tmp}/herdctl-benchmark-smoke/runs \
