@@ -79,7 +79,9 @@ class EvalBookkeepingMixin:
         counters["last_eval_steps"] = int(self.state["agent_steps"])
         if "best_effectiveness" in counters:  # resumed from an older revision's checkpoint: its name for it
             counters["best_score"] = counters.pop("best_effectiveness")
-        score = point.score(self.evaluator.score_name)[self.plan.train.eval.best_at]
+        name = self.evaluator.score_name
+        scores = point.score(name)  # per drone count
+        score = scores[self.plan.train.eval.best_at]
         best = counters["best_score"] is None or score > counters["best_score"]
         if best:
             counters.update(best_score=score, best_agent_steps=int(self.state["agent_steps"]))
@@ -102,8 +104,6 @@ class EvalBookkeepingMixin:
             self.mcap.write_metrics(formats.TRAIN_EVAL, message, self.mcap.elapsed_s())
         if self.outputs is not None:
             self.outputs.write("eval", message, int(self.state["agent_steps"]), keep_namespaces=False)
-        name = self.evaluator.score_name
-        scores = point.score(name)
         counts = ", ".join(f"{c}: {scores[c]:.1f} %" for c in self.plan.train.eval.drone_counts)
         log.info(
             "eval %d at %s agent-steps (%d dev episodes per count, %.0f s): %s %s%s",
