@@ -22,6 +22,9 @@ pretrain:                  # imitation warm start before the curriculum (herdctl
   learning_rate: 1.0e-3    # [-] Adam step size
   log_std: -1.0            # [-] the actor's log std after imitation (from scratch: algo.log_std_init)
   critic_updates: 10       # [updates] first PPO updates with the actor held, so the critic learns its values
+init_critic_updates: 0     # [updates] a run from init_from weights first trains this many PPO updates with the
+                           #   actor held, so that its critic learns the start policy's values before the actor
+                           #   moves (as pretrain.critic_updates after an imitation warm start); 0: off (herdctl)
 eval:                      # evaluation during training (herdctl.train.periodic_eval; rl-zoo's EvalCallback)
   every: 10000000          # [agent-steps] the current actor is evaluated at the first rollout boundary past
                            #   every multiple of this; logged to /train/eval, best: checkpoints/best.zip (0: off)

@@ -221,9 +221,11 @@ class TrainConfig:
     log: LogConfig
     pretrain: PretrainConfig
     eval: PeriodicEvalConfig
+    init_critic_updates: int  # [updates] a run from init_from weights holds its actor this many first updates
 
     def validate(self, prefix: str = "train") -> None:
         require_non_negative(self, prefix, checkpoint_every="")
+        require_non_negative(self, prefix, init_critic_updates="")
         require(self.keep_checkpoints >= 1, f"{prefix}.keep_checkpoints", self.keep_checkpoints, ">= 1")
         require_non_negative(self, prefix, trajectory_every="")
         require_positive(self, prefix, trajectory_hz="Hz")

@@ -191,6 +191,9 @@ class Trainer(EvalBookkeepingMixin):
             self._restore(resume_from)
         elif init_from is not None:
             self._init_weights(init_from)
+            # Its critic is the other run's, or fresh: without a hold, its first advantages move the actor.
+            self.actor_frozen_updates = self.plan.train.init_critic_updates
+            self._hold_actor(self.actor_frozen_updates > 0)
         self._wall_base = float(self.counters.get("wall_s", 0.0))
         self._clock = time.perf_counter()
         self.boundary = self._capture()
