@@ -152,6 +152,37 @@ def test_weights_from_a_checkpoint_skip_the_warm_start(tmp_path: Path, tiny_run)
     assert trainer.state["pretrained"] is True
 
 
+def test_a_run_from_weights_holds_its_actor_for_init_critic_updates(tmp_path: Path, monkeypatch, tiny_run):
+    """``train.init_critic_updates=2``: a run from init_from weights starts with exactly those weights held
+    for two updates while its critic moves, then trains them; with 0 the first update moves them."""
+    start = Path(tiny_run.output_dir) / "checkpoints" / "final.zip"
+    seen: dict[int, list[tuple[list[th.Tensor], list[th.Tensor]]]] = {}
+    on_rollout_end = CurriculumCallback._on_rollout_end
+
+    def record(self: CurriculumCallback) -> None:
+        seen.setdefault(self.trainer.plan.train.init_critic_updates, []).append(
+            (_actor(self.trainer), _critic(self.trainer))
+        )
+        on_rollout_end(self)
+
+    monkeypatch.setattr(CurriculumCallback, "_on_rollout_end", record)
+    for hold in (2, 0):
+        cfg = compose([*TINY_TRAIN, f"train.init_critic_updates={hold}", "curriculum.budget_scale=0.00005"])
+        plan = plan_training(cfg)
+        run = RunFolder.create(tmp_path / str(hold), "hold", plan.config, seed=0)
+        trainer = Trainer(plan, run, init_from=start)
+        assert trainer.actor_held is (hold > 0)
+        with run:
+            trainer.run()
+    held, free = seen[2], seen[0]
+    assert len(held) >= 4 and len(free) >= 2
+    assert all(th.equal(a, b) for a, b in zip(held[0][0], held[2][0], strict=True))  # two updates, held
+    assert not all(th.equal(a, b) for a, b in zip(held[0][1], held[2][1], strict=True))  # the critic learns
+    assert not all(th.equal(a, b) for a, b in zip(held[2][0], held[3][0], strict=True))  # then it moves
+    assert all(th.equal(a, b) for a, b in zip(held[0][0], free[0][0], strict=True))  # the same start weights
+    assert not all(th.equal(a, b) for a, b in zip(free[0][0], free[1][0], strict=True))
+
+
 def test_bad_pretrain_values_name_their_key():
     with pytest.raises(
         ConfigError, match=r"train\.pretrain\.teacher='ppo' is unknown: allowed null \(off\), cbf, strombom"
