@@ -183,6 +183,24 @@ def test_a_run_from_weights_holds_its_actor_for_init_critic_updates(tmp_path: Pa
     assert not all(th.equal(a, b) for a, b in zip(free[0][0], free[1][0], strict=True))
 
 
+def test_pretrain_only_ends_the_run_with_the_cloned_actor(tmp_path: Path):
+    """``train.pretrain.only=true``: no PPO level trains; final.zip is the cloned actor, as pretrained.zip."""
+    from herdctl.tracking.checkpoint import load_zip
+
+    plan, run = _plan(tmp_path, "train.pretrain.only=true")
+    trainer = Trainer(plan, run)
+    with run:
+        result = trainer.run()
+    names = sorted(p.name for p in run.checkpoints_dir.glob("*.zip"))
+    assert names == ["final.zip", "pretrained.zip"]
+    assert result.agent_steps == 0
+    final, cloned = (load_zip(run.checkpoints_dir / n)[1]["policy"] for n in ("final.zip", "pretrained.zip"))
+    assert final.keys() == cloned.keys() and all(th.equal(final[k], cloned[k]) for k in final)
+    assert read_state(run.checkpoints_dir / "final.zip")["pretrained"] is True
+    with pytest.raises(ConfigError, match=r"train\.pretrain\.only=true needs a teacher"):
+        plan_training(compose([*TINY_TRAIN, "train.pretrain.only=true"]))
+
+
 def test_bad_pretrain_values_name_their_key():
     with pytest.raises(
         ConfigError, match=r"train\.pretrain\.teacher='ppo' is unknown: allowed null \(off\), cbf, strombom"

@@ -22,6 +22,8 @@ pretrain:                  # imitation warm start before the curriculum (herdctl
   learning_rate: 1.0e-3    # [-] Adam step size
   log_std: -1.0            # [-] the actor's log std after imitation (from scratch: algo.log_std_init)
   critic_updates: 10       # [updates] first PPO updates with the actor held, so the critic learns its values
+  only: false              # true: the run ends after the warm start, final.zip the cloned actor (no PPO level;
+                           #   the drive task's PPO stage lost the cloned drive: results/drive_imitation)
 init_critic_updates: 0     # [updates] a run from init_from weights first trains this many PPO updates with the
                            #   actor held, so that its critic learns the start policy's values before the actor
                            #   moves (as pretrain.critic_updates after an imitation warm start); 0: off (herdctl)

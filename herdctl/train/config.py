@@ -100,11 +100,14 @@ class PretrainConfig:
     learning_rate: float
     log_std: float
     critic_updates: int
+    only: bool  # the run ends after the warm start: no PPO level
 
     def validate(self, prefix: str) -> None:
         if self.teacher is not None and self.teacher not in PRETRAIN_TEACHERS:
             allowed = ", ".join(PRETRAIN_TEACHERS)
             raise ConfigError(f"{prefix}.teacher={self.teacher!r} is unknown: allowed null (off), {allowed}")
+        if self.only and self.teacher is None:
+            raise ConfigError(f"{prefix}.only=true needs a teacher: {prefix}.teacher=cbf or strombom")
         require_at_least(self, prefix, 1, "worlds")
         require_positive(self, prefix, seconds="s")
         require_at_least(self, prefix, 1, "every", "epochs")

@@ -404,7 +404,9 @@ class Trainer(EvalBookkeepingMixin):
                     self.pretrain(mcap)
                     self.boundary = self._capture()
                     last = self.write("pretrained.zip", self.boundary)
-                for k in range(self.state["next_level"], plan.curriculum.end):
+                # train.pretrain.only: the cloned actor is the run's result, no level trains
+                end = self.state["next_level"] if plan.train.pretrain.only else plan.curriculum.end
+                for k in range(self.state["next_level"], end):
                     level = levels[k]
                     self.state.update(level=k, next_level=k)
                     self.herding.set_task(plan.tasks[k])
