@@ -82,8 +82,9 @@ def test_the_authors_grid_one_row_up_to_four_then_two_rows():
 
 
 def test_grid_spawn_follows_each_scenarios_drone_count_and_keeps_the_herd():
-    grid = WorldConfig(env=EnvConfig(scenario=ScenarioConfig(drone_spawn="grid")))
-    box = WorldConfig()
+    # spawn_clearance 0, as +experiment=paper (the authors' spawn): then no herd is moved for its drones
+    grid = WorldConfig(env=EnvConfig(scenario=ScenarioConfig(drone_spawn="grid", spawn_clearance=0.0)))
+    box = WorldConfig(env=EnvConfig(scenario=ScenarioConfig(spawn_clearance=0.0)))
     ids = np.arange(40)
     a = sample_scenarios(grid, 3, ids)
     for row, count in enumerate(a.drone_count):

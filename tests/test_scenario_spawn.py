@@ -94,3 +94,19 @@ def test_the_papers_herd_never_needs_the_clearance() -> None:
     b, _ = _spawn_gaps(16, 12, "env.scenario.spawn_clearance=0")
     np.testing.assert_array_equal(a.cattle_xy, b.cattle_xy)
     np.testing.assert_array_equal(a.herd_centre, b.herd_centre)
+
+
+def test_the_paper_preset_and_older_runs_keep_the_authors_spawn() -> None:
+    """+experiment=paper spawns as the authors' code (herds may start within 1 m of the grid's drones), and a
+    config saved before env.scenario.spawn_clearance reads it as 0, the spawn it ran on."""
+    from omegaconf import OmegaConf
+
+    from herdctl.config.hydra import compose
+    from herdctl.config.schema import world_config
+
+    paper = compose(["+experiment=paper"])
+    assert world_config(paper).env.scenario.spawn_clearance == 0.0
+    saved = OmegaConf.to_container(compose([]))
+    assert world_config(saved).env.scenario.spawn_clearance == 1.0
+    del saved["env"]["scenario"]["spawn_clearance"]
+    assert world_config(saved).env.scenario.spawn_clearance == 0.0

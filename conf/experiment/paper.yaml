@@ -17,6 +17,8 @@ env:
   scenario:
     drone_spawn: grid        # the authors' grid (sb3_envs/BaseAviary.py initialize_drone_positions)
     drone_grid_spacing: 1.75 # [m] (authors' code)
+    spawn_clearance: 0.0     # [m] the authors' spawn moves no herd clear of the drones: 2.8 % of its scenarios
+                             #     start with a cow within 1 m of a drone (authors' code, utils/cattle_spawn.py)
   cattle:
     group_objective:         # the authors' herd is drawn to a consensus point (utils/flockUtils.py
       enabled: false         #     _global_clustering); the paper's eq. (1) has no such term: off.

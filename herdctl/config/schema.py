@@ -394,10 +394,15 @@ def world_config(cfg: DictConfig | dict[str, Any]) -> WorldConfig:
     """The validated :class:`WorldConfig` of a composed config (its ``env``, ``drones`` and ``shield``
     groups). A config saved before the ``shield`` group (herdctl 43b66e6 and older) reads as
     :func:`legacy_shield` says; one saved with ``shield.solver=numpy`` (before the compiled loop) as
-    ``exact``, the same solutions."""
+    ``exact``, the same solutions; one saved without ``env.scenario.spawn_clearance`` with it 0, the spawn
+    it was trained and evaluated on."""
     data = to_container(cfg)
     env = dict(data.get("env", {}))
     avoidance = env.pop("avoidance", None)
+    scenario = env.get("scenario")
+    if isinstance(scenario, Mapping) and "spawn_clearance" not in scenario:
+        # Saved before env.scenario.spawn_clearance: no herd was moved clear of the drones then.
+        env["scenario"] = {**scenario, "spawn_clearance": 0.0}
     shield = data.get("shield")
     if avoidance is not None and shield is not None:
         raise ConfigError(
