@@ -201,6 +201,16 @@ def test_pretrain_only_ends_the_run_with_the_cloned_actor(tmp_path: Path):
         plan_training(compose([*TINY_TRAIN, "train.pretrain.only=true"]))
 
 
+def test_pretrain_only_from_another_runs_weights_is_refused(tmp_path: Path):
+    """A run from ``init_from`` skips the warm start, so ``only`` would end it on the start weights."""
+    from herdctl.train.checks import validate_training
+
+    teacher = [*TINY_TRAIN, "train.pretrain.teacher=cbf", "train.pretrain.only=true"]
+    with pytest.raises(ConfigError, match=r"train\.pretrain\.only=true with init_from=.*drop init_from"):
+        validate_training(compose([*teacher, f"init_from={tmp_path / 'final.zip'}"]))
+    assert validate_training(compose(teacher)).train.pretrain.only  # without init_from it plans
+
+
 def test_bad_pretrain_values_name_their_key():
     with pytest.raises(
         ConfigError, match=r"train\.pretrain\.teacher='ppo' is unknown: allowed null \(off\), cbf, strombom"

@@ -106,6 +106,12 @@ def validate_training(cfg: DictConfig | dict[str, Any]) -> TrainingPlan:
         raise ConfigError("obs.active_flag=false: training needs the active flag to mask padded slots")
     require_memory(training_memory(plan), "this training run", plan.config, SIZE_KEYS)
     init_from = plan.config.get("init_from")
+    if init_from and plan.train.pretrain.only:
+        # A run from init_from weights skips the warm start, so `only` would end it on the start weights.
+        raise ConfigError(
+            f"train.pretrain.only=true with init_from={init_from}: a run from another's weights has no warm "
+            "start, so it would end untrained; drop init_from, or set train.pretrain.only=false"
+        )
     if init_from:
         check_checkpoint(init_from, plan, widen=True)
     return plan

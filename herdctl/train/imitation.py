@@ -13,7 +13,8 @@ The drive task (``task=drive``) has the same problem, worse: fine-tunes of the e
 learned to push the herd to the paddock (``results/drive_first/``), while Strombom's collect-and-drive rule
 (:mod:`herdctl.control.strombom`) brings every herd in. ``teacher: strombom`` clones that rule instead; its
 student sees the paddock (``obs.goal``) but only its nearest drones, where the rule ranks every drone round
-the herd, so again it cannot copy the teacher exactly and PPO has to close the gap.
+the herd, so again it cannot copy the teacher exactly. PPO after this clone lost the drive in every run
+that tried (``results/drive_imitation/``), so ``+experiment=drive`` sets ``only: true`` and ends with it.
 
 ``train.pretrain`` (:class:`PretrainConfig`) switches it on and sizes it; the paper's runs leave it off.
 """
@@ -33,6 +34,7 @@ from herdctl.control.learned import actor_of
 from herdctl.env import HerdingEnvCore
 from herdctl.env.config import HerdingEnvConfig, TaskConfig
 from herdctl.tracking import McapLogWriter, formats
+from herdctl.train.config import PRETRAIN_TEACHERS
 from herdctl.train.plan import TrainingPlan
 from herdctl.train.policy import SharedActorCentralCriticPolicy
 
@@ -155,7 +157,8 @@ def teacher_of(name: str | None) -> Controller:
         return CBFController()
     if name == "strombom":
         return StrombomController()
-    raise ValueError(f"train.pretrain.teacher={name!r} has no teacher: allowed cbf, strombom")
+    allowed = ", ".join(PRETRAIN_TEACHERS)
+    raise ValueError(f"train.pretrain.teacher={name!r} has no teacher: allowed {allowed}")
 
 
 def warm_start(
