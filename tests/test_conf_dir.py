@@ -66,3 +66,23 @@ def test_a_tree_without_config_yaml_is_refused_by_name(
     assert f"{CONF_ENV_VAR}={tmp_path} has no config.yaml" in capsys.readouterr().err
     assert main(["train", "--config-dir", str(REPO_CONF)]) == 2  # Hydra's spelling, after the command
     assert "--config-dir goes before the command" in capsys.readouterr().err
+
+
+def test_a_repeated_compose_is_a_copy_and_an_edited_tree_composes_again(tmp_path, monkeypatch) -> None:
+    """compose caches by tree, files and overrides: a hit is a copy the caller may change, and a file of the
+    tree edited since composes afresh; a bad override fails every time."""
+    from herdctl.errors import ConfigError
+
+    tree = _user_tree(tmp_path / "conf", gamma=0.9)
+    monkeypatch.setenv(CONF_ENV_VAR, str(tree))
+    first = compose(["seed=5"])
+    again = compose(["seed=5"])
+    assert again == first and again is not first
+    again.algo.gamma = 0.5  # the caller's own copy
+    assert compose(["seed=5"]).algo.gamma == 0.9 and first.algo.gamma == 0.9
+    ppo = tree / "algo" / "ppo.yaml"
+    ppo.write_text(ppo.read_text().replace("gamma: 0.9 ", "gamma: 0.85 ", 1))
+    assert compose(["seed=5"]).algo.gamma == 0.85
+    for _ in range(2):
+        with pytest.raises(ConfigError, match="seed"):
+            compose(["seed=abc"])

@@ -42,22 +42,54 @@ from herdctl.config.mapping import from_mapping
 from herdctl.config.schema import RootConfig
 from herdctl.errors import ConfigError, HerdctlError
 
+# Composed and validated configs of this process, by conf/ tree, its files' state, config name and
+# overrides: Hydra reads and merges some 20 YAML files a compose (about 0.5 s), and a report, a benchmark's
+# reruns or the test suite compose the same overrides again (a third of the suite's composes). A hit is a
+# deep copy (about 0.03 s), so a caller that changes its config changes only its own; a file of the tree
+# edited, added or removed since makes a miss.
+_COMPOSED: dict[tuple[Any, ...], DictConfig] = {}
+_COMPOSED_MAX = 64
+
+
+def _tree_state(root: Path) -> tuple[tuple[str, int, int], ...]:
+    """Every file under ``root`` with its modification time and size (a few dozen ``stat`` calls)."""
+    state = []
+    for folder, _, files in os.walk(root):
+        for name in files:
+            path = os.path.join(folder, name)
+            info = os.stat(path)
+            state.append((path, info.st_mtime_ns, info.st_size))
+    return tuple(sorted(state))
+
 
 def compose(overrides: Sequence[str] = (), config_name: str = "config") -> DictConfig:
-    """Compose ``conf/<config_name>.yaml`` with Hydra override strings such as ``env.cattle.count=32``."""
+    """Compose ``conf/<config_name>.yaml`` with Hydra override strings such as ``env.cattle.count=32``.
+
+    The same tree (unchanged), name and overrides compose once per process, and a copy of that result
+    after; a bad override raises :class:`ConfigError` every time.
+    """
+    import copy
+
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
+    root = conf_dir()
+    key = (str(root), _tree_state(root), config_name, tuple(overrides))
+    if key in _COMPOSED:
+        return copy.deepcopy(_COMPOSED[key])
     GlobalHydra.instance().clear()
     try:
-        with initialize_config_dir(config_dir=str(conf_dir()), version_base="1.3", job_name="herdctl"):
+        with initialize_config_dir(config_dir=str(root), version_base="1.3", job_name="herdctl"):
             cfg = hydra_compose(config_name=config_name, overrides=list(overrides))
     except (HydraException, OmegaConfBaseException) as exc:
         raise ConfigError(hydra_message(exc)) from exc
     root_config(cfg)
+    if len(_COMPOSED) >= _COMPOSED_MAX:  # the oldest goes, so that a long plan's memory stays bounded
+        del _COMPOSED[next(iter(_COMPOSED))]
+    _COMPOSED[key] = copy.deepcopy(cfg)
     return cfg
 
 
