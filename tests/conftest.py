@@ -82,9 +82,10 @@ def world_config() -> WorldConfig:
 
 
 # A training run small enough for the suite: the whole 7-level curriculum in a few seconds. One torch
-# thread: the suite runs two xdist workers on two cores, where a second thread for networks this small
-# only waits for a core (it doubled a short run's CPU seconds). The worlds stay in two processes (the
-# configured algo.env_processes), so that the faults and resumes below go through the env worker processes.
+# thread and one env process: the suite runs two xdist workers on two cores, where a second thread for
+# networks this small only waits for a core (it doubled a short run's CPU seconds), and a second process for
+# two worlds costs more in messages than it steps (the tiny run took 35 s against 43-55 s with two, and 25 %
+# less CPU, 2026-12-16). The runs that faults stop and resume (WORKER_PROCESSES below) keep two.
 TINY_TRAIN = (
     "+experiment=smoke",
     "algo.n_worlds=2",
@@ -93,7 +94,11 @@ TINY_TRAIN = (
     "curriculum.budget_scale=0.0003",
     "train.checkpoint_every=1500",
     "algo.torch_threads=1",
+    "algo.env_processes=1",
 )
+# The worlds in two processes (the configured default), for the runs that faults stop, kill and resume, so
+# that those go through the env worker process too (the same weights either way: test_train_run.py).
+WORKER_PROCESSES = "algo.env_processes=2"
 
 # An evaluation small enough for the suite: 2 drone counts x 4 episodes of 6 s, the first 2 of each count
 # with their scenes recorded (herdctl eval's protocol otherwise).
@@ -190,7 +195,13 @@ def tiny_evals(tiny_run, tmp_path_factory: pytest.TempPathFactory) -> dict[str, 
 
 # A short training: the smoke curriculum x 0.00005 (about 1/6 of TINY_TRAIN's agent-steps), seed 3, no
 # evaluation during training. The short_run fixture; the fault tests' interrupted runs must end as it does.
-SHORT_TRAIN = (*TINY_TRAIN, "seed=3", "curriculum.budget_scale=0.00005", "train.eval.every=0")
+SHORT_TRAIN = (
+    *TINY_TRAIN,
+    "seed=3",
+    "curriculum.budget_scale=0.00005",
+    WORKER_PROCESSES,
+    "train.eval.every=0",
+)
 
 
 @pytest.fixture(scope="session")
@@ -210,7 +221,13 @@ def short_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 # The resumed run's training: short (the smoke curriculum x 0.00005), seed 3, with periodic evaluation:
 # tests/test_periodic_eval.py's run, whose resume test also stops it at its 330th env step.
-RESUMED_TRAIN = (*TINY_TRAIN, "seed=3", "curriculum.budget_scale=0.00005", *TINY_PERIODIC_EVAL)
+RESUMED_TRAIN = (
+    *TINY_TRAIN,
+    "seed=3",
+    "curriculum.budget_scale=0.00005",
+    WORKER_PROCESSES,
+    *TINY_PERIODIC_EVAL,
+)
 
 
 @pytest.fixture(scope="session")

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 import torch as th
-from conftest import SHORT_TRAIN, TINY_TRAIN
+from conftest import SHORT_TRAIN, TINY_TRAIN, WORKER_PROCESSES
 from stable_baselines3.common.save_util import load_from_zip_file
 
 from herdctl.config.hydra import compose
@@ -220,7 +220,7 @@ def test_a_stop_signal_during_set_up_marks_the_run_interrupted(tmp_path: Path, s
     """Fault: SIGINT during set-up was ignored for a run started in the background (its handler came with
     training): the run stayed running, its MCAP 0 bytes."""
     proc = _herdctl(
-        ["train", *TINY_TRAIN],
+        ["train", *TINY_TRAIN, WORKER_PROCESSES],
         tmp_path,
         ignore_sigint=True,
         stdout=subprocess.DEVNULL,
@@ -244,7 +244,12 @@ def test_a_stop_signal_during_set_up_marks_the_run_interrupted(tmp_path: Path, s
 
 def test_kill_9_in_the_first_second_leaves_a_readable_log(tmp_path: Path) -> None:
     """Fault: a kill -9 in the first seconds left a 0-byte train.mcap."""
-    proc = _herdctl(["train", *TINY_TRAIN], tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = _herdctl(
+        ["train", *TINY_TRAIN, WORKER_PROCESSES],
+        tmp_path,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         manifest = _wait_for(lambda: list(tmp_path.glob("runs/*/*-smoke/manifest.json")), "run folder", proc)
         time.sleep(1.0)

@@ -10,7 +10,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import pytest
 import torch as th
-from conftest import SHORT_TRAIN, TINY_TRAIN, interrupt_and_resume, working_directory
+from conftest import SHORT_TRAIN, TINY_TRAIN, WORKER_PROCESSES, interrupt_and_resume, working_directory
 from stable_baselines3 import PPO
 from stable_baselines3.common.save_util import load_from_zip_file
 
@@ -34,7 +34,7 @@ EVAL = (
     "train.eval.episode_seconds=2",
     "train.eval.drone_counts=[4,8]",
 )
-RUN = (*TINY_TRAIN, "seed=3", "curriculum.budget_scale=0.00005")
+RUN = (*TINY_TRAIN, "seed=3", "curriculum.budget_scale=0.00005", WORKER_PROCESSES)
 
 
 def _score(policy: Any) -> float:

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch as th
-from conftest import TINY_TRAIN, working_directory
+from conftest import TINY_TRAIN, WORKER_PROCESSES, working_directory
 from stable_baselines3 import PPO
 
 from herdctl.config.hydra import compose
@@ -179,7 +179,15 @@ def _signal_after_first_level(tmp_path: Path, sig: signal.Signals) -> tuple[Path
     """Train the tiny config in a subprocess, send ``sig`` once level 1's checkpoint exists; the run
     folder and the exit code."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    args = [sys.executable, "-m", "herdctl.cli", "train", *TINY_TRAIN, "curriculum.budget_scale=0.0008"]
+    args = [
+        sys.executable,
+        "-m",
+        "herdctl.cli",
+        "train",
+        *TINY_TRAIN,
+        WORKER_PROCESSES,
+        "curriculum.budget_scale=0.0008",
+    ]
     proc = subprocess.Popen(args, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 120

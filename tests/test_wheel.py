@@ -39,6 +39,10 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dic
     """(the fresh environment's folder, a folder elsewhere to run in, the environment variables)."""
     tmp = tmp_path_factory.mktemp("wheel")
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "HERDCTL_CONF_DIR", "VIRTUAL_ENV")}
+    # The fresh install has no numba cache, and compiling its loops took 50 s of this test's 68 (2026-12-16);
+    # this test is about the package (conf inside it, the entry point, runs/ where it is started), and the
+    # compiled loops are tested from the source tree, each against its NumPy reference.
+    env["NUMBA_DISABLE_JIT"] = "1"
     source = tmp / "source"
     source.mkdir()
     for name in SOURCES:
