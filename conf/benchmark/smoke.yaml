@@ -4,7 +4,7 @@
 description: >-
   Smoke benchmark: every step of a benchmark at a tiny size (smoke experiment, 2 seeds, 3 episodes of 4 s).
 seeds: [0, 1]
-agent_steps: 20000          # [agent-steps] per setup, over its whole curriculum
+agent_steps: 10000          # [agent-steps] per setup, over its whole curriculum
 setups:
   smoke: [+experiment=smoke]
 train_overrides: [train.trajectory_every=0]
