@@ -14,7 +14,7 @@ from herdctl.benchmark import config as bconfig
 from herdctl.benchmark import plan as bplan
 from herdctl.benchmark import results as bresults
 from herdctl.benchmark import runner as brunner
-from herdctl.benchmark.stats import cell_stats, interval, paired_gap
+from herdctl.benchmark.stats import aggregate_iqm, cell_stats, interval, paired_gap
 from herdctl.cli import main
 from herdctl.errors import ConfigError
 from herdctl.report.plots import shade
@@ -132,6 +132,21 @@ def test_seed_intervals_contain_the_mean_and_vanish_when_seeds_agree():
     assert same.low == pytest.approx(same.value) and same.high == pytest.approx(same.value)
     again, _ = interval(scores)
     assert again == est  # the bootstrap is seeded: the same scores, the same bounds
+
+
+def test_the_iqm_is_rliables_to_the_bit():
+    """herdctl's IQM skips scipy's argument handling; its value must be rliable's, ties and NaN included."""
+    from rliable import metrics
+
+    rng = np.random.default_rng(1)
+    for k in range(400):
+        scores = rng.uniform(0, 100, size=(int(rng.integers(1, 5)), int(rng.integers(1, 110))))
+        if k % 2:
+            scores = np.round(scores / 25) * 25  # ties, as scores at 0 and 100 % give
+        assert aggregate_iqm(scores) == metrics.aggregate_iqm(scores)
+    assert np.isnan(aggregate_iqm(np.array([[1.0, np.nan, 3.0]])))
+    est, _ = interval(rng.uniform(0, 100, size=(3, 40)), metric="iqm")
+    assert est.low <= est.value <= est.high
 
 
 def test_a_baseline_interval_is_over_scenarios():

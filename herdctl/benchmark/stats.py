@@ -63,11 +63,24 @@ def _seeded_global_numpy(seed: int):
         np.random.set_state(state)  # noqa: NPY002
 
 
+def aggregate_iqm(scores: np.ndarray) -> float:
+    """The interquartile mean of every score: rliable's ``aggregate_iqm`` (scipy's ``trim_mean`` cutting a
+    quarter from each end of the flattened scores), the same NumPy operations so the same bits, without
+    scipy's per-call argument handling, which took about 1 ms a call here, and an interval calls it 2,000
+    times (a quarter of a benchmark's results writing)."""
+    flat = np.asarray(scores, dtype=float).ravel()
+    if flat.size == 0 or np.isnan(flat).any():  # as scipy's default nan_policy ("propagate") gives
+        return float("nan")
+    low = int(0.25 * flat.size)
+    high = flat.size - low
+    return np.mean(np.partition(flat, (low, high - 1))[low:high])
+
+
 def _estimate(scores: np.ndarray, metric: str, over: str) -> Interval:
     from rliable import library as rly
     from rliable import metrics
 
-    funcs = {"mean": metrics.aggregate_mean, "iqm": metrics.aggregate_iqm}
+    funcs = {"mean": metrics.aggregate_mean, "iqm": aggregate_iqm}
     func = funcs[metric]
     matrix = np.asarray(scores, dtype=float)
     if over == "scenarios":  # one run: resample the scenarios, each a "run" of one task
