@@ -192,8 +192,7 @@ class Trainer(EvalBookkeepingMixin):
         elif init_from is not None:
             self._init_weights(init_from)
             # Its critic is the other run's, or fresh: without a hold, its first advantages move the actor.
-            self.actor_frozen_updates = self.plan.train.init_critic_updates
-            self._hold_actor(self.actor_frozen_updates > 0)
+            self._hold_actor_for(self.plan.train.init_critic_updates)
         self._wall_base = float(self.counters.get("wall_s", 0.0))
         self._clock = time.perf_counter()
         self.boundary = self._capture()
@@ -347,10 +346,15 @@ class Trainer(EvalBookkeepingMixin):
         from herdctl.train.imitation import warm_start
 
         losses = warm_start(self.plan, self.model.policy, self.herding.actor_obs_dim, mcap)
-        self.actor_frozen_updates = self.plan.train.pretrain.critic_updates
-        self._hold_actor(self.actor_frozen_updates > 0)
+        self._hold_actor_for(self.plan.train.pretrain.critic_updates)
         self.state["pretrained"] = True
         return losses
+
+    def _hold_actor_for(self, updates: int) -> None:
+        """Hold the actor for the next ``updates`` PPO updates (none: it trains), so the critic learns the
+        start policy's values first; the callback frees it when they are spent."""
+        self.actor_frozen_updates = updates
+        self._hold_actor(updates > 0)
 
     def _hold_actor(self, hold: bool) -> None:
         """Freeze (or free) the actor's weights and log std; the critic trains either way."""
