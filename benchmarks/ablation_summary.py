@@ -9,7 +9,8 @@ The paper preset's level-1 training ends more and more episodes in a drone-drone
 and prints, per ablation and seed, the share of training episodes that ended in a collision, in success and
 at the time limit: over the first logged rollout (the untrained policy) and over the last quarter of the
 run's agent-steps (what the policy learnt), with a 95 % Wilson interval on the last quarter's collision
-share (episodes are the trials).
+share (episodes are the trials), and the policy's entropy at the level's last update (the exploration noise it
+still acts with: SB3's ``loss/entropy_loss``, negated).
 
     python benchmarks/ablation_summary.py runs/sweeps/<date>/<time>-paper [more sweep folders] [--markdown]
 
@@ -123,6 +124,9 @@ def summarise_run(run: Path, level: int = 1) -> dict | None:
         "last_time_limit": last.share("time_limit"),
         "last_other": sum(last.share(n) for n in ("centroid_distance", "isolation", "altitude")),
         "last_episodes": last.episodes,
+        # SB3 logs the entropy bonus's loss, -(mean entropy of the policy's action distribution per sample);
+        # its last value says how much exploration noise the trained policy still acts with.
+        "last_entropy": -float(points[-1].get("loss/entropy_loss", math.nan)),
         "agent_steps_per_s": manifest.get("extra", {}).get("agent_steps_per_s", math.nan),
         "revision": manifest.get("git_revision", "")[:7],
         "overrides": [str(o) for o in manifest.get("overrides", [])],
@@ -173,6 +177,7 @@ def main(argv: list[str] | None = None) -> int:
         "| success, first rollout "
         "| collisions, last quarter [95 % CI] | success, last quarter | time limit, last quarter "
         "| herd lost, isolation or altitude, last quarter "
+        "| policy entropy, last update [nats] "
         "| agent-steps/s | revision |"
     )
     if args.markdown:
@@ -192,6 +197,7 @@ def main(argv: list[str] | None = None) -> int:
             pct(r["last_success"]),
             pct(r["last_time_limit"]),
             pct(r["last_other"]),
+            f"{r['last_entropy']:.2f}",
             f"{r['agent_steps_per_s']:,.0f}",
             r["revision"] + ("" if r["status"] == "completed" else f" ({r['status']})"),
         ]

@@ -37,6 +37,9 @@ def test_every_trained_level_gets_a_row_over_its_own_agent_steps(tiny_run) -> No
         start, end = max(before, default=0), max(int(p["agent_steps"]) for p in own)
         last_quarter = [p for p in own if int(p["agent_steps"]) - start > 0.75 * (end - start)]
         assert row["last_episodes"] == sum(int(p["episodes"]) for p in last_quarter)
+        # the entropy of the level's own last update, not the run's last (a later level's)
+        assert row["last_entropy"] == -own[-1]["loss/entropy_loss"]
+    assert len({ablation_summary.summarise_run(run, n)["last_entropy"] for n in levels}) > 1
 
 
 def test_level_all_prints_one_row_per_level_and_a_bad_level_is_refused(tiny_run, capsys) -> None:
