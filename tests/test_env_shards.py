@@ -276,3 +276,27 @@ def test_workers_outlast_a_group_wide_sigterm_until_the_parent_closes_them(make_
     os.kill(env._shards[1].process.pid, signal.SIGINT)
     env.step(np.zeros((env.num_envs, 2), dtype=np.float32))
     assert env._shards[1].process.is_alive()
+
+
+@pytest.mark.parametrize("processes", [1, 2])
+def test_an_ended_episode_reports_how_long_it_ran(make_env, processes: int) -> None:
+    """``TerminalSnapshot.seconds``: the steps each world played since its reset, times the control period; a
+    time-limit ending ran the whole 2 s, a collision less (what training's ``episode_seconds`` averages)."""
+    env = make_env(processes)
+    env.reset()
+    dt = env.config.world.env.dt
+    played = np.zeros(env.n_worlds, dtype=int)
+    rng = np.random.default_rng(3)
+    seen: dict[str, list[float]] = {}
+    for _ in range(300):
+        env.step(rng.uniform(-1, 1, (env.num_envs, 2)).astype(np.float32))
+        played += 1
+        ended = env.last_terminal
+        if ended is None:
+            continue
+        np.testing.assert_allclose(ended.seconds, played[ended.worlds] * dt)
+        for reason, seconds in zip(ended.reasons, ended.seconds, strict=True):
+            seen.setdefault(reason, []).append(float(seconds))
+        played[ended.worlds] = 0
+    assert seen["time_limit"] and np.allclose(seen["time_limit"], 2.0)
+    assert seen["collision"] and max(seen["collision"]) < 2.0

@@ -211,6 +211,7 @@ def _records(n: int = 40) -> list[dict[str, object]]:
                 "level": level,
                 "level_name": f"L{level}",
                 "episode_return": float(i) if i % 2 else None,
+                "episode_seconds": 2.0 + i,
                 "success_rate": 0.5,
                 "effectiveness": 40.0,
                 "episodes": 4,
@@ -233,7 +234,7 @@ def test_learning_curves_have_the_named_panels_with_units_smoothing_and_level_li
     shown = [ax for ax in fig.axes if ax.get_visible()]
     titles = [ax.get_title() for ax in shown]
     assert titles == [title for title, _ in CURVE_PANELS.values()] + ["reward terms of run-a"]
-    assert len(shown) == 9  # not one panel per reward term
+    assert len(shown) == len(CURVE_PANELS) + 1 == 10  # not one panel per reward term
     for ax, (_, unit) in zip(shown, CURVE_PANELS.values(), strict=False):
         assert ax.get_ylabel() == unit and ax.get_xlabel() == "agent-steps"
     for ax in shown:  # the starts of levels 2 and 3, dashed, marked L2 and L3
@@ -246,6 +247,8 @@ def test_learning_curves_have_the_named_panels_with_units_smoothing_and_level_li
     collision = shown[3].lines[1]  # smoothed over the raw line
     expected = smooth(100.0 * (np.arange(40) % 4) / 4, window)
     assert np.asarray(collision.get_ydata()) == pytest.approx(expected)
+    length = shown[4].lines[1]  # the ended episodes' mean length, s
+    assert np.asarray(length.get_ydata()) == pytest.approx(smooth(2.0 + np.arange(40), window))
 
 
 def test_derived_curves_collision_rate_and_entropy() -> None:

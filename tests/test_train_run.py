@@ -67,6 +67,11 @@ def test_train_mcap_has_metrics_per_update_and_trajectories(tiny_run) -> None:
     ended = [m for m in metrics if m["episodes"]]
     assert ended and all(isinstance(m["episode_return"], float) for m in ended)
     assert all(m["episode_return"] is None for m in metrics if not m["episodes"])
+    # and their mean length in seconds, within (0, the longest episode the tiny run's levels allow]
+    plan = plan_training(compose(list(TINY_TRAIN)))
+    longest = max(task.termination.episode_seconds for task in plan.tasks)
+    assert all(0.0 < m["episode_seconds"] <= longest + 1e-9 for m in ended)
+    assert all(m["episode_seconds"] is None for m in metrics if not m["episodes"])
     steps = [m["agent_steps"] for m in metrics]
     assert steps == sorted(steps) and steps[-1] > steps[0]
     topics = reader.topic_counts()

@@ -48,6 +48,7 @@ class TerminalSnapshot(NamedTuple):
     :param cattle_xy: ``(k, n, 2)`` final cow positions, m.
     :param drone_mask: ``(k, D)`` the drones that flew.
     :param effectiveness: ``(k,)`` final effectiveness, % (0 where a collision ended the episode).
+    :param seconds: ``(k,)`` how long each episode ran, s (its control steps times the control period).
     """
 
     worlds: np.ndarray
@@ -57,6 +58,7 @@ class TerminalSnapshot(NamedTuple):
     cattle_xy: np.ndarray
     drone_mask: np.ndarray
     effectiveness: np.ndarray
+    seconds: np.ndarray
 
     @staticmethod
     def join(parts: list[TerminalSnapshot]) -> TerminalSnapshot:
@@ -214,7 +216,10 @@ class EnvShard:
         failed = np.logical_or.reduce([endings[name][worlds] for name in FAILURES])
         drones, cows, mask = w.drone_pos[worlds], w.cattle_pos[worlds], w.drone_mask[worlds]  # copies
         effectiveness = np.where(endings["collision"][worlds], 0.0, metrics.effectiveness(drones, cows, mask))
-        return TerminalSnapshot(worlds + self.first, reasons, failed, drones, cows, mask, effectiveness)
+        seconds = w.steps[worlds] * w.dt
+        return TerminalSnapshot(
+            worlds + self.first, reasons, failed, drones, cows, mask, effectiveness, seconds
+        )
 
 
 def _serve(conn: Any, shared: Any, shape: tuple[int, int, int], shard_args: dict[str, Any]) -> None:

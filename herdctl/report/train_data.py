@@ -37,6 +37,7 @@ CURVE_PANELS: dict[str, tuple[str, str]] = {
     "success_rate": ("success rate (the level's promotion test)", "episodes (%)"),
     "effectiveness": ("final effectiveness (winding number)", "cows enclosed (%)"),
     "collision_rate": ("episodes ended by a collision", "episodes (%)"),
+    "episode_seconds": ("episode length (ended episodes)", "s"),
     "loss/value_loss": ("value loss (critic)", "mean squared error (return units²)"),
     "entropy": ("policy entropy", "nats per action"),
     "loss/approx_kl": ("approx. KL per update", "nats"),

@@ -92,6 +92,7 @@ class CurriculumCallback(BaseCallback):
         self.endings: dict[str, int] = {}
         self.final_effectiveness: list[float] = []
         self.episode_returns: list[float] = []
+        self.episode_seconds: list[float] = []
 
     def _on_rollout_start(self) -> None:
         assert self.tracker is not None
@@ -136,6 +137,7 @@ class CurriculumCallback(BaseCallback):
             for reason in terminal.reasons:
                 self.endings[reason] = self.endings.get(reason, 0) + 1
             self.final_effectiveness.extend(terminal.effectiveness.tolist())
+            self.episode_seconds.extend(terminal.seconds.tolist())
         every = trainer.plan.train.checkpoint_every
         counters = trainer.counters
         if every and trainer.state["agent_steps"] >= counters["next_checkpoint"]:
@@ -235,6 +237,9 @@ class CurriculumCallback(BaseCallback):
             # the mean over the window's ended episodes of their return per drone (undiscounted, the
             # environment's reward before return normalisation); null in updates where no episode ended
             "episode_return": float(np.mean(self.episode_returns)) if self.episode_returns else None,
+            # the mean length of the window's ended episodes, s (SB3's ep_len_mean, in seconds): an objective
+            # that pays for ending early shows as episodes that shorten as the policy learns; null as above
+            "episode_seconds": float(np.mean(self.episode_seconds)) if self.episode_seconds else None,
             "collisions": self.endings.get("collision", 0),
             "failures": sum(self.endings.get(name, 0) for name in FAILURES),
         }
