@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from herdctl.report.inputs import attempt_logs
+from herdctl.report.train_data import record_metric
 from herdctl.tracking import McapLogReader, flatten_metrics
 
 # Overrides that name a run, its seed (a column of its own) or its ablation, not what it trained.
@@ -124,9 +125,8 @@ def summarise_run(run: Path, level: int = 1) -> dict | None:
         "last_time_limit": last.share("time_limit"),
         "last_other": sum(last.share(n) for n in ("centroid_distance", "isolation", "altitude")),
         "last_episodes": last.episodes,
-        # SB3 logs the entropy bonus's loss, -(mean entropy of the policy's action distribution per sample);
-        # its last value says how much exploration noise the trained policy still acts with.
-        "last_entropy": -float(points[-1].get("loss/entropy_loss", math.nan)),
+        # the policy's entropy at the level's last update: how much exploration noise it still acts with
+        "last_entropy": record_metric(points[-1], "entropy"),
         "agent_steps_per_s": manifest.get("extra", {}).get("agent_steps_per_s", math.nan),
         "revision": manifest.get("git_revision", "")[:7],
         "overrides": [str(o) for o in manifest.get("overrides", [])],

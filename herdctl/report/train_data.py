@@ -141,12 +141,14 @@ def learning_curve(
     """
     usable = [r for r in records if np.isfinite(_steps(r))]
     steps = np.array([_steps(r) for r in usable], dtype=float)
-    values = {name: np.array([_metric(r, name) for r in usable], dtype=float) for name in metrics}
+    values = {name: np.array([record_metric(r, name) for r in usable], dtype=float) for name in metrics}
     spans = level_spans(steps, [r.get("level") for r in usable], [r.get("level_name") for r in usable])
     return LearningCurve(run, steps, values, spans)
 
 
-def _metric(record: Mapping[str, Any], name: str) -> float:
+def record_metric(record: Mapping[str, Any], name: str) -> float:
+    """One flat ``/train/metrics`` record's value of ``name``, the derived ``collision_rate`` and ``entropy``
+    included (:func:`learning_curve`); NaN where the record lacks it or logged it as null."""
     if name == "collision_rate":
         episodes = _number(record.get("episodes"))
         return 100.0 * _number(record.get("collisions")) / episodes if episodes > 0 else float("nan")
