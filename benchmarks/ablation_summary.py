@@ -9,8 +9,9 @@ The paper preset's level-1 training ends more and more episodes in a drone-drone
 and prints, per ablation and seed, the share of training episodes that ended in a collision, in success and
 at the time limit: over the first logged rollout (the untrained policy) and over the last quarter of the
 run's agent-steps (what the policy learnt), with a 95 % Wilson interval on the last quarter's collision
-share (episodes are the trials), and the policy's entropy at the level's last update (the exploration noise it
-still acts with: SB3's ``loss/entropy_loss``, negated).
+share (episodes are the trials), the last quarter's mean effectiveness at the ending and mean episode
+length (where the log has them: ``episode_seconds`` since 3893245), and the policy's entropy at the level's
+last update (the exploration noise it still acts with: SB3's ``loss/entropy_loss``, negated).
 
     python benchmarks/ablation_summary.py runs/sweeps/<date>/<time>-paper [more sweep folders] [--markdown]
 
@@ -39,6 +40,10 @@ from herdctl.tracking import McapLogReader, flatten_metrics
 # Overrides that name a run, its seed (a column of its own) or its ablation, not what it trained.
 _NOT_NAMED = ("+ablation=", "seed=", "name=", "resume=", "hydra.", "train.display=")
 ENDINGS = ("collision", "success", "time_limit", "centroid_distance", "isolation", "altitude")
+# Per-episode means the windows log over their ended episodes: the winding-number effectiveness at the
+# ending [%] (what a herding level is for) and the episode length [s] (an objective that pays for ending
+# early shows as episodes that shorten).
+MEANS = ("effectiveness", "episode_seconds")
 
 
 @dataclass
@@ -47,15 +52,31 @@ class Window:
 
     episodes: int = 0
     endings: dict[str, int] | None = None
+    # per-episode means of the points, summed weighted by their episodes: (sum, episodes)
+    means: dict[str, tuple[float, int]] | None = None
 
     def add(self, point: dict) -> None:
         self.episodes += int(point["episodes"])
         self.endings = self.endings or dict.fromkeys(ENDINGS, 0)
         for name in ENDINGS:
             self.endings[name] += int(point.get(f"endings/{name}", 0))
+        self.means = self.means or dict.fromkeys(MEANS, (0.0, 0))
+        for name in MEANS:
+            # null where no episode ended, absent in logs from before the metric existed
+            if point.get(name) is not None and int(point["episodes"]):
+                total, count = self.means[name]
+                self.means[name] = (
+                    total + float(point[name]) * int(point["episodes"]),
+                    count + int(point["episodes"]),
+                )
 
     def share(self, name: str) -> float:
         return self.endings[name] / self.episodes if self.episodes and self.endings else math.nan
+
+    def mean(self, name: str) -> float:
+        """The mean of ``name`` over the window's ended episodes that report it (NaN where none do)."""
+        total, count = (self.means or {}).get(name, (0.0, 0))
+        return total / count if count else math.nan
 
 
 def wilson(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:
@@ -124,6 +145,8 @@ def summarise_run(run: Path, level: int = 1) -> dict | None:
         "last_success": last.share("success"),
         "last_time_limit": last.share("time_limit"),
         "last_other": sum(last.share(n) for n in ("centroid_distance", "isolation", "altitude")),
+        "last_effectiveness": last.mean("effectiveness"),
+        "last_seconds": last.mean("episode_seconds"),
         "last_episodes": last.episodes,
         # the policy's entropy at the level's last update: how much exploration noise it still acts with
         "last_entropy": record_metric(points[-1], "entropy"),
@@ -177,6 +200,7 @@ def main(argv: list[str] | None = None) -> int:
         "| success, first rollout "
         "| collisions, last quarter [95 % CI] | success, last quarter | time limit, last quarter "
         "| herd lost, isolation or altitude, last quarter "
+        "| effectiveness at the end, last quarter [%] | episode length, last quarter [s] "
         "| policy entropy, last update [nats] "
         "| agent-steps/s | revision |"
     )
@@ -197,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
             pct(r["last_success"]),
             pct(r["last_time_limit"]),
             pct(r["last_other"]),
+            "-" if math.isnan(r["last_effectiveness"]) else f"{r['last_effectiveness']:.1f}",
+            "-" if math.isnan(r["last_seconds"]) else f"{r['last_seconds']:.1f}",
             f"{r['last_entropy']:.2f}",
             f"{r['agent_steps_per_s']:,.0f}",
             r["revision"] + ("" if r["status"] == "completed" else f" ({r['status']})"),

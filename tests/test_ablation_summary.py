@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import sys
 from pathlib import Path
@@ -40,6 +41,40 @@ def test_every_trained_level_gets_a_row_over_its_own_agent_steps(tiny_run) -> No
         # the entropy of the level's own last update, not the run's last (a later level's)
         assert row["last_entropy"] == -own[-1]["loss/entropy_loss"]
     assert len({ablation_summary.summarise_run(run, n)["last_entropy"] for n in levels}) > 1
+
+
+def test_the_last_quarters_means_weigh_each_window_by_its_episodes_and_skip_nulls(tiny_run, tmp_path) -> None:
+    run = Path(tiny_run.output_dir)
+    points = _points(run)
+    level = ablation_summary.trained_levels(run)[-1]  # the longest level: several windows in its last quarter
+    own = [i for i, p in enumerate(points) if p["level"] == level]
+    start = max(int(p["agent_steps"]) for p in points if p["level"] < level)
+    end = max(int(points[i]["agent_steps"]) for i in own)
+    last = [i for i in own if int(points[i]["agent_steps"]) - start > 0.75 * (end - start)]
+    assert len(last) > 2
+    # a written copy of the run whose last quarter's windows carry known means, one of them null
+    edited = tmp_path / "edited"
+    shutil.copytree(run, edited)
+    (edited / "logs" / "train.mcap").unlink()
+    for k, i in enumerate(last):
+        points[i] = {**points[i], "episodes": k + 1, "effectiveness": 10.0 * (k + 1), "episode_seconds": 2.0}
+    points[last[0]]["episode_seconds"] = None
+    with McapLogWriter(edited / "logs" / "train.mcap") as log:
+        for t, point in enumerate(points):
+            log.write_metrics("/train/metrics", point, float(t))
+    row = ablation_summary.summarise_run(edited, level)
+    weights = [k + 1 for k in range(len(last))]
+    assert row["last_effectiveness"] == pytest.approx(sum(10.0 * w * w for w in weights) / sum(weights))
+    # the null window counts for the episodes and endings, not for the mean it does not report
+    assert row["last_seconds"] == pytest.approx(2.0) and row["last_episodes"] == sum(weights)
+    # a log from before the metric existed reads as "-" in the table, not as 0
+    for point in points:
+        point.pop("episode_seconds", None)
+    (edited / "logs" / "train.mcap").unlink()
+    with McapLogWriter(edited / "logs" / "train.mcap") as log:
+        for t, point in enumerate(points):
+            log.write_metrics("/train/metrics", point, float(t))
+    assert math.isnan(ablation_summary.summarise_run(edited, level)["last_seconds"])
 
 
 def test_level_all_prints_one_row_per_level_and_a_bad_level_is_refused(tiny_run, capsys) -> None:
