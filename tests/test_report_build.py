@@ -93,7 +93,10 @@ def test_the_html_embeds_every_figure_and_the_markdown_links_them(report) -> Non
     embedded = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', html)
     assert len(embedded) == len(report.figures)
     assert {base64.b64decode(e) for e in embedded} == {p.read_bytes() for p in report.figures.values()}
-    assert "<script" not in html and "http" not in html  # nothing to fetch
+    # nothing to fetch: checked outside the embedded figures, whose base64 can spell "http" by chance
+    page = re.sub(r'src="data:image/png;base64,[A-Za-z0-9+/=]+"', 'src=""', html)
+    assert page.count('src=""') == len(embedded)
+    assert "<script" not in page and "http" not in page
     md = report.markdown.read_text()
     for name in (FIGURE_FILES[k] for k in report.figures):
         assert f"]({name})" in md
