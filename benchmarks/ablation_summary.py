@@ -56,19 +56,18 @@ class Window:
     means: dict[str, tuple[float, int]] | None = None
 
     def add(self, point: dict) -> None:
-        self.episodes += int(point["episodes"])
+        episodes = int(point["episodes"])
+        self.episodes += episodes
         self.endings = self.endings or dict.fromkeys(ENDINGS, 0)
         for name in ENDINGS:
             self.endings[name] += int(point.get(f"endings/{name}", 0))
         self.means = self.means or dict.fromkeys(MEANS, (0.0, 0))
         for name in MEANS:
-            # null where no episode ended, absent in logs from before the metric existed
-            if point.get(name) is not None and int(point["episodes"]):
+            # NaN where no episode ended (null) or the log predates the metric (absent)
+            value = record_metric(point, name)
+            if episodes and math.isfinite(value):
                 total, count = self.means[name]
-                self.means[name] = (
-                    total + float(point[name]) * int(point["episodes"]),
-                    count + int(point["episodes"]),
-                )
+                self.means[name] = (total + value * episodes, count + episodes)
 
     def share(self, name: str) -> float:
         return self.endings[name] / self.episodes if self.episodes and self.endings else math.nan
