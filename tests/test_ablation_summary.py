@@ -194,3 +194,45 @@ def test_rows_name_the_overrides_that_set_them_apart(tiny_run, tmp_path, capsys)
     first, second = [line.split("|")[1].strip() for line in capsys.readouterr().out.splitlines()[2:]]
     assert first == "-"  # nothing of its own: what both share is not repeated
     assert second == "critic_clocks, algo.gamma=0.999"  # the seed has its own column
+
+
+def test_the_seed_table_aggregates_each_setups_seeds_and_refuses_evaluations_that_differ_in_more(
+    tiny_evals, tmp_path, capsys
+) -> None:
+    import shutil
+
+    import seed_table
+
+    seeds = [Path(tiny_evals["rl"]), Path(tiny_evals["rl-level2"])]
+    cbf = Path(tiny_evals["cbf"])
+    spec = [f"learned={','.join(map(str, seeds))}", f"cbf={cbf}"]
+    assert seed_table.main(spec) == 0
+    rows = capsys.readouterr().out.strip().splitlines()[4:]
+    summaries = [json.loads((f / "summary.json").read_text())["rows"] for f in seeds]
+    counts = [r["drone_count"] for r in summaries[0]]
+    assert [tuple(c.strip() for c in line.strip("|").split("|")[:3]) for line in rows] == [
+        *[("learned", str(c), "2") for c in counts],
+        *[("cbf", str(c), "1") for c in counts],
+    ]
+    for line, *per_seed in zip(rows, *summaries, strict=False):
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        # each seed's own mean and collisions are its summary's; the pooled mean is their mean (same episodes)
+        assert cells[5] == " / ".join(f"{r['effectiveness_mean']:.1f}" for r in per_seed)
+        episodes = per_seed[0]["episodes"]
+        assert cells[6] == " / ".join(str(r["collisions"]) for r in per_seed) + f" of {episodes}"
+        mean, low, high = (float(x) for x in cells[3].translate(str.maketrans("", "", "[],")).split())
+        assert mean == pytest.approx(sum(r["effectiveness_mean"] for r in per_seed) / 2, abs=0.051)
+        assert low <= mean <= high
+    # a folder evaluated under another shield is not another seed of the same evaluation
+    other = tmp_path / "rl-other-shield"
+    shutil.copytree(seeds[1], other)
+    summary = json.loads((other / "summary.json").read_text())
+    summary["shield"] = "off" if summary["shield"] != "off" else "full"
+    (other / "summary.json").write_text(json.dumps(summary))
+    assert seed_table.main([f"learned={seeds[0]},{other}"]) == 2
+    err = capsys.readouterr().err
+    assert "differs from the first folder in shield" in err and str(other) in err
+    assert seed_table.main([f"learned={tmp_path}"]) == 2
+    assert "has no summary.json" in capsys.readouterr().err
+    assert seed_table.main(["no-folders"]) == 2
+    assert "NAME=FOLDER" in capsys.readouterr().err
