@@ -217,12 +217,20 @@ def test_the_seed_table_aggregates_each_setups_seeds_and_refuses_evaluations_tha
     for line, *per_seed in zip(rows, *summaries, strict=False):
         cells = [c.strip() for c in line.strip("|").split("|")]
         # each seed's own mean and collisions are its summary's; the pooled mean is their mean (same episodes)
-        assert cells[5] == " / ".join(f"{r['effectiveness_mean']:.1f}" for r in per_seed)
+        seed_means = [r["effectiveness_mean"] for r in per_seed]
+        assert cells[6] == " / ".join(f"{m:.1f}" for m in seed_means)
         episodes = per_seed[0]["episodes"]
-        assert cells[6] == " / ".join(str(r["collisions"]) for r in per_seed) + f" of {episodes}"
+        assert cells[7] == " / ".join(str(r["collisions"]) for r in per_seed) + f" of {episodes}"
         mean, low, high = (float(x) for x in cells[3].translate(str.maketrans("", "", "[],")).split())
-        assert mean == pytest.approx(sum(r["effectiveness_mean"] for r in per_seed) / 2, abs=0.051)
+        assert mean == pytest.approx(sum(seed_means) / 2, abs=0.051)
         assert low <= mean <= high
+        # over whole seeds: a resample is one of the seeds twice or both, so the bounds are seed means
+        whole = [float(x) for x in cells[5].translate(str.maketrans("", "", "[],")).split()]
+        assert whole == pytest.approx([min(seed_means), max(seed_means)], abs=0.051)
+    # the whole-seed interval spans what the seeds' means say, where the stratified one cannot
+    assert seed_table.whole_seed_interval([0.0, 0.0, 0.0]) == (0.0, 0.0)
+    low, high = seed_table.whole_seed_interval([96.9, 58.6, 0.0])
+    assert 0.0 <= low < 20.0 and 80.0 < high <= 96.9
     # a folder evaluated under another shield is not another seed of the same evaluation
     other = tmp_path / "rl-other-shield"
     shutil.copytree(seeds[1], other)
