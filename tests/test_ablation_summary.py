@@ -230,7 +230,7 @@ def test_the_seed_table_aggregates_each_setups_seeds_and_refuses_evaluations_tha
     # the whole-seed interval spans what the seeds' means say, where the stratified one cannot
     assert seed_table.whole_seed_interval([0.0, 0.0, 0.0]) == (0.0, 0.0)
     low, high = seed_table.whole_seed_interval([96.9, 58.6, 0.0])
-    assert 0.0 <= low < 20.0 and 80.0 < high <= 96.9
+    assert 0.0 <= low < 20.0 and 80.0 < high == pytest.approx(96.9)  # all three draws the best seed
     # a folder evaluated under another shield is not another seed of the same evaluation
     other = tmp_path / "rl-other-shield"
     shutil.copytree(seeds[1], other)
