@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from herdctl.benchmark.stats import cell_stats
+from herdctl.benchmark.stats import _truthy, cell_stats
 from herdctl.report.document import Table, fmt, markdown_table
 
 # What every folder of a table must share with the others (summary.json keys): the setups may differ in
@@ -73,10 +73,10 @@ def _read(folder: Path) -> tuple[dict, list[dict]]:
 
 def table(setups: list[tuple[str, list[Path]]], dt: float = 1.0 / 60.0) -> str:
     """The Markdown table: one row per setup and drone count (the drone counts of the first folder)."""
-    read = [(name, [_read(f) for f in folders]) for name, folders in setups]
-    first = read[0][1][0][0]
-    for name, evaluations in read:
-        for (summary, _), folder in zip(evaluations, dict(setups)[name], strict=True):
+    read = [[_read(f) for f in folders] for _, folders in setups]
+    first = read[0][0][0]
+    for (_, folders), evaluations in zip(setups, read, strict=True):
+        for (summary, _), folder in zip(evaluations, folders, strict=True):
             differ = [k for k in SAME if summary.get(k) != first.get(k)]
             if differ:
                 raise SeedTableError(
@@ -86,14 +86,14 @@ def table(setups: list[tuple[str, list[Path]]], dt: float = 1.0 / 60.0) -> str:
                 )
     counts = [int(r["drone_count"]) for r in first["rows"]]
     rows = []
-    for name, evaluations in read:
+    for (name, folders), evaluations in zip(setups, read, strict=True):
         for count in counts:
             runs = [[e for e in episodes if int(e["drone_count"]) == count] for _, episodes in evaluations]
             if not all(runs):
-                missing = [str(f) for f, r in zip(dict(setups)[name], runs, strict=True) if not r]
+                missing = [str(f) for f, r in zip(folders, runs, strict=True) if not r]
                 raise SeedTableError(f"{', '.join(missing)}: no episodes at {count} drones")
             cell = cell_stats(runs, dt)
-            collisions = [sum(e["collided"] in ("True", "true", "1") for e in r) for r in runs]
+            collisions = [sum(_truthy(e["collided"]) for e in r) for r in runs]
             e, q = cell.effectiveness, cell.iqm
             low, high = whole_seed_interval(cell.per_run_mean)
             rows.append(
